@@ -1,0 +1,10 @@
+"""pendabsorb: an elliptic-pivot pendulum with a sliding nonlinear tuned absorber.
+
+Public API: :class:`Parameters`, :func:`simulate` and the result types.
+"""
+
+from .errors import ParameterError, PendabsorbError
+from .parameters import MODELS, MODEL_NOTES, Parameters, Reduced, Scaled
+
+__all__ = ["MODELS", "MODEL_NOTES", "ParameterError", "PendabsorbError", "Parameters", "Reduced", "Scaled"]
+__version__ = "0.1.0"
