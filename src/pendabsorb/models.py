@@ -19,8 +19,9 @@ Models (physics.md section 2):
     Lagrange's equations of T and V of Eq. (2): inertia ``M/(m+M) + beta L^2`` and full
     trigonometry.
 ``linear`` (3)
-    ``exact`` linearised about ``(phi, u) = (0, u_s)``; parametric pivot terms kept at
-    linear order.
+    ``exact`` linearised about ``(phi, u) = (0, u_s)`` jointly in the state and the small
+    inputs ``f, a, b``: products of an input with the state (parametric terms) are second
+    order and dropped, so this is linear time-invariant theory with additive forcing.
 
 This module imports numpy and numba only.
 """
@@ -121,13 +122,12 @@ def rhs_linear(t, y, p, dy):
     W = p[P_OMEGA]
     ct, st = math.cos(W * t), math.sin(W * t)
     W2 = W * W
-    # linear part of exact's phi equation about (0, u_s): the b-term also couples v linearly
-    num = (p[P_F] * math.cos(p[P_OMEGA1] * t) - p[P_C1] * dphi - G0 * g * phi
-           - W2 * (G0 * (p[P_A] * ct * phi - p[P_B] * st) - beta * v * p[P_B] * st))
+    # first order in state and inputs together: input x state products are dropped
+    num = p[P_F] * math.cos(p[P_OMEGA1] * t) - p[P_C1] * dphi - G0 * g * phi + W2 * G0 * p[P_B] * st
     dy[0] = dphi
     dy[1] = num / p[P_I0]
     dy[2] = du
-    dy[3] = (-p[P_C2] * du - p[P_OM2EFF_SQ] * v + W2 * (p[P_A] * ct + p[P_B] * st * phi))
+    dy[3] = -p[P_C2] * du - p[P_OM2EFF_SQ] * v + W2 * p[P_A] * ct
 
 
 @njit(cache=True)
@@ -161,9 +161,8 @@ def rhs_python(params: Parameters, model: str):
         if mid == 3:
             v = u - us
             G0 = lci + beta * us
-            num = (f * cos(W1f * t) - c1 * dphi - G0 * g * phi
-                   - W2 * (G0 * (a * ct * phi - b * st) - beta * v * b * st))
-            return [dphi, num / I0, du, -c2 * du - om2e * v + W2 * (a * ct + b * st * phi)]
+            num = f * cos(W1f * t) - c1 * dphi - G0 * g * phi + W2 * G0 * b * st
+            return [dphi, num / I0, du, -c2 * du - om2e * v + W2 * a * ct]
         L = ell + ell0 + u
         G = lci + beta * u
         if mid == 2:
