@@ -1,0 +1,441 @@
+"""Generic pseudo-arclength continuation of the solutions of ``R(x, lam) = 0``.
+
+Shared by the multiple-scales steady states (``perturbation``) and the periodic orbits of the
+full equations (:mod:`pendabsorb.orbits`).  The algorithm is Keller's pseudo-arclength method:
+
+* predictor: ``z_p = z_k + ds t_k`` along the unit tangent ``t_k`` of ``z = (x, lam)``;
+* corrector: Newton on ``[R(z); t_k . (z - z_k) - ds] = 0`` (the bordered system stays
+  regular at simple folds, where ``dR/dx`` alone is singular);
+* new tangent from ``[J_x J_lam; t_k^T] t = [0; 1]``, normalised, which keeps the orientation;
+* step control: grow after fast Newton convergence, halve after a failure or a sharp turn;
+* folds: the lam-component of the tangent changes sign; the fold is located by a safeguarded
+  secant (Illinois) iteration on that component along the arclength of the step.
+
+Problem (``residual``), algorithm options (:class:`ContinuationOptions`) and the result
+(:class:`Branch`) are separate objects.  This module imports numpy only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ParameterError
+
+__all__ = ["ContinuationOptions", "Branch", "continuation", "newton"]
+
+
+@dataclass(frozen=True)
+class ContinuationOptions:
+    """Options of :func:`continuation` (all lengths in the scaled variables, see ``x_scale``).
+
+    Parameters
+    ----------
+    ds, ds_min, ds_max : float
+        Initial, smallest and largest pseudo-arclength step, ``0 < ds_min <= ds <= ds_max``.
+    max_steps : int
+        Cap on accepted steps (>= 1).
+    newton_tol : float
+        Convergence tolerance on ``max|R|`` and on the scaled Newton update.
+    newton_max_iter : int
+        Newton iterations per corrector before the step is halved.
+    direction : {+1, -1}
+        +1 starts towards ``lam_end``, -1 away from it.
+    fd_step : float
+        Relative step of the forward differences used when no ``jacobian`` is given.
+    lam_scale : float
+        ``lam`` is continued as ``lam / lam_scale`` so that it weighs like the scaled ``x``.
+    x_scale : tuple of float or None
+        Per-component scale of ``x`` (same role as ``lam_scale``); None means 1.
+    locate_folds : bool
+        Locate each fold by a secant iteration and insert it in the branch.
+    fold_tol : float
+        Tolerance on the lam-component of the unit tangent at a located fold.
+    max_turn : float
+        Largest angle (rad) between consecutive tangents before a step is retried smaller.
+    """
+
+    ds: float = 0.02
+    ds_min: float = 1e-7
+    ds_max: float = 0.2
+    max_steps: int = 2000
+    newton_tol: float = 1e-10
+    newton_max_iter: int = 10
+    direction: int = +1
+    fd_step: float = 1e-7
+    lam_scale: float = 1.0
+    x_scale: tuple | None = None
+    locate_folds: bool = True
+    fold_tol: float = 1e-9
+    max_turn: float = 0.5
+
+    def __post_init__(self):
+        for name in ("ds", "ds_min", "ds_max", "newton_tol", "fd_step", "lam_scale", "fold_tol", "max_turn"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ParameterError(name, v, f"a finite {name} > 0")
+        if not (self.ds_min <= self.ds <= self.ds_max):
+            raise ParameterError("ds", self.ds, f"ds_min <= ds <= ds_max ({self.ds_min:g} .. {self.ds_max:g})")
+        if not (isinstance(self.max_steps, int) and 1 <= self.max_steps <= 10_000_000):
+            raise ParameterError("max_steps", self.max_steps, "an integer in [1, 10000000]")
+        if not (isinstance(self.newton_max_iter, int) and 1 <= self.newton_max_iter <= 1000):
+            raise ParameterError("newton_max_iter", self.newton_max_iter, "an integer in [1, 1000]")
+        if self.direction not in (1, -1):
+            raise ParameterError("direction", self.direction, "+1 or -1")
+        if self.x_scale is not None:
+            xs = np.asarray(self.x_scale, dtype=float)
+            if xs.ndim != 1 or not np.all(np.isfinite(xs)) or not np.all(xs > 0):
+                raise ParameterError("x_scale", self.x_scale, "a sequence of finite positive scales")
+            object.__setattr__(self, "x_scale", tuple(float(v) for v in xs))
+
+
+@dataclass(frozen=True)
+class Branch:
+    """A continued solution branch.
+
+    Attributes
+    ----------
+    lam : ndarray (k,)
+        Parameter values along the branch (in the caller's units).
+    x : ndarray (k, n)
+        Solutions.
+    stable : ndarray (k,) of bool or None
+        Stability per point when the ``monitor`` reported a ``"stable"`` key.
+    labels : list of (int, str)
+        Special points: ``(index, "fold")``, plus whatever labels the monitor reported.
+    info : tuple of dict
+        Monitor output per point (empty dicts without a monitor).
+    status : str
+        ``"done"`` (reached ``lam_end`` or a bound), ``"max_steps"``, ``"step_too_small"`` or
+        ``"start_failed"``.
+    message : str
+        Human-readable status.
+    n_steps, n_rejected, n_newton, n_residual, n_jacobian : int
+        Accepted and rejected steps, Newton iterations, residual and Jacobian evaluations.
+    lam0, lam_end : float
+        The requested start and end values.
+    options : ContinuationOptions
+        The options that made the branch.
+    """
+
+    lam: np.ndarray
+    x: np.ndarray
+    stable: np.ndarray | None
+    labels: list
+    info: tuple
+    status: str
+    message: str
+    n_steps: int
+    n_rejected: int
+    n_newton: int
+    n_residual: int
+    n_jacobian: int
+    lam0: float
+    lam_end: float
+    options: ContinuationOptions = field(repr=False)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "done"
+
+    def folds(self) -> list[int]:
+        """Indices of the located folds."""
+        return [i for i, lab in self.labels if lab == "fold"]
+
+    def __len__(self) -> int:
+        return len(self.lam)
+
+
+class _Counted:
+    """The scaled problem with evaluation counts (the public function reports them)."""
+
+    def __init__(self, residual, jacobian, n, opts: ContinuationOptions):
+        self.residual, self.jacobian, self.n, self.opts = residual, jacobian, n, opts
+        self.xs = np.ones(n) if opts.x_scale is None else np.asarray(opts.x_scale)
+        if len(self.xs) != n:
+            raise ParameterError("x_scale", opts.x_scale, f"{n} scales, one per component of x0")
+        self.ls = opts.lam_scale
+        self.n_res = 0
+        self.n_jac = 0
+
+    def unscale(self, z):
+        return z[:-1] * self.xs, z[-1] * self.ls
+
+    def R(self, z) -> np.ndarray:
+        x, lam = self.unscale(z)
+        self.n_res += 1
+        r = np.asarray(self.residual(x, lam), dtype=float)
+        if r.shape != (self.n,):
+            raise ParameterError("residual", r.shape, f"residual(x, lam) of shape ({self.n},)")
+        return r
+
+    def J(self, z, r0=None) -> np.ndarray:
+        """``[dR/dX, dR/dL]`` (n, n+1) in the scaled variables."""
+        x, lam = self.unscale(z)
+        self.n_jac += 1
+        if self.jacobian is not None:
+            jx, jl = self.jacobian(x, lam)
+            jx = np.asarray(jx, dtype=float)
+            jl = np.asarray(jl, dtype=float).reshape(self.n)
+            return np.column_stack([jx * self.xs[None, :], jl * self.ls])
+        if r0 is None:
+            r0 = self.R(z)
+        out = np.empty((self.n, self.n + 1))
+        h0 = self.opts.fd_step
+        for j in range(self.n + 1):
+            h = h0 * max(1.0, abs(z[j]))
+            zp = z.copy()
+            zp[j] += h
+            out[:, j] = (self.R(zp) - r0) / h
+        return out
+
+
+def _tangent(J: np.ndarray, t_prev: np.ndarray) -> np.ndarray:
+    """Unit null vector of ``J`` (n, n+1), oriented along ``t_prev``."""
+    A = np.vstack([J, t_prev[None, :]])
+    rhs = np.zeros(J.shape[1])
+    rhs[-1] = 1.0
+    try:
+        t = np.linalg.solve(A, rhs)
+    except np.linalg.LinAlgError:
+        # the bordered matrix is singular only at branch points: fall back to the SVD null vector
+        t = np.linalg.svd(J)[2][-1]
+    t /= np.linalg.norm(t)
+    return t if t @ t_prev >= 0 else -t
+
+
+def _correct(P: _Counted, z_pred, t, z_ref, s, opts):
+    """Newton on [R(z); t.(z - z_ref) - s] from ``z_pred``; returns (z, iterations, ok, J)."""
+    z = z_pred.copy()
+    J = None
+    for it in range(1, opts.newton_max_iter + 1):
+        r = P.R(z)
+        if not np.all(np.isfinite(r)):
+            return z, it, False, None
+        J = P.J(z, r)
+        A = np.vstack([J, t[None, :]])
+        g = np.append(r, t @ (z - z_ref) - s)
+        try:
+            dz = np.linalg.solve(A, -g)
+        except np.linalg.LinAlgError:
+            return z, it, False, None
+        z = z + dz
+        if np.max(np.abs(dz)) <= opts.newton_tol * max(1.0, np.max(np.abs(z))):
+            r = P.R(z)
+            if np.all(np.isfinite(r)) and np.max(np.abs(r)) <= max(opts.newton_tol, 1e3 * np.finfo(float).eps):
+                return z, it, True, P.J(z, r)
+    r = P.R(z)
+    ok = bool(np.all(np.isfinite(r)) and np.max(np.abs(r)) <= opts.newton_tol)
+    return z, opts.newton_max_iter, ok, (P.J(z, r) if ok else None)
+
+
+def _newton_fixed(P: _Counted, X, L, opts):
+    """Newton in x at fixed (scaled) lam; returns (X, iterations, ok)."""
+    n = P.n
+    for it in range(1, opts.newton_max_iter + 1):
+        z = np.append(X, L)
+        r = P.R(z)
+        if not np.all(np.isfinite(r)):
+            return X, it, False
+        if np.max(np.abs(r)) <= opts.newton_tol and it > 1:
+            return X, it, True
+        Jx = P.J(z, r)[:, :n]
+        dx = np.linalg.lstsq(Jx, -r, rcond=None)[0]
+        X = X + dx
+        if np.max(np.abs(dx)) <= opts.newton_tol * max(1.0, np.max(np.abs(X))):
+            r = P.R(np.append(X, L))
+            return X, it, bool(np.all(np.isfinite(r)) and np.max(np.abs(r)) <= max(opts.newton_tol, 1e-12))
+    r = P.R(np.append(X, L))
+    return X, opts.newton_max_iter, bool(np.all(np.isfinite(r)) and np.max(np.abs(r)) <= opts.newton_tol)
+
+
+def newton(residual: Callable, x0, lam: float, options: ContinuationOptions | None = None, jacobian=None):
+    """Solve ``residual(x, lam) = 0`` in x at fixed lam by Newton's method.
+
+    Returns
+    -------
+    (x, ok, iterations)
+    """
+    opts = options or ContinuationOptions()
+    x0 = np.atleast_1d(np.asarray(x0, dtype=float))
+    P = _Counted(residual, jacobian, len(x0), opts)
+    X, it, ok = _newton_fixed(P, x0 / P.xs, lam / P.ls, opts)
+    return X * P.xs, ok, it
+
+
+def continuation(residual: Callable, x0, lam0: float, lam_end: float, options: ContinuationOptions | None = None,
+                 jacobian: Callable | None = None, monitor: Callable | None = None) -> Branch:
+    """Follow the solution branch of ``residual(x, lam) = 0`` from ``lam0`` towards ``lam_end``.
+
+    Parameters
+    ----------
+    residual : callable
+        ``residual(x, lam) -> ndarray (n,)``.
+    x0 : array_like (n,)
+        Guess of the solution at ``lam0`` (corrected by Newton first).
+    lam0, lam_end : float
+        Start and end of the parameter range.  The branch ends at the first crossing of
+        ``lam_end``, or (``direction=+1``) when it folds back past ``lam0``; both end points are
+        solved exactly at that lam.
+    options : ContinuationOptions
+    jacobian : callable, optional
+        ``jacobian(x, lam) -> (J_x (n, n), J_lam (n,))``; forward differences otherwise.
+    monitor : callable, optional
+        ``monitor(x, lam) -> dict`` called at every accepted point; a ``"stable"`` key fills
+        :attr:`Branch.stable`, a ``"label"`` key (str or None) adds a label.
+
+    Returns
+    -------
+    Branch
+    """
+    opts = options or ContinuationOptions()
+    if not isinstance(opts, ContinuationOptions):
+        raise ParameterError("options", type(opts).__name__, "a ContinuationOptions")
+    x0 = np.atleast_1d(np.asarray(x0, dtype=float))
+    if x0.ndim != 1 or x0.size == 0 or not np.all(np.isfinite(x0)):
+        raise ParameterError("x0", x0, "a non-empty 1-D array of finite numbers")
+    for name, v in (("lam0", lam0), ("lam_end", lam_end)):
+        if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
+            raise ParameterError(name, v, "a finite real number")
+    if lam0 == lam_end:
+        raise ParameterError("lam_end", lam_end, f"lam_end != lam0 = {lam0!r}")
+    return _continuation_impl(residual, x0, float(lam0), float(lam_end), opts, jacobian, monitor)
+
+
+def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> Branch:
+    n = len(x0)
+    P = _Counted(residual, jacobian, n, opts)
+    L0, Lend = lam0 / P.ls, lam_end / P.ls
+    toward = 1.0 if Lend > L0 else -1.0
+    sgn = toward * opts.direction  # required sign of dlam at the start
+    n_newton = 0
+    n_rej = 0
+
+    X, it, ok = _newton_fixed(P, x0 / P.xs, L0, opts)
+    n_newton += it
+    pts: list[np.ndarray] = []
+    infos: list[dict] = []
+    labels: list[tuple[int, str]] = []
+
+    def accept(z, label=None):
+        pts.append(z.copy())
+        x, lam = P.unscale(z)
+        d = dict(monitor(x, lam) or {}) if monitor is not None else {}
+        infos.append(d)
+        if label:
+            labels.append((len(pts) - 1, label))
+        if d.get("label"):
+            labels.append((len(pts) - 1, str(d["label"])))
+
+    def finish(status, message):
+        Z = np.array(pts)
+        xs = Z[:, :-1] * P.xs[None, :]
+        lams = Z[:, -1] * P.ls
+        stable = None
+        if infos and all("stable" in d for d in infos):
+            stable = np.array([bool(d["stable"]) for d in infos])
+        return Branch(lam=lams, x=xs, stable=stable, labels=sorted(labels), info=tuple(infos), status=status,
+                      message=message, n_steps=max(len(pts) - 1, 0), n_rejected=n_rej, n_newton=n_newton,
+                      n_residual=P.n_res, n_jacobian=P.n_jac, lam0=lam0, lam_end=lam_end, options=opts)
+
+    if not ok:
+        return Branch(lam=np.empty(0), x=np.empty((0, n)), stable=None, labels=[], info=(), status="start_failed",
+                      message=f"Newton did not converge at lam0 = {lam0:g} from the given x0", n_steps=0,
+                      n_rejected=0, n_newton=n_newton, n_residual=P.n_res, n_jacobian=P.n_jac, lam0=lam0,
+                      lam_end=lam_end, options=opts)
+    z = np.append(X, L0)
+    accept(z)
+    J = P.J(z)
+    e = np.zeros(n + 1)
+    e[-1] = sgn
+    t = _tangent(J, e)
+    if t[-1] * sgn < 0:
+        t = -t
+    ds = opts.ds
+    lo, hi = min(L0, Lend), max(L0, Lend)
+    cos_turn = math.cos(opts.max_turn)
+
+    for _step in range(opts.max_steps):
+        while True:
+            zc, it, ok, Jc = _correct(P, z + ds * t, t, z, ds, opts)
+            n_newton += it
+            if ok:
+                t_new = _tangent(Jc, t)
+                if t_new @ t >= cos_turn or ds <= opts.ds_min * 1.000001:
+                    break
+            n_rej += 1
+            ds *= 0.5
+            if ds < opts.ds_min:
+                x, lam = P.unscale(z)
+                return finish("step_too_small", f"step fell below ds_min = {opts.ds_min:g} at lam = {lam:.10g} "
+                                                "(a branch point, a sharp turn or a failing residual)")
+        # fold: the lam-component of the oriented tangent changes sign
+        if opts.locate_folds and t[-1] * t_new[-1] < 0:
+            zf, nn = _locate_fold(P, z, t, ds, opts)
+            n_newton += nn
+            if zf is not None and lo <= zf[-1] <= hi:
+                accept(zf, "fold")
+            elif zf is None:
+                labels.append((len(pts), "fold"))  # bracketed but not located: label the next point
+        Lc = zc[-1]
+        # end: first crossing of lam_end, or of lam0 after folding back
+        crossed = None
+        if (Lc - Lend) * (z[-1] - Lend) <= 0 and Lc != z[-1] and z[-1] != Lend:
+            crossed = Lend
+        elif opts.direction == 1 and not (lo <= Lc <= hi):
+            crossed = lo if Lc < lo else hi
+        if crossed is not None:
+            w = (crossed - z[-1]) / (Lc - z[-1])
+            Xg = z[:-1] + w * (zc[:-1] - z[:-1])
+            Xe, it, ok_e = _newton_fixed(P, Xg, crossed, opts)
+            n_newton += it
+            accept(np.append(Xe, crossed) if ok_e else zc)
+            x, lam = P.unscale(pts[-1])
+            return finish("done", f"reached lam = {lam:.10g} after {len(pts) - 1} steps")
+        z, t = zc, t_new
+        accept(z)
+        if it <= 3:
+            ds = min(ds * 1.6, opts.ds_max)
+        elif it >= 6:
+            ds = max(ds * 0.6, opts.ds_min)
+    x, lam = P.unscale(z)
+    return finish("max_steps", f"max_steps = {opts.max_steps} reached at lam = {lam:.10g}")
+
+
+def _locate_fold(P: _Counted, z, t, ds, opts):
+    """Point of zero lam-tangent on the arc from ``z`` (arclength 0) to ``ds`` (Illinois secant)."""
+    n_newton = 0
+
+    def g(s):
+        nonlocal n_newton
+        zc, it, ok, Jc = _correct(P, z + s * t, t, z, s, opts)
+        n_newton += it
+        if not ok:
+            return None, None
+        return _tangent(Jc, t)[-1], zc
+
+    a, fa = 0.0, t[-1]
+    b = ds
+    fb, zb = g(b)
+    if fb is None or fa * fb > 0:
+        return None, n_newton
+    zbest = zb
+    for _ in range(60):
+        c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (min(a, b) < c < max(a, b)):
+            c = 0.5 * (a + b)
+        fc, zc = g(c)
+        if fc is None:
+            return None, n_newton
+        zbest = zc
+        if abs(fc) <= opts.fold_tol or abs(b - a) <= 1e-14 * ds:
+            break
+        if fc * fb < 0:
+            a, fa = b, fb
+        else:
+            fa *= 0.5  # Illinois: halve the stale end's value so the bracket shrinks from both sides
+        b, fb = c, fc
+    return zbest, n_newton
