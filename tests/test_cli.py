@@ -1,0 +1,112 @@
+"""The command line: output formats, parameter resolution, and clean failures (exit 2, one line)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pendabsorb import Parameters
+from pendabsorb.cli import main
+
+
+def run_cli(*args, check_rc=None):
+    proc = subprocess.run([sys.executable, "-m", "pendabsorb.cli", *args], capture_output=True, text=True, timeout=300)
+    if check_rc is not None:
+        assert proc.returncode == check_rc, proc.stderr
+    return proc
+
+
+def test_presets_lists_every_preset(capsys):
+    from pendabsorb.presets import PRESETS
+
+    assert main(["presets"]) == 0
+    out = capsys.readouterr().out
+    for name in PRESETS:
+        assert name in out
+
+
+def test_info_json_round_trips_into_params(tmp_path, capsys):
+    assert main(["info", "--preset", "internal-2to1", "--model", "exact", "--set", "eps=0.05", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    p = Parameters.preset("internal-2to1", "exact").with_values(eps=0.05)
+    assert doc["model"] == "exact"
+    assert doc["derived"]["u_s"] == pytest.approx(p.u_s("exact"))
+    assert doc["derived"]["omega2_linear"] == pytest.approx(2 * doc["derived"]["omega1_linear"])
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(doc))
+    assert main(["info", "--params", str(path), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["parameters"] == doc["parameters"] and again["model"] == "exact"
+
+
+def test_info_text_shows_both_frequency_sets(capsys):
+    assert main(["info", "--model", "printed"]) == 0
+    out = capsys.readouterr().out
+    assert "static sag u_s" in out and "Eq. (5)" in out and "linear frequencies (printed)" in out
+
+
+def test_set_accepts_scaled_names(capsys):
+    assert main(["info", "--set", "eps=0.2", "--set", "f_hat=2", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["scaled"]["f_hat"] == pytest.approx(2.0) and doc["parameters"]["eps"] == 0.2
+
+
+@pytest.mark.parametrize("args,fragment", [
+    (["info", "--set", "k1=-3"], "k1"),
+    (["info", "--set", "eps=2"], "eps"),
+    (["info", "--set", "bogus=1"], "bogus"),
+    (["info", "--set", "k1"], "KEY=VALUE"),
+    (["info", "--set", "k1=abc"], "k1"),
+    (["info", "--set", "F=1", "--set", "f_hat=1"], "f_hat"),
+    (["info", "--set", "k1=1", "--set", "k1=2"], "k1"),
+    (["info", "--preset", "nope"], "preset"),
+    (["info", "--model", "wrong"], "model"),
+    (["info", "--params", "/nonexistent/file.json"], "--params"),
+    (["info", "--set", "M=nan"], "M"),
+    (["info", "--set", "k2=-1e4"], "k2"),
+])
+def test_bad_input_exits_2_with_one_line(args, fragment, capsys):
+    with pytest.raises(SystemExit) as info:
+        rc = main(args)
+        raise SystemExit(rc)
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert fragment in err and "Traceback" not in err and len(err.splitlines()) == 1
+
+
+def test_bad_input_in_a_real_process_has_no_traceback():
+    proc = run_cli("info", "--set", "m=0", check_rc=2)
+    assert "Traceback" not in proc.stderr and "m > 0" in proc.stderr
+
+
+def test_simulate_csv_and_json(tmp_path):
+    csv = tmp_path / "out.csv"
+    run_cli("simulate", "--preset", "primary", "--t-end", "5", "--points", "51", "--out", str(csv), check_rc=0)
+    header = csv.read_text().splitlines()[0]
+    assert header == "t,phi,dphi,u,du"
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert data.shape == (51, 5) and data[0, 0] == 0 and data[-1, 0] == pytest.approx(5.0)
+    assert data[0, 1] == pytest.approx(Parameters.preset("primary").phi0)
+    js = tmp_path / "out.json"
+    run_cli("simulate", "--preset", "free", "--model", "exact", "--t-end", "2", "--points", "11", "--out", str(js),
+            check_rc=0)
+    doc = json.loads(js.read_text())
+    assert set(doc["columns"]) == {"t", "phi", "dphi", "u", "du"} and len(doc["columns"]["t"]) == 11
+    assert doc["trajectory"]["status"] == "success"
+
+
+def test_simulate_stdout_csv():
+    proc = run_cli("simulate", "--t-end", "1", "--points", "3", "--out", "-", check_rc=0)
+    lines = proc.stdout.strip().splitlines()
+    assert lines[0] == "t,phi,dphi,u,du" and len(lines) == 4
+
+
+@pytest.mark.parametrize("args,fragment", [
+    (["--points", "1"], "--points"), (["--t-end", "-1"], "--t-end"), (["--out", "x.txt"], "--out"),
+    (["--rtol", "5"], "rtol"),
+])
+def test_simulate_bad_options(args, fragment, tmp_path):
+    proc = run_cli("simulate", "--t-end", "1", *args)
+    assert proc.returncode == 2 and fragment in proc.stderr and "Traceback" not in proc.stderr

@@ -1,0 +1,44 @@
+"""One-way imports: the scientific core never imports the UI stack (or dask)."""
+
+import ast
+import pathlib
+import subprocess
+import sys
+
+SRC = pathlib.Path(__file__).resolve().parents[1] / "src" / "pendabsorb"
+CORE = ["errors", "parameters", "presets", "models", "symbolic", "integrate", "perturbation", "continuation",
+        "orbits", "sweeps"]
+FORBIDDEN = ("panel", "bokeh", "param", "dask", "distributed", "tornado")
+
+
+def _core_files():
+    for name in CORE:
+        path = SRC / f"{name}.py"
+        if path.exists():
+            yield path
+        elif (SRC / name).is_dir():
+            yield from sorted((SRC / name).rglob("*.py"))
+
+
+def test_core_sources_import_no_ui_module():
+    bad = []
+    for path in _core_files():
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            elif isinstance(node, ast.ImportFrom) and node.level > 0 and node.module:
+                if node.module.split(".")[0] in ("ui", "service", "serve", "cli", "distributed"):
+                    bad.append(f"{path.name}: from .{node.module}")
+            bad += [f"{path.name}: import {n}" for n in names if n.split(".")[0] in FORBIDDEN]
+    assert not bad, bad
+
+
+def test_importing_the_core_loads_no_ui_module():
+    mods = [f"pendabsorb.{n}" for n in CORE if (SRC / f"{n}.py").exists() or (SRC / n).is_dir()]
+    code = ("import sys\n" + "".join(f"import {m}\n" for m in mods)
+            + f"print(sorted(m for m in sys.modules if m.split('.')[0] in {FORBIDDEN!r}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out
