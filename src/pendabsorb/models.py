@@ -132,7 +132,14 @@ def rhs_linear(t, y, p, dy):
 
 @njit(cache=True)
 def rhs(model, t, y, p, dy):
-    """Write dy/dt of ``model`` (id from :data:`MODEL_ID`) at ``(t, y)`` into ``dy``."""
+    """Write dy/dt of ``model`` (id from :data:`MODEL_ID`) at ``(t, y)`` into ``dy``.
+
+    Ids ``>= VARIATIONAL`` mean model ``id - VARIATIONAL`` plus its variational equations
+    (20-dim state, see :func:`rhs_variational`).
+    """
+    if model >= 10:
+        rhs_variational(model - 10, t, y, p, dy)
+        return
     if model == 2:
         rhs_exact(t, y, p, dy)
     elif model == 0:
@@ -203,3 +210,85 @@ def positions(t: np.ndarray, phi: np.ndarray, u: np.ndarray, params: Parameters,
     L = params.ell + params.ell0 + u + sag
     return {"pivot_x": xq, "pivot_y": yq, "bob_x": xq + params.ell * c, "bob_y": yq + params.ell * s,
             "absorber_x": xq + L * c, "absorber_y": yq + L * s}
+
+
+# ---- variational equations (appended for orbits.py: shooting and Floquet multipliers) ------------
+VARIATIONAL = 10
+"""Model-id offset: ``rhs(VARIATIONAL + id, ...)`` integrates ``y = [x (4), Phi (4x4 row-major)]``
+with ``dPhi/dt = J(t, x) Phi``; from ``Phi(0) = I`` it gives the monodromy matrix."""
+
+
+@njit(cache=True)
+def jacobian(model, t, y, p, J):
+    """Write the analytic 4x4 Jacobian ``d(dy/dt)/dy`` of ``model`` (id 0-3) at ``(t, y)`` into ``J``."""
+    for i in range(4):
+        for j in range(4):
+            J[i, j] = 0.0
+    J[0, 1] = 1.0
+    J[2, 3] = 1.0
+    if model == 3:
+        G0 = p[P_ELLC_INV] + p[P_BETA] * p[P_US]
+        J[1, 0] = -G0 * p[P_G] / p[P_I0]
+        J[1, 1] = -p[P_C1] / p[P_I0]
+        J[3, 2] = -p[P_OM2EFF_SQ]
+        J[3, 3] = -p[P_C2]
+        return
+    phi, dphi, u, du = y[0], y[1], y[2], y[3]
+    beta, g = p[P_BETA], p[P_G]
+    L = p[P_ELL] + p[P_ELL0] + u
+    G = p[P_ELLC_INV] + beta * u
+    if model == 2:
+        s, c = math.sin(phi), math.cos(phi)
+        ds_, dc_ = c, -s
+        inertia = p[P_INERTIA_BOB] + beta * L * L
+        dgrav = -g * s
+    else:
+        s, c = phi - phi * phi * phi / 6.0, 1.0 - 0.5 * phi * phi
+        ds_, dc_ = c, -phi
+        inertia = 1.0 + beta * L * L
+        dgrav = -g * phi if model == 1 else g * dc_
+    W = p[P_OMEGA]
+    ct, st = math.cos(W * t), math.sin(W * t)
+    W2 = W * W
+    H = g * s + W2 * (p[P_A] * s * ct - p[P_B] * c * st)
+    dH = g * ds_ + W2 * (p[P_A] * ds_ * ct - p[P_B] * dc_ * st)
+    num = p[P_F] * math.cos(p[P_OMEGA1] * t) - p[P_C1] * dphi - 2.0 * beta * L * du * dphi - G * H
+    acc = num / inertia
+    J[1, 0] = -G * dH / inertia
+    J[1, 1] = (-p[P_C1] - 2.0 * beta * L * du) / inertia
+    # d(num/I)/du: the damping-like Coriolis term, G's and the inertia's dependence on u
+    J[1, 2] = (-2.0 * beta * du * dphi - beta * H - acc * 2.0 * beta * L) / inertia
+    J[1, 3] = -2.0 * beta * L * dphi / inertia
+    J[3, 0] = dgrav + W2 * (p[P_A] * dc_ * ct + p[P_B] * ds_ * st)
+    J[3, 1] = 2.0 * L * dphi
+    J[3, 2] = -p[P_W2SQ] - 3.0 * p[P_ALPHA] * u * u + dphi * dphi
+    J[3, 3] = -p[P_C2]
+
+
+@njit(cache=True)
+def _rhs_state(model, t, y, p, dy):
+    # the base dispatch again: calling rhs() from here would make it recursive, which numba's
+    # type inference (and its cache) handles poorly
+    if model == 2:
+        rhs_exact(t, y, p, dy)
+    elif model == 0:
+        rhs_printed_like(t, y, p, False, dy)
+    elif model == 1:
+        rhs_printed_like(t, y, p, True, dy)
+    else:
+        rhs_linear(t, y, p, dy)
+
+
+@njit(cache=True)
+def rhs_variational(model, t, y, p, dy):
+    """dy/dt of ``y = [x, Phi]`` (20): the model (id 0-3) and ``dPhi/dt = J(t, x) Phi``."""
+    x = y[:4]
+    _rhs_state(model, t, x, p, dy[:4])
+    J = np.empty((4, 4))
+    jacobian(model, t, x, p, J)
+    for i in range(4):
+        for j in range(4):
+            acc = 0.0
+            for k in range(4):
+                acc += J[i, k] * y[4 + 4 * k + j]
+            dy[4 + 4 * i + j] = acc
