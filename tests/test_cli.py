@@ -110,3 +110,36 @@ def test_simulate_stdout_csv():
 def test_simulate_bad_options(args, fragment, tmp_path):
     proc = run_cli("simulate", "--t-end", "1", *args)
     assert proc.returncode == 2 and fragment in proc.stderr and "Traceback" not in proc.stderr
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from pendabsorb.cli import parse_set  # noqa: E402
+from pendabsorb.errors import ParameterError  # noqa: E402
+from pendabsorb.parameters import PHYSICAL_NAMES, SCALED_NAMES, apply_overrides  # noqa: E402
+
+
+@given(items=st.lists(st.text(alphabet=st.characters(codec="ascii"), max_size=12), max_size=4))
+@settings(max_examples=300, deadline=None)
+def test_set_parser_accepts_or_names_the_problem(items):
+    """Any --set list either parses into a valid Parameters or raises ParameterError with a name."""
+    try:
+        p = apply_overrides(Parameters(), parse_set(items))
+    except ParameterError as exc:
+        assert exc.name and "allowed" in str(exc)
+    else:
+        hash(p)
+
+
+@given(key=st.sampled_from(PHYSICAL_NAMES + SCALED_NAMES), value=st.floats(allow_nan=True, allow_infinity=True))
+@settings(max_examples=300, deadline=None)
+def test_set_values_are_validated(key, value):
+    try:
+        p = apply_overrides(Parameters(), parse_set([f"{key}={value!r}"]))
+    except ParameterError as exc:
+        assert exc.name in (key, "k2", "u0") or exc.name in ("C1", "C2", "F", "a", "b", "phi0", "u0", "dphi0", "du0")
+    else:
+        import math
+
+        assert all(math.isfinite(v) for v in p.as_dict().values())

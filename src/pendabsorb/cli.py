@@ -43,6 +43,8 @@ def parse_set(items: Sequence[str]) -> dict:
             raise ParameterError("--set", item, "KEY=VALUE with KEY one of " + ", ".join(PHYSICAL_NAMES + SCALED_NAMES))
         key, _, raw = item.partition("=")
         key = key.strip()
+        if not key:
+            raise ParameterError("--set", item, "KEY=VALUE with a parameter name before '='")
         if key not in PHYSICAL_NAMES and key not in SCALED_NAMES:
             raise ParameterError(key, raw, "a known parameter name: " + ", ".join(PHYSICAL_NAMES + SCALED_NAMES))
         if key in out:

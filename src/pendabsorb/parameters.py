@@ -74,6 +74,7 @@ _POSITIVE = ("M", "m", "ell", "g", "k1")
 _NONNEGATIVE = ("ell0", "C1", "C2", "F", "Omega", "Omega1", "a", "b")
 _BOUND = 1e6  # |value| cap for every input: beyond it nothing is physical here
 PHI_MAX = 20.0  # |phi| (rad) beyond which a run is declared divergent
+SAG_MAX = 1e3  # m: a static sag beyond this means a spring too soft to hold the absorber
 
 
 def _check_finite(name: str, value: Any) -> float:
@@ -99,6 +100,9 @@ def static_sag(k1: float, k2: float, m: float, g: float) -> float:
         When the softening cubic (``k2 < 0``) is too strong for any stable equilibrium.
     """
     w2, al = k1 / m, k2 / m
+    if m * g / k1 > SAG_MAX and (k2 <= 0 or (m * g / k2) ** (1 / 3) > SAG_MAX):
+        raise ParameterError("k1", k1, f"k1 >= {m * g / SAG_MAX:.6g} N/m for these m, g, k2",
+                             f"the spring is too soft: the static sag would exceed {SAG_MAX:g} m")
     if al == 0.0:
         return g / w2
     if al < 0:
@@ -111,8 +115,8 @@ def static_sag(k1: float, k2: float, m: float, g: float) -> float:
                 "k2", k2, f"k2 > {kmin:.6g} N/m^3 for these k1, m, g",
                 "no static equilibrium of the absorber exists: the softening spring cannot carry m g")
         lo, hi = 0.0, ustar
-    else:
-        lo, hi = 0.0, g / w2
+    else:  # the root lies below both the linear and the pure-cubic sag
+        lo, hi = 0.0, min(g / w2, (g / al) ** (1.0 / 3.0))
     # Newton from the linear guess, safeguarded by bisection on [lo, hi].
     u = min(g / w2, hi)
     for _ in range(200):
