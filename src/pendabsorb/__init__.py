@@ -4,8 +4,8 @@ Public API: :class:`Parameters`, :func:`simulate` and the result types.
 """
 
 from .errors import ParameterError, PendabsorbError
-from .parameters import MODELS, MODEL_NOTES, Parameters, Reduced, Scaled
 from .integrate import SimulationOptions, Trajectory, simulate
+from .parameters import MODEL_NOTES, MODELS, Parameters, Reduced, Scaled
 
 __all__ = ["MODELS", "MODEL_NOTES", "ParameterError", "PendabsorbError", "Parameters", "Reduced", "Scaled"]
 __all__ += ["SimulationOptions", "Trajectory", "simulate"]
