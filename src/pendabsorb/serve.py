@@ -1,0 +1,508 @@
+"""``pendabsorb serve``: the dashboard served for a classroom, with safe defaults.
+
+What this adds to a plain ``panel serve app/app.py``:
+
+* **Loopback by default** (``127.0.0.1``); listening elsewhere needs an explicit address, and
+  the websocket origins the browser will use (``--allow-websocket-origin``).
+* **A session cap** (``--max-sessions``, counted across all ``--num-procs`` workers in shared
+  memory): a visitor beyond it is redirected to a small self-contained "the lab is full" page
+  (HTTP 503 with ``Retry-After``) before any session is built.  Sessions are *signed* with a
+  per-start secret, so a hand-made websocket cannot create sessions the page check never saw;
+  tokens expire after ``--session-token-expiration`` seconds.
+* **Idle cleanup**: a session with no open connection is destroyed after
+  ``--unused-session-lifetime`` ms, checked every ``--check-unused-sessions`` ms, so a closed
+  tab's memory comes back.
+* **Small websocket messages** (``--websocket-max-message-size``): the dashboard sends only
+  widget events, so multi-megabyte client messages are refused.
+* **/liveness** always answers (Panel's ``liveness=True``) for the Docker ``HEALTHCHECK``.
+* **Clean stop**: SIGTERM/SIGINT to the server stops every worker process.  With
+  ``--num-procs N`` Tornado forks N workers and restarts any that die by a signal; the parent
+  here forwards the signal, the workers exit with status 0 (so they are not restarted), and
+  each worker also asks the kernel for SIGTERM when its parent dies (``PR_SET_PDEATHSIG``), so
+  even a ``kill -9`` of the parent leaves no worker behind.
+
+Every option has an environment twin (``PENDABSORB_ADDRESS``, ``PENDABSORB_PORT``,
+``PENDABSORB_ALLOW_WEBSOCKET_ORIGIN`` (comma separated), ``PENDABSORB_NUM_PROCS``,
+``PENDABSORB_MAX_SESSIONS``, ``PENDABSORB_UNUSED_SESSION_LIFETIME``,
+``PENDABSORB_CHECK_UNUSED_SESSIONS``, ``PENDABSORB_SESSION_TOKEN_EXPIRATION``,
+``PENDABSORB_DASK_SCHEDULER``, ``PENDABSORB_APP``) so the Docker image is configured without
+rebuilding; a command-line flag wins over its variable.
+
+This is the service layer's server: it imports panel/bokeh/tornado, and nothing in the
+scientific core imports it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import html
+import ipaddress
+import logging
+import os
+import re
+import secrets
+import signal
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+from .errors import ParameterError
+
+log = logging.getLogger("pendabsorb.serve")
+
+FULL_PATH = "/full"
+_ORIGIN_RE = re.compile(r"^(\*|[A-Za-z0-9.\-\[\]:*]+)$")
+_SCHED_RE = re.compile(r"^(tcp|tls|inproc|ucx)://[A-Za-z0-9.\-_\[\]:]+$")
+
+
+# ---- options --------------------------------------------------------------------------------
+def _int(name: str, value, lo: int, hi: int) -> int:
+    if isinstance(value, bool):
+        raise ParameterError(name, value, f"an integer in [{lo}, {hi}]")
+    try:
+        v = int(str(value).strip()) if isinstance(value, str) else int(value)
+        if not isinstance(value, str) and v != value:
+            raise ValueError
+    except (TypeError, ValueError, OverflowError):
+        raise ParameterError(name, value, f"an integer in [{lo}, {hi}]") from None
+    if not lo <= v <= hi:
+        raise ParameterError(name, value, f"an integer in [{lo}, {hi}]")
+    return v
+
+
+@dataclass(frozen=True)
+class ServeOptions:
+    """How the lab server runs (frozen, validated; see the module docstring for the why).
+
+    Parameters
+    ----------
+    app : str or None
+        Path of the Panel app file (``.py``) to serve at ``/``; ``None`` finds ``app/app.py``.
+    address : str
+        Interface to listen on; ``127.0.0.1`` (loopback) unless the operator opens it.
+    port : int
+        TCP port, 1..65535 (0 picks a free port, for tests).
+    allow_websocket_origin : tuple of str
+        ``host[:port]`` values the browser's Origin may carry (``localhost:PORT`` is always allowed).
+    num_procs : int
+        Worker processes (1..32).
+    max_sessions : int
+        Live sessions allowed across all workers (1..10000); beyond it the "lab is full" page.
+    unused_session_lifetime_ms, check_unused_sessions_ms : int
+        Idle-session lifetime and how often it is checked (ms).
+    session_token_expiration_s : int
+        Seconds a page's session token stays valid for opening its websocket.
+    websocket_max_message_size : int
+        Largest client message (bytes).
+    show : bool
+        Open a browser on start.
+    use_xheaders : bool
+        Trust ``X-Forwarded-*`` headers (only behind a reverse proxy you run).
+    dask_scheduler : str or None
+        ``tcp://host:port`` of a Dask scheduler for sweeps, exported as ``PENDABSORB_DASK_SCHEDULER``.
+    """
+
+    app: str | None = None
+    address: str = "127.0.0.1"
+    port: int = 5006
+    allow_websocket_origin: tuple[str, ...] = ()
+    num_procs: int = 1
+    max_sessions: int = 40
+    unused_session_lifetime_ms: int = 30_000
+    check_unused_sessions_ms: int = 10_000
+    session_token_expiration_s: int = 300
+    websocket_max_message_size: int = 8 * 1024 * 1024
+    show: bool = False
+    use_xheaders: bool = False
+    dask_scheduler: str | None = None
+    title: str = field(default="pendabsorb lab")
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)
+        addr = str(self.address).strip()
+        try:
+            ipaddress.ip_address(addr)
+        except ValueError:
+            if addr != "localhost" and not re.fullmatch(r"[A-Za-z0-9.\-]{1,253}", addr):
+                raise ParameterError("--address", self.address, "an IP address or host name, e.g. 127.0.0.1 "
+                                     "(loopback) or 0.0.0.0 (every interface)") from None
+        set_("address", addr)
+        set_("port", _int("--port", self.port, 0, 65535))
+        origins = tuple(o.strip() for o in self.allow_websocket_origin if o.strip())
+        for o in origins:
+            if not _ORIGIN_RE.match(o):
+                raise ParameterError("--allow-websocket-origin", o, "host[:port], e.g. lab.example.org or "
+                                     "lab.example.org:443 (no scheme, no path)")
+        set_("allow_websocket_origin", origins)
+        set_("num_procs", _int("--num-procs", self.num_procs, 1, 32))
+        set_("max_sessions", _int("--max-sessions", self.max_sessions, 1, 10_000))
+        set_("unused_session_lifetime_ms",
+             _int("--unused-session-lifetime", self.unused_session_lifetime_ms, 100, 86_400_000))
+        set_("check_unused_sessions_ms",
+             _int("--check-unused-sessions", self.check_unused_sessions_ms, 100, 86_400_000))
+        set_("session_token_expiration_s",
+             _int("--session-token-expiration", self.session_token_expiration_s, 1, 86_400))
+        set_("websocket_max_message_size",
+             _int("--websocket-max-message-size", self.websocket_max_message_size, 65_536, 512 * 1024 * 1024))
+        if self.dask_scheduler is not None:
+            s = str(self.dask_scheduler).strip()
+            if s == "":
+                s = None
+            elif not _SCHED_RE.match(s):
+                raise ParameterError("--dask-scheduler", self.dask_scheduler, "an address like tcp://scheduler:8786")
+            set_("dask_scheduler", s)
+        if self.app is not None:
+            p = Path(self.app)
+            if p.suffix != ".py" or not p.is_file():
+                raise ParameterError("--app", self.app, "an existing Panel app file ending in .py")
+            set_("app", str(p.resolve()))
+
+    @property
+    def loopback(self) -> bool:
+        if self.address == "localhost":
+            return True
+        try:
+            return ipaddress.ip_address(self.address).is_loopback
+        except ValueError:
+            return False
+
+    def warnings(self) -> list[str]:
+        """Plain-language notes on choices that weaken the classroom defaults."""
+        out = []
+        if not self.loopback and not self.allow_websocket_origin:
+            out.append(f"listening on {self.address} but no --allow-websocket-origin given: browsers reaching this "
+                       "server by any name other than localhost will see a blank page")
+        if "*" in self.allow_websocket_origin:
+            out.append("--allow-websocket-origin '*' lets any web site open sessions on this server")
+        if self.use_xheaders and self.loopback is False and self.address in ("0.0.0.0", "::"):
+            out.append("--use-xheaders trusts X-Forwarded-* from anyone who can reach this port: "
+                       "expose it only to your reverse proxy")
+        return out
+
+
+# environment variable -> (option field, parser)
+_ENV = {
+    "PENDABSORB_APP": "app",
+    "PENDABSORB_ADDRESS": "address",
+    "PENDABSORB_PORT": "port",
+    "PENDABSORB_ALLOW_WEBSOCKET_ORIGIN": "allow_websocket_origin",
+    "PENDABSORB_NUM_PROCS": "num_procs",
+    "PENDABSORB_MAX_SESSIONS": "max_sessions",
+    "PENDABSORB_UNUSED_SESSION_LIFETIME": "unused_session_lifetime_ms",
+    "PENDABSORB_CHECK_UNUSED_SESSIONS": "check_unused_sessions_ms",
+    "PENDABSORB_SESSION_TOKEN_EXPIRATION": "session_token_expiration_s",
+    "PENDABSORB_WEBSOCKET_MAX_MESSAGE_SIZE": "websocket_max_message_size",
+    "PENDABSORB_USE_XHEADERS": "use_xheaders",
+    "PENDABSORB_DASK_SCHEDULER": "dask_scheduler",
+}
+_TRUE = ("1", "true", "yes", "on")
+_FALSE = ("0", "false", "no", "off", "")
+
+
+def options_from_env(environ: Mapping[str, str] | None = None, **overrides) -> ServeOptions:
+    """:class:`ServeOptions` from ``PENDABSORB_*`` variables, then ``overrides`` (CLI flags).
+
+    ``None`` overrides are ignored, so an argparse namespace with unset flags can be passed.
+
+    Raises
+    ------
+    ParameterError
+        Naming the variable (or flag) whose value is invalid.
+    """
+    env = os.environ if environ is None else environ
+    values: dict = {}
+    names = {f_.name for f_ in fields(ServeOptions)}
+    for var, name in _ENV.items():
+        raw = env.get(var)
+        if raw is None:
+            continue
+        if name == "allow_websocket_origin":
+            values[name] = tuple(o for o in raw.split(",") if o.strip())
+        elif name == "use_xheaders":
+            r = raw.strip().lower()
+            if r not in _TRUE + _FALSE:
+                raise ParameterError(var, raw, "one of 1/0, true/false, yes/no, on/off")
+            values[name] = r in _TRUE
+        elif raw.strip() == "":
+            continue
+        else:
+            values[name] = raw
+    for k, v in overrides.items():
+        if k not in names:
+            raise ParameterError(k, v, "one of " + ", ".join(sorted(names)))
+        if v is None:
+            continue
+        if k == "allow_websocket_origin":
+            v = tuple(v)
+        values[k] = v
+    try:
+        return ServeOptions(**values)
+    except ParameterError as exc:
+        # name the environment variable when that is where the bad value came from
+        for var, name in _ENV.items():
+            if name in values and name not in overrides and var in env and exc.name == _flag(name):
+                raise ParameterError(var, env[var], exc.allowed) from None
+        raise
+
+
+def _flag(name: str) -> str:
+    return {"unused_session_lifetime_ms": "--unused-session-lifetime",
+            "check_unused_sessions_ms": "--check-unused-sessions",
+            "session_token_expiration_s": "--session-token-expiration"}.get(name, "--" + name.replace("_", "-"))
+
+
+def find_app(explicit: str | None = None) -> str:
+    """Path of the dashboard's app file.
+
+    Order: ``explicit``; ``./app/app.py``; ``app/app.py`` next to the source tree (editable
+    install).  The Docker image sets ``PENDABSORB_APP``, which :func:`options_from_env` reads.
+    """
+    if explicit:
+        return explicit
+    here = Path(__file__).resolve()
+    for cand in (Path.cwd() / "app" / "app.py", here.parents[2] / "app" / "app.py"):
+        if cand.is_file():
+            return str(cand)
+    raise ParameterError("--app", None, "a Panel app file: none given and no app/app.py found",
+                         "pass --app PATH or set PENDABSORB_APP")
+
+
+# ---- session counting across worker processes ------------------------------------------------
+class SessionGauge:
+    """Live-session count shared by forked workers: one slot per worker in shared memory.
+
+    Each worker writes only its own slot (Tornado's task id), so no lock is needed and a
+    worker restarted after a crash starts its slot afresh at 0.
+    """
+
+    def __init__(self, slots: int):
+        from multiprocessing.sharedctypes import RawArray, RawValue
+
+        self._slots = RawArray(ctypes.c_long, max(1, slots))
+        self.stopping = RawValue(ctypes.c_int, 0)
+        self._slot = 0
+
+    def bind(self, slot: int) -> None:
+        self._slot = slot
+        self._slots[slot] = 0
+
+    def add(self, n: int) -> None:
+        self._slots[self._slot] = max(0, self._slots[self._slot] + n)
+
+    @property
+    def total(self) -> int:
+        return int(sum(self._slots))
+
+    @property
+    def mine(self) -> int:
+        return int(self._slots[self._slot])
+
+
+def _full_page(opts: ServeOptions, gauge: SessionGauge) -> str:
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><meta http-equiv="refresh" content="30;url=/">
+<title>{html.escape(opts.title)} is full</title>
+<style>body{{font-family:system-ui,sans-serif;max-width:36em;margin:4em auto;line-height:1.5;color:#222}}
+h1{{font-size:1.4em}}</style></head>
+<body><h1>The lab is full right now</h1>
+<p>This server allows {opts.max_sessions} sessions at a time and all of them are in use.
+A place frees up when someone closes their tab (idle sessions close after
+{opts.unused_session_lifetime_ms / 1000:g} s).</p>
+<p>This page tries again by itself in 30 seconds, or <a href="/">try again now</a>.</p>
+</body></html>"""
+
+
+def _make_full_handler():
+    from tornado import web
+
+    class FullHandler(web.RequestHandler):
+        """The polite page for visitors beyond ``max_sessions`` (503 + Retry-After)."""
+
+        def initialize(self, opts, gauge):
+            self.opts, self.gauge = opts, gauge
+
+        def get(self):
+            self.set_status(503)
+            self.set_header("Retry-After", "30")
+            self.set_header("Cache-Control", "no-store")
+            self.set_header("Content-Type", "text/html; charset=utf-8")
+            self.write(_full_page(self.opts, self.gauge))
+
+    return FullHandler
+
+
+def _install_session_gate(opts: ServeOptions, gauge: SessionGauge) -> None:
+    """Count sessions and refuse new page loads beyond ``max_sessions`` (before any is built)."""
+    import panel as pn
+
+    def created(session_context):
+        gauge.add(1)
+
+    def destroyed(session_context):
+        gauge.add(-1)
+
+    pn.state.on_session_created(created)
+    pn.state.on_session_destroyed(destroyed)
+
+    previous = pn.config.authorize_callback  # an operator's OAuth rule, if any, still applies
+
+    def authorize(user_info, path):
+        if gauge.total >= opts.max_sessions:
+            return FULL_PATH
+        if previous is None:
+            return True
+        import inspect
+
+        n = len(inspect.signature(previous).parameters)
+        return previous(user_info) if n == 1 else previous(user_info, path)
+
+    pn.config.authorize_callback = authorize
+
+
+# ---- process control --------------------------------------------------------------------------
+def _children_of(pid: int) -> list[int]:
+    """Child pids of ``pid`` from /proc (Linux); Tornado keeps its own list private."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat", "rb") as fh:
+                stat = fh.read().decode("ascii", "replace")
+        except OSError:
+            continue
+        # the command name may contain spaces and parentheses: ppid is the 2nd field after the last ')'
+        rest = stat.rsplit(")", 1)[-1].split()
+        if len(rest) > 1 and int(rest[1]) == pid:
+            out.append(int(entry))
+    return out
+
+
+def _set_pdeathsig() -> None:
+    """Ask Linux to SIGTERM this worker when its parent dies (no-op elsewhere)."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass
+
+
+def _install_parent_signals(gauge: SessionGauge, parent_pid: int, grace_s: float = 10.0) -> None:
+    """Parent of forked workers: forward SIGTERM/SIGINT/SIGHUP, SIGKILL stragglers after ``grace_s``."""
+
+    def forward(signum, frame):
+        if os.getpid() != parent_pid:  # a worker inherited this before its own handlers were set
+            raise SystemExit(0)
+        gauge.stopping.value = 1
+        for pid in _children_of(parent_pid):
+            try:
+                os.kill(pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        signal.signal(signal.SIGALRM, straggle)
+        signal.alarm(max(1, int(grace_s)))
+
+    def straggle(signum, frame):
+        for pid in _children_of(parent_pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        os._exit(1)
+
+    for s in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+        signal.signal(s, forward)
+
+
+def _install_worker_signals(server) -> None:
+    """Worker (or single process): stop the IOLoop on SIGTERM/SIGINT/SIGHUP and exit with status 0."""
+    loop = server.io_loop.asyncio_loop
+
+    def stop(signum, frame):
+        loop.call_soon_threadsafe(server.io_loop.stop)
+
+    for s in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+        signal.signal(s, stop)
+
+
+def serve(opts: ServeOptions) -> int:
+    """Run the lab server until it is told to stop; returns the process exit status (0).
+
+    Raises
+    ------
+    ParameterError
+        If no app file is found.
+    """
+    from panel.io.server import get_server
+
+    app_path = find_app(opts.app)
+    for w in opts.warnings():
+        print(f"pendabsorb serve: warning: {w}", file=sys.stderr)
+    if opts.dask_scheduler:
+        os.environ["PENDABSORB_DASK_SCHEDULER"] = opts.dask_scheduler
+    # one secret for every worker (created before the fork), unless the operator pins one so that
+    # tokens survive restarts; signed sessions refuse session ids the server did not issue.
+    secret = os.environ.get("BOKEH_SECRET_KEY") or secrets.token_urlsafe(32)
+    gauge = SessionGauge(opts.num_procs)
+    _install_session_gate(opts, gauge)
+    parent_pid = os.getpid()
+    if opts.num_procs > 1:
+        _install_parent_signals(gauge, parent_pid)
+
+    server = get_server(
+        {"/": app_path},
+        port=opts.port,
+        address=opts.address,
+        websocket_origin=list(opts.allow_websocket_origin) or None,
+        show=False,
+        start=False,
+        title=opts.title,
+        liveness=True,
+        num_procs=opts.num_procs,
+        check_unused_sessions_milliseconds=opts.check_unused_sessions_ms,
+        unused_session_lifetime_milliseconds=opts.unused_session_lifetime_ms,
+        session_token_expiration=opts.session_token_expiration_s,
+        websocket_max_message_size=opts.websocket_max_message_size,
+        use_xheaders=opts.use_xheaders,
+        secret_key=secret.encode(),
+        sign_sessions=True,
+        generate_session_ids=True,
+        extra_patterns=[(FULL_PATH, _make_full_handler(), dict(opts=opts, gauge=gauge))],
+    )
+    # from here on this is a worker (or the only process)
+    from tornado.process import task_id
+
+    tid = task_id()
+    if tid is not None:
+        _set_pdeathsig()
+        if os.getppid() != parent_pid or gauge.stopping.value:
+            return 0  # the parent died or is stopping while we were being forked
+        gauge.bind(tid)
+    _install_worker_signals(server)
+    url = f"http://{'localhost' if opts.address in ('0.0.0.0', '::') else opts.address}:{server.port}/"
+    if tid in (None, 0):
+        print(f"pendabsorb serve: {url} ({opts.num_procs} process{'es' if opts.num_procs > 1 else ''}, "
+              f"at most {opts.max_sessions} sessions; health check {url}liveness)", file=sys.stderr, flush=True)
+        if opts.show:
+            server.io_loop.add_callback(lambda: server.show("/"))
+    server.start()
+    try:
+        server.io_loop.start()
+    finally:
+        try:
+            server.stop(wait=False)
+        except Exception:  # noqa: BLE001 - shutting down anyway; never turn a stop into a traceback
+            pass
+    return 0
+
+
+def describe(opts: ServeOptions) -> dict:
+    """The effective configuration (for ``--dry-run`` and tests)."""
+    d = {f_.name: getattr(opts, f_.name) for f_ in fields(opts)}
+    d["allow_websocket_origin"] = list(opts.allow_websocket_origin)
+    return d
+
+
+__all__ = ["FULL_PATH", "ServeOptions", "SessionGauge", "describe", "find_app", "options_from_env", "replace",
+           "serve"]
