@@ -1,0 +1,152 @@
+"""`pendabsorb serve`: options, environment, the session gate, idle cleanup, signed sessions.
+
+Servers run as subprocesses on 127.0.0.1 with ``--port 0`` against a minimal fixture app
+(tests/fixtures/serve_app.py), so these tests do not depend on the dashboard's code.
+"""
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
+
+import serving  # noqa: E402
+
+from pendabsorb.errors import ParameterError  # noqa: E402
+from pendabsorb.serve import ServeOptions, SessionGauge, options_from_env  # noqa: E402
+
+
+# ---- options and environment (no server) -----------------------------------------------------
+def test_classroom_defaults():
+    o = ServeOptions()
+    assert o.address == "127.0.0.1" and o.loopback
+    assert o.port == 5006 and o.num_procs == 1 and not o.show
+    assert o.allow_websocket_origin == ()
+    assert 1 <= o.max_sessions <= 200
+    assert o.check_unused_sessions_ms <= o.unused_session_lifetime_ms
+    assert o.warnings() == []
+
+
+def test_environment_configures_and_flags_win():
+    env = {"PENDABSORB_ADDRESS": "0.0.0.0", "PENDABSORB_PORT": "8080", "PENDABSORB_NUM_PROCS": "2",
+           "PENDABSORB_MAX_SESSIONS": "25", "PENDABSORB_ALLOW_WEBSOCKET_ORIGIN": "lab.example.org, lab.example.org:443",
+           "PENDABSORB_DASK_SCHEDULER": "tcp://scheduler:8786", "PENDABSORB_USE_XHEADERS": "yes"}
+    o = options_from_env(env)
+    assert (o.address, o.port, o.num_procs, o.max_sessions) == ("0.0.0.0", 8080, 2, 25)
+    assert o.allow_websocket_origin == ("lab.example.org", "lab.example.org:443")
+    assert o.dask_scheduler == "tcp://scheduler:8786" and o.use_xheaders
+    o2 = options_from_env(env, port=9000, num_procs=None)
+    assert o2.port == 9000 and o2.num_procs == 2
+
+
+def test_open_address_without_origins_is_warned():
+    assert any("allow-websocket-origin" in w for w in ServeOptions(address="0.0.0.0").warnings())
+    assert any("any web site" in w for w in ServeOptions(allow_websocket_origin=("*",)).warnings())
+
+
+@pytest.mark.parametrize("var, raw", [
+    ("PENDABSORB_PORT", "http"), ("PENDABSORB_PORT", "70000"), ("PENDABSORB_NUM_PROCS", "0"),
+    ("PENDABSORB_MAX_SESSIONS", "-3"), ("PENDABSORB_MAX_SESSIONS", "1e400"), ("PENDABSORB_DASK_SCHEDULER", "scheduler"),
+    ("PENDABSORB_ALLOW_WEBSOCKET_ORIGIN", "https://lab.example.org/path"), ("PENDABSORB_USE_XHEADERS", "maybe"),
+    ("PENDABSORB_ADDRESS", "not an address!"),
+])
+def test_bad_environment_names_the_variable(var, raw):
+    with pytest.raises(ParameterError) as ei:
+        options_from_env({var: raw})
+    assert ei.value.name == var and var in str(ei.value)
+
+
+def test_gauge_counts_per_slot_and_never_negative():
+    g = SessionGauge(3)
+    g.bind(1)
+    g.add(2)
+    g.add(-5)
+    assert g.total == 0
+    g.add(4)
+    g.bind(2)
+    g.add(1)
+    assert (g.total, g.mine) == (5, 1)
+
+
+def _cli(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "pendabsorb.cli", *args], capture_output=True, text=True,
+                          timeout=60, env=env)
+
+
+def test_cli_dry_run_reports_effective_configuration(tmp_path):
+    import os
+
+    env = dict(os.environ, PENDABSORB_MAX_SESSIONS="7", PENDABSORB_PORT="6001")
+    r = _cli("serve", "--app", str(serving.FIXTURE_APP), "--port", "6002", "--dry-run", env=env)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["port"] == 6002 and doc["max_sessions"] == 7 and doc["address"] == "127.0.0.1"
+    assert doc["app"] == str(serving.FIXTURE_APP.resolve())
+
+
+@pytest.mark.parametrize("args", [
+    ["--port", "abc"], ["--port", "-1"], ["--num-procs", "100"], ["--max-sessions", "0"],
+    ["--app", "/nonexistent/app.py"], ["--address", "a b"], ["--allow-websocket-origin", "http://x/y"],
+    ["--unused-session-lifetime", "5"], ["--bogus"],
+])
+def test_cli_bad_flags_exit_2_without_traceback(args):
+    r = _cli("serve", "--dry-run", *args)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and r.stderr.startswith("pendabsorb: error:")
+    assert len(r.stderr.strip().splitlines()) <= 2
+
+
+# ---- a running server ------------------------------------------------------------------------
+def test_liveness_page_and_session_cap_with_idle_cleanup():
+    # two sessions allowed; idle sessions die 1 s after their (never opened) connection
+    with serving.Server("--max-sessions", "2", "--unused-session-lifetime", "1000",
+                        "--check-unused-sessions", "250") as s:
+        st, _, body = serving.get(s.url + "liveness")
+        assert st == 200 and json.loads(body) == {"/liveness": True}
+        for _ in range(2):
+            st, _, page = serving.get(s.url)
+            assert st == 200 and "bokeh" in page.lower()
+            serving.session_token(page)
+        st, headers, _ = serving.get(s.url, follow=False)
+        assert st == 302 and headers["Location"].endswith("/full")
+        st, headers, page = serving.get(s.url)  # the browser's view: the polite page
+        assert st == 503 and headers["Retry-After"] == "30"
+        assert "lab is full" in page and "2 sessions" in page
+        assert "<script" not in page  # self-contained: no CDN, no JS needed
+        # /liveness keeps answering while full, so the health check never flaps
+        assert serving.get(s.url + "liveness")[0] == 200
+        # unused sessions are cleaned up and the places come back
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline:
+            if serving.get(s.url, follow=False)[0] == 200:
+                break
+            time.sleep(0.25)
+        else:
+            pytest.fail("sessions were never cleaned up:\n" + s.output())
+
+
+def test_websocket_with_a_made_up_session_is_refused_and_a_real_one_works():
+    import bkclient
+    from bokeh.util.token import generate_jwt_token, generate_session_id
+
+    with serving.Server() as s:
+        sid = generate_session_id(secret_key=None, signed=False)
+        with pytest.raises(ConnectionError):
+            bkclient.open_session(s.url, generate_jwt_token(sid, secret_key=None, signed=False))
+        page = serving.get(s.url)[2]
+        sess = bkclient.open_session(s.url, serving.session_token(page))
+        try:
+            assert bkclient.find_models(sess.document, "Slider")
+        finally:
+            sess.close()
+        assert "invalid signature" in s.output()
+
+
+def test_single_process_stops_on_sigterm_with_status_0():
+    s = serving.Server()
+    with s:
+        assert s.stop() == 0
