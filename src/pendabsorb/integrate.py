@@ -83,15 +83,16 @@ MAX_FACTOR = 10.0
 ERROR_EXPONENT = -1.0 / 8.0  # -1/(error_estimator_order + 1), estimator order 7
 
 # status codes of the kernel
-ST_SUCCESS, ST_NONFINITE, ST_COLLAPSE, ST_MAX_STEPS, ST_PHI_BOUND = 0, 1, 2, 3, 4
+ST_SUCCESS, ST_NONFINITE, ST_COLLAPSE, ST_MAX_STEPS, ST_PHI_BOUND, ST_STATE_BOUND = 0, 1, 2, 3, 4, 5
 STATUS_NAMES = {ST_SUCCESS: "success", ST_NONFINITE: "diverged", ST_COLLAPSE: "step_size_collapse",
-                ST_MAX_STEPS: "max_steps", ST_PHI_BOUND: "diverged"}
+                ST_MAX_STEPS: "max_steps", ST_PHI_BOUND: "diverged", ST_STATE_BOUND: "diverged"}
+Y_MAX = 1e12  # |y_i| beyond which a run is declared divergent (nothing here is physical there)
 MAX_STEPS_DEFAULT = 10_000_000
 
 
 # ---- the compiled kernel -----------------------------------------------------------------
 @njit(cache=True)
-def _dop853_impl(model, y0, p, t_eval, rtol, atol, max_steps, phi_max, h_fixed, Y):
+def _dop853_impl(model, y0, p, t_eval, rtol, atol, max_steps, phi_max, y_max, h_fixed, Y):
     """DOP853 from ``t_eval[0]`` to ``t_eval[-1]``; dense output written into ``Y``.
 
     Returns ``(n_out, status, n_steps, n_accepted, n_rejected, n_rhs, t_reached)``.
@@ -169,9 +170,15 @@ def _dop853_impl(model, y0, p, t_eval, rtol, atol, max_steps, phi_max, h_fixed, 
             if n_acc + n_rej >= max_steps:
                 status = ST_MAX_STEPS
                 break
-            t_new = t + h_abs
-            if t_new > t_bound:
-                t_new = t_bound
+            if h_fixed > 0.0:
+                # grid t0 + k h without accumulated round-off; no sliver of a last step
+                t_new = t0 + (n_acc + 1) * h_fixed
+                if t_new > t_bound - 1e-9 * h_fixed:
+                    t_new = t_bound
+            else:
+                t_new = t + h_abs
+                if t_new > t_bound:
+                    t_new = t_bound
             h = t_new - t
             h_abs = abs(h)
             # the 12 stages and f(t+h, y_new), K[12]
@@ -279,6 +286,15 @@ def _dop853_impl(model, y0, p, t_eval, rtol, atol, max_steps, phi_max, h_fixed, 
         if abs(y[0]) > phi_max:
             status = ST_PHI_BOUND
             break
+        big = False
+        for i in range(n):
+            if abs(y[i]) > y_max:
+                big = True
+        if big:
+            # a finite-time blow-up (e.g. u running off a softening spring's well) would
+            # otherwise shrink h for thousands of steps and end as a step-size collapse
+            status = ST_STATE_BOUND
+            break
     return i_out, status, n_acc + n_rej, n_acc, n_rej, n_rhs, t
 
 
@@ -346,7 +362,7 @@ def _finite(name: str, value) -> float:
 
 def integrate_raw(model_id: int, y0, p, t_eval, rtol: float, atol: float,
                   max_steps: int = MAX_STEPS_DEFAULT, phi_max: float = PHI_MAX, *,
-                  fixed_step: float | None = None):
+                  y_max: float = Y_MAX, fixed_step: float | None = None):
     """Integrate ``dy/dt = models.rhs(model_id, t, y, p)`` and sample it at ``t_eval``.
 
     The low-level entry point for other modules (shooting, sweeps): no Parameters object,
@@ -371,6 +387,9 @@ def integrate_raw(model_id: int, y0, p, t_eval, rtol: float, atol: float,
         Cap on step attempts (accepted + rejected).
     phi_max : float
         The run stops as diverged once ``|y[0]|`` exceeds it (rad); ``inf`` disables it.
+    y_max : float
+        The run stops as diverged once any ``|y_i|`` exceeds it (default 1e12; pass ``inf``
+        for variational states that may legitimately grow that large).
     fixed_step : float, optional
         Constant step ``h`` (s) with error control off (for measuring the method's order).
 
@@ -382,16 +401,16 @@ def integrate_raw(model_id: int, y0, p, t_eval, rtol: float, atol: float,
         Number of samples reached.
     status_code : int
         0 success, 1 non-finite state, 2 step-size collapse, 3 max_steps, 4 ``|phi| >
-        phi_max`` (names in :data:`STATUS_NAMES`).
+        phi_max``, 5 ``|y_i| > y_max`` (names in :data:`STATUS_NAMES`).
     n_steps, n_accepted, n_rejected, n_rhs : int
         Step attempts, accepted and rejected steps, RHS evaluations.
     """
     Y, n_out, status, n_steps, n_acc, n_rej, n_rhs, _ = _integrate_checked(
-        model_id, y0, p, t_eval, rtol, atol, max_steps, phi_max, fixed_step)
+        model_id, y0, p, t_eval, rtol, atol, max_steps, phi_max, y_max, fixed_step)
     return Y, n_out, status, n_steps, n_acc, n_rej, n_rhs
 
 
-def _integrate_checked(model_id, y0, p, t_eval, rtol, atol, max_steps, phi_max, fixed_step):
+def _integrate_checked(model_id, y0, p, t_eval, rtol, atol, max_steps, phi_max, y_max, fixed_step):
     rtol, atol, max_steps = _check_tolerances(rtol, atol, max_steps)
     y0 = np.ascontiguousarray(y0, dtype=np.float64)
     if y0.ndim != 1 or y0.size == 0:
@@ -409,6 +428,9 @@ def _integrate_checked(model_id, y0, p, t_eval, rtol, atol, max_steps, phi_max, 
     phi_max = float(phi_max)
     if not phi_max > 0:
         raise ParameterError("phi_max", phi_max, "phi_max > 0 rad (inf to disable)")
+    y_max = float(y_max)
+    if not y_max > 0:
+        raise ParameterError("y_max", y_max, "y_max > 0 (inf to disable)")
     h_fixed = 0.0
     if fixed_step is not None:
         h_fixed = _finite("fixed_step", fixed_step)
@@ -416,7 +438,7 @@ def _integrate_checked(model_id, y0, p, t_eval, rtol, atol, max_steps, phi_max, 
             raise ParameterError("fixed_step", fixed_step, "fixed_step > 0 s")
     Y = np.full((t_eval.size, y0.size), np.nan)
     n_out, status, n_steps, n_acc, n_rej, n_rhs, t_reached = _dop853_impl(
-        int(model_id), y0, p, t_eval, rtol, atol, max_steps, phi_max, h_fixed, Y)
+        int(model_id), y0, p, t_eval, rtol, atol, max_steps, phi_max, y_max, h_fixed, Y)
     return Y, int(n_out), int(status), int(n_steps), int(n_acc), int(n_rej), int(n_rhs), float(t_reached)
 
 
@@ -431,6 +453,9 @@ def _message(status: int, t_reached: float, t_end: float, n_acc: int, n_rej: int
     if status == ST_PHI_BOUND:
         return (f"diverged at t = {t_reached:.6g} s: |phi| exceeded {phi_max:g} rad, the pendulum "
                 f"is whirling without bound ({counts})")
+    if status == ST_STATE_BOUND:
+        return (f"diverged at t = {t_reached:.6g} s: a state component exceeded {Y_MAX:g} (the absorber "
+                f"left its spring's well or the motion blew up) ({counts})")
     if status == ST_COLLAPSE:
         return (f"step-size collapse at t = {t_reached:.6g} s: the step fell below 10 ulp of t, "
                 f"the equations are singular or far too stiff here ({counts})")
@@ -604,7 +629,7 @@ def simulate(params: Parameters, *, model: str = "centered", t_end: float = 100.
     p = models.pack(params, model)
     t_eval = opts.t_eval()
     Y, n_out, status, n_steps, n_acc, n_rej, n_rhs, t_reached = _integrate_checked(
-        models.MODEL_ID[model], y0, p, t_eval, opts.rtol, opts.atol, opts.max_steps, PHI_MAX, None)
+        models.MODEL_ID[model], y0, p, t_eval, opts.rtol, opts.atol, opts.max_steps, PHI_MAX, Y_MAX, None)
     Y = Y[:n_out]
     t = t_eval[:n_out]
     energy = None
