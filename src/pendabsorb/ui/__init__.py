@@ -1,0 +1,6 @@
+"""The pendabsorb dashboard (Panel/Bokeh).  ``App().servable()`` builds one session's page."""
+
+from .app import App
+from .state import LabState
+
+__all__ = ["App", "LabState"]

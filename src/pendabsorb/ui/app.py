@@ -1,0 +1,683 @@
+"""The dashboard: controls (:class:`~pendabsorb.ui.state.LabState`), views, and the logic between.
+
+:class:`App` is a :class:`panel.viewable.Viewer`; ``App().servable()`` is the whole page.  One
+``App`` per browser session: it owns its :class:`~pendabsorb.service.SimulationService` (cache,
+generation counter), its figures and its state, so nothing mutable is shared between sessions.
+
+Update flow: a control changes (sliders report ``value_throttled``, i.e. on release or keypress)
+-> :meth:`App._recompute` maps the controls to ``Parameters`` (errors go to the red box, the last
+good plots stay) -> submits a run -> the first chunk is applied at once, each further chunk on a
+later event-loop tick (``doc.add_next_tick_callback``), so a newer change is processed between
+chunks and supersedes the older run (its chunks are dropped by the generation check).  Without a
+server (tests), chunks are applied synchronously.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+from functools import partial
+
+import numpy as np
+import panel as pn
+from bokeh.events import Tap
+from panel.io.state import set_curdoc
+
+from .. import service as svc
+from ..errors import ParameterError
+from ..parameters import MODEL_NOTES, MODELS, export_dict
+from ..presets import PRESETS
+from ..presets import preset as make_preset
+from .state import NUMERIC, PHYSICAL, RUN, SCALED, LabState, doc, label
+from .views import RUN_COLUMNS, Views
+
+URL_KEYS = ("preset", "entry", "model", "resonance", "locked", "vary") + NUMERIC + RUN
+_RECOMPUTE_KEYS = NUMERIC + RUN + ("entry", "model", "resonance", "locked")
+_VARY_LABEL = {"Omega1": "Ω₁ (rad/s)", "Omega": "Ω (rad/s)", "F": "F* (N m)", "a": "a (m)", "b": "b (m)"}
+_SPEEDS = {"×1": 1, "×2": 2, "×5": 5, "×10": 10, "×25": 25}
+
+
+class App(pn.viewable.Viewer):
+    """The pendabsorb lab (one per session).
+
+    Parameters
+    ----------
+    sync : bool, optional
+        Apply every chunk synchronously (default: when there is no Bokeh server session).
+    **values
+        Initial control values (names of :class:`LabState`).
+
+    Attributes
+    ----------
+    state : LabState
+    views : Views
+    service : SimulationService
+    params : Parameters or None
+        The last valid parameter set (what the plots show).
+    result : RunResult or None
+        The last completed run.
+    counts : dict
+        ``recomputes``, ``chunks_applied``, ``stale_dropped``, ``errors`` (for tests and bench).
+    """
+
+    def __init__(self, sync: bool | None = None, **values):
+        super().__init__()
+        self.state = LabState(**values)
+        self.views = Views()
+        self.service = svc.SimulationService()
+        self._doc = pn.state.curdoc
+        has_session = self._doc is not None and getattr(self._doc, "session_context", None) is not None
+        self.sync = (not has_session) if sync is None else sync
+        self.params = None
+        self.result = None
+        self.curve = None
+        self.counts = {"recomputes": 0, "chunks_applied": 0, "stale_dropped": 0, "errors": 0, "curves": 0}
+        self.compute_seconds: list[float] = []
+        self.overlay_providers: list = []  # hook for issue 5: fn(params, model, vary, start, stop) -> (x, y)
+        self._guard = False
+        self._curve_cache: dict = {}
+        self._latex_cache: dict = {}
+        self._build_widgets()
+        self._build_panes()
+        self.state.param.watch(self._on_change, list(_RECOMPUTE_KEYS))
+        self.state.param.watch(self._on_preset_state, ["preset"])
+        self.state.param.watch(lambda e: self._update_curve(), ["vary"])
+        self.views.fig_curve.on_event(Tap, self._on_tap)
+        self.player.param.watch(lambda e: self._update_frame(e.new), ["value"])
+        self._layout = self._build_layout()
+        if pn.state.location is not None and has_session:
+            pn.state.location.sync(self.state, {k: k for k in URL_KEYS})
+        self._recompute()
+
+    def __panel__(self):
+        return self._layout
+
+    # ------------------------------------------------------------------------------------
+    # widgets and panes
+    # ------------------------------------------------------------------------------------
+    def _build_widgets(self):
+        st = self.state
+        self.widgets: dict = {}
+        for name in NUMERIC + RUN:
+            p = st.param[name]
+            lo, hi = p.softbounds
+            cls = pn.widgets.EditableIntSlider if name == "points" else pn.widgets.EditableFloatSlider
+            w = cls(name=label(name), start=lo, end=hi, step=p.step, value=getattr(st, name),
+                    sizing_mode="stretch_width", css_classes=[f"ctl-{name}"], format="0[.]00000")
+            if name == "points":
+                w.format = "0"
+            w.param.watch(partial(self._widget_to_state, name), ["value_throttled"])
+            st.param.watch(partial(self._state_to_widget, w), [name])
+            self.widgets[name] = w
+        self.w_preset = pn.widgets.Select(name="preset", options=list(PRESETS) + ["custom"], value=st.preset,
+                                          description="named parameter set, tuned to the chosen model",
+                                          css_classes=["ctl-preset"])
+        self.w_preset.param.watch(self._on_preset_widget, ["value"])
+        self.w_model = pn.widgets.Select.from_param(st.param.model, name="model (equation set)",
+                                                    css_classes=["ctl-model"])
+        self.w_resonance = pn.widgets.Select.from_param(st.param.resonance, name="resonance set (multiple scales)",
+                                                        css_classes=["ctl-resonance"])
+        self.w_entry = pn.widgets.RadioButtonGroup.from_param(st.param.entry, button_type="primary",
+                                                              button_style="outline", css_classes=["ctl-entry"])
+        self.w_locked = pn.widgets.Checkbox.from_param(st.param.locked, css_classes=["ctl-locked"])
+        self.w_vary = pn.widgets.Select.from_param(st.param.vary, css_classes=["ctl-vary"])
+        self.player = pn.widgets.Player(name="time", start=0, end=max(st.points - 1, 1), value=0, interval=60,
+                                        loop_policy="loop", show_value=False, width=330, height=70,
+                                        css_classes=["ctl-player"])
+        self.w_speed = pn.widgets.RadioButtonGroup(name="speed", options=list(_SPEEDS), value="×5",
+                                                   button_type="default", css_classes=["ctl-speed"])
+        self.w_speed.param.watch(lambda e: setattr(self.player, "step", _SPEEDS[e.new]), ["value"])
+        self.player.step = _SPEEDS[self.w_speed.value]
+        self.dl_csv = pn.widgets.FileDownload(callback=self._csv, filename="pendabsorb_curves.csv",
+                                              label="curves (CSV)", button_type="light", css_classes=["dl-csv"])
+        self.dl_json = pn.widgets.FileDownload(callback=self._json, filename="pendabsorb_parameters.json",
+                                               label="parameters (JSON)", button_type="light", css_classes=["dl-json"])
+        self.dl_png = pn.widgets.FileDownload(callback=self._png, filename="pendabsorb_time_histories.png",
+                                              label="plots (PNG)", button_type="light", css_classes=["dl-png"])
+
+    def _build_panes(self):
+        self.error = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["error-box"],
+                                   sizing_mode="stretch_width")
+        self.busy = pn.indicators.LoadingSpinner(value=False, size=22, name="computing", css_classes=["busy"])
+        self.status = pn.pane.Markdown("", css_classes=["status-line"], margin=(0, 10))
+        self.model_note = pn.pane.Markdown("", css_classes=["model-note"], styles={"font-size": "12px"})
+        self.preset_note = pn.pane.Markdown("", css_classes=["preset-note"], styles={"font-size": "12px"})
+        self.other_form = pn.pane.Markdown("", css_classes=["other-form"], styles={"font-size": "12px"})
+        self.validity = pn.pane.Alert("", alert_type="success", css_classes=["validity"], sizing_mode="stretch_width")
+        self.info = pn.pane.Markdown("", css_classes=["info-table"], sizing_mode="stretch_width")
+        self.latex = pn.pane.LaTeX("", css_classes=["equations"], sizing_mode="stretch_width",
+                                   styles={"font-size": "13px"})
+        self.curve_msg = pn.pane.Markdown("", css_classes=["curve-msg"], styles={"font-size": "12px"})
+
+    def _build_layout(self):
+        w0 = self.widgets
+        # each numeric control with a (?) tooltip carrying its param doc (sliders take no description)
+        w = {k: pn.Row(w0[k], pn.widgets.TooltipIcon(value=doc(k), margin=(28, 0, 0, 0), width=18),
+                       sizing_mode="stretch_width") for k in w0}
+        card = lambda title, *objs, **kw: pn.Card(*objs, title=title, sizing_mode="stretch_width",
+                                                  header_background="#eef3f8", **kw)
+        self._scaled_col = pn.Column(*[w[k] for k in SCALED], sizing_mode="stretch_width")
+        self._physical_col = pn.Column(*[w[k] for k in PHYSICAL], sizing_mode="stretch_width")
+        controls = pn.Column(
+            card("1. Start from a preset", self.w_preset, self.preset_note, self.w_model, self.model_note,
+                 self.w_resonance),
+            card("2. Small effects and initial state", self.w_entry, w["eps"], self._scaled_col, self._physical_col,
+                 self.other_form),
+            card("3. Forcing frequencies", w["Omega1"], w["Omega"]),
+            card("4. Mechanism", w["M"], w["m"], w["ell"], w["ell0"], w["k1"], w["k2"], collapsed=True),
+            card("5. Time window", w["t_end"], w["points"], self.w_locked),
+            card("Share and export", pn.pane.Markdown("The page address holds the full state: copy it to share.",
+                                                      styles={"font-size": "12px"}),
+                 self.dl_csv, self.dl_json, self.dl_png),
+            width=330, scroll=False,
+        )
+        v = self.views
+        bk = lambda f, **kw: pn.pane.Bokeh(f, **({"sizing_mode": "stretch_width"} | kw))
+        header = pn.Row(
+            pn.pane.Markdown(
+                "## pendabsorb — pendulum on an elliptic pivot with a sliding absorber\n"
+                "Blue: the full equations integrated numerically. Orange dashed: the third-order multiple-scales "
+                "(perturbation) solution. Move a control and both are recomputed.",
+                sizing_mode="stretch_width", margin=(0, 10)),
+            self.busy, self.status, sizing_mode="stretch_width")
+        anim = pn.Column(bk(v.fig_anim, sizing_mode="fixed"), self.player,
+                         pn.Row(pn.pane.Markdown("speed", margin=(8, 5)), self.w_speed), width=350)
+        curve = pn.Column(self.w_vary, self.curve_msg, bk(v.fig_curve), sizing_mode="stretch_width")
+        info = pn.Column(pn.pane.Markdown("### Validity of the perturbation solution", margin=(0, 10)), self.validity,
+                         pn.pane.Markdown("### Modulation equations and stability", margin=(0, 10)), self.latex,
+                         pn.pane.Markdown("### Parameters and linear frequencies", margin=(0, 10)), self.info,
+                         sizing_mode="stretch_width")
+        main = pn.Column(
+            header, self.error,
+            pn.Row(bk(v.fig_phi), bk(v.fig_u), sizing_mode="stretch_width"),
+            pn.Row(bk(v.fig_err), bk(v.fig_amp), sizing_mode="stretch_width"),
+            pn.Row(bk(v.fig_pp1), bk(v.fig_pp2), sizing_mode="stretch_width"),
+            pn.Row(anim, curve, sizing_mode="stretch_width"),
+            info, sizing_mode="stretch_width")
+        return pn.Row(controls, main, sizing_mode="stretch_width")
+
+    # ------------------------------------------------------------------------------------
+    # control plumbing
+    # ------------------------------------------------------------------------------------
+    def _widget_to_state(self, name, event):
+        if event.new is None:
+            return
+        setattr(self.state, name, event.new)
+
+    @staticmethod
+    def _state_to_widget(widget, event):
+        if widget.value != event.new:
+            v = event.new
+            if v is not None and hasattr(widget, "start") and isinstance(v, (int, float)):
+                # extend the slider's range so an out-of-range (typed or URL) value is shown as is
+                if v < widget.start:
+                    widget.start = v
+                if v > widget.end:
+                    widget.end = v
+            widget.value = v
+
+    @contextlib.contextmanager
+    def _guarded(self):
+        old, self._guard = self._guard, True
+        try:
+            yield
+        finally:
+            self._guard = old
+
+    def _on_preset_widget(self, event):
+        if self._guard:
+            return
+        self.load_preset(event.new)
+
+    def _on_preset_state(self, event):
+        with self._guarded():
+            self.w_preset.value = event.new
+        self.preset_note.object = self.state.preset_note()
+
+    def load_preset(self, name: str):
+        """Set every control from preset ``name`` tuned to the current model (one recompute)."""
+        if name == "custom" or name not in PRESETS:
+            self.state.preset = "custom"
+            return
+        p = make_preset(name, self.state.model, eps=None)
+        values = LabState.values_from(p)
+        values.update(preset=name, resonance=PRESETS[name].resonance if PRESETS[name].resonance in
+                      self.state.param.resonance.objects else self.state.resonance)
+        self.state.param.update(**values)
+
+    def _on_change(self, *events):
+        if self._guard:
+            return
+        names = {e.name for e in events}
+        st = self.state
+        if "entry" in names and self.params is not None:
+            # the newly active form starts from what the plots show
+            with self._guarded():
+                st.param.update(**LabState.values_from(self.params))
+        if "model" in names and st.preset in PRESETS and self.params is not None:
+            old = next(e.old for e in events if e.name == "model")
+            try:
+                untouched = make_preset(st.preset, old) == self.params
+            except ParameterError:
+                untouched = False
+            if untouched:  # re-tune the preset's frequencies to the new model
+                with self._guarded():
+                    st.param.update(**LabState.values_from(make_preset(st.preset, st.model)))
+        self._recompute()
+
+    def _on_tap(self, event):
+        """A click on the resonance curve sets the varied parameter to the clicked abscissa."""
+        if self.params is None or event.x is None:
+            return
+        x = float(event.x)
+        if self.state.vary not in ("Omega1", "Omega"):
+            x = max(x, 0.0)
+        try:
+            p = self.params.with_values(**{self.state.vary: x})
+        except ParameterError as exc:
+            self._show_error(str(exc))
+            return
+        self.state.param.update(**LabState.values_from(p))
+
+    # ------------------------------------------------------------------------------------
+    # computing and applying runs
+    # ------------------------------------------------------------------------------------
+    def request(self) -> svc.RunRequest:
+        """The run the controls ask for (raises ``ParameterError``)."""
+        st = self.state
+        return svc.RunRequest(st.to_parameters(), model=st.model, resonance=st.resonance, t_end=float(st.t_end),
+                              points=int(st.points), locked=bool(st.locked))
+
+    def _show_error(self, text):
+        self.counts["errors"] += 1
+        self.error.object = f"**Not applied:** {text}. The plots still show the last valid values."
+        self.error.visible = True
+
+    def _recompute(self):
+        self.counts["recomputes"] += 1
+        try:
+            req = self.request()
+        except ParameterError as exc:
+            self.service.cancel()
+            self.busy.value = False
+            self._show_error(str(exc))
+            return
+        self.error.visible = False
+        self.params = req.params
+        with self._guarded():  # keep the inactive entry form consistent (URL, other-form display)
+            inactive = PHYSICAL if self.state.entry == "scaled" else SCALED
+            vals = LabState.values_from(req.params)
+            self.state.param.update(**{k: vals[k] for k in inactive if getattr(self.state, k) != vals[k]})
+        job = self.service.submit(req)
+        self.busy.value = True
+        self.status.object = "computing…"
+        self._update_static(req)
+        self._pump(job)
+
+    def _schedule(self, fn):
+        if self.sync:
+            fn()
+        else:
+            self._doc.add_next_tick_callback(fn)
+
+    def _pump(self, job):
+        """Apply the next chunk of ``job`` (if it is still current) and schedule the one after."""
+        if not job.current:
+            self.counts["stale_dropped"] += 1
+            return
+        try:
+            with set_curdoc(self._doc) if self._doc is not None else contextlib.nullcontext():
+                while True:
+                    try:
+                        chunk = next(job)
+                    except StopIteration:
+                        return
+                    except ParameterError as exc:
+                        self.busy.value = False
+                        self._show_error(str(exc))
+                        return
+                    self._apply_chunk(job, chunk)
+                    if chunk.done:
+                        self._finish(job)
+                        return
+                    if not self.sync:
+                        self._doc.add_next_tick_callback(partial(self._pump, job))
+                        return
+        except Exception as exc:  # never leave the page dead: report and keep the last plots
+            self.busy.value = False
+            self._show_error(f"internal error: {type(exc).__name__}: {exc}")
+
+    def _apply_chunk(self, job, chunk):
+        if not self.service.is_current(chunk.generation):
+            self.counts["stale_dropped"] += 1
+            return
+        req = job.request
+        data = _run_columns(req, chunk)
+        with pn.io.hold(self._doc) if self._doc is not None else contextlib.nullcontext():
+            if chunk.index == 0:
+                self.views.run.data = data
+            else:
+                self.views.run.stream(data)
+        self.compute_seconds.append(chunk.compute_seconds)
+        self.counts["chunks_applied"] += 1
+        n = int(req.points)
+        self.status.object = f"computing… {chunk.stop}/{n} samples" if not chunk.done else ""
+
+    def _finish(self, job):
+        self.result = job.result
+        self.busy.value = False
+        res = job.result
+        note = "cached" if job.cached else f"computed in {1000 * res.compute_seconds:.0f} ms"
+        self.status.object = f"{len(res.full['t'])} samples, {note}"
+        if res.status != "ok":
+            self._show_error(f"numerical solution: {res.message}")
+        self._update_validity()
+        self.player.end = max(len(res.full["t"]) - 1, 1)
+        self.player.value = min(self.player.value, self.player.end)
+        self._update_frame(self.player.value)
+        self._schedule(self._update_curve)
+        self._schedule(self._update_latex)
+
+    # ------------------------------------------------------------------------------------
+    # static and derived panes
+    # ------------------------------------------------------------------------------------
+    def _update_static(self, req):
+        p, model = req.params, req.model
+        st = self.state
+        self.model_note.object = f"*{MODEL_NOTES[model]}*"
+        self.preset_note.object = st.preset_note()
+        self._scaled_col.visible = st.entry == "scaled"
+        self._physical_col.visible = st.entry == "physical"
+        s = p.scaled
+        if st.entry == "scaled":
+            self.other_form.object = (
+                "**Physical values (follow from ε and the hatted values):** "
+                f"C₁ = {p.C1:.4g} N m s, C₂ = {p.C2:.4g} N s/m, F* = {p.F:.4g} N m, a = {p.a:.4g} m, b = {p.b:.4g} m, "
+                f"φ(0) = {p.phi0:.4g} rad, φ′(0) = {p.dphi0:.4g} rad/s, u(0) − u_s = {p.u0:.4g} m, "
+                f"u′(0) = {p.du0:.4g} m/s")
+        else:
+            self.other_form.object = (
+                "**Scaled values (at this ε):** "
+                f"ĉ₁ = {s.c1_hat:.4g}, ĉ₂ = {s.c2_hat:.4g}, f̂ = {s.f_hat:.4g}, â = {s.a_hat:.4g}, b̂ = {s.b_hat:.4g}, "
+                f"γ(0) = {s.gamma0:.4g}, γ′(0) = {s.dgamma0:.4g}, ξ(0) = {s.xi0:.4g}, ξ′(0) = {s.dxi0:.4g}")
+        for r in self.views.locked_renderers:
+            r.visible = bool(req.locked)
+        # ellipse (to scale) and a view box that fits the mechanism
+        th = np.linspace(0, 2 * np.pi, 121)
+        self.views.ellipse.data = {"x": p.b * np.sin(th), "y": -p.a * np.cos(th)}
+        L = p.ell + p.ell0 + p.u_s("exact") + max(p.u0, 0.0) + 0.3
+        fa = self.views.fig_anim
+        fa.x_range.start, fa.x_range.end = -L, L
+        fa.y_range.start, fa.y_range.end = -L - 0.1, 0.25 * L
+        self.info.object = _info_markdown(p, model)
+
+    def _update_frame(self, i):
+        res = self.result
+        if res is None:
+            return
+        full = res.full
+        n = len(full["t"])
+        i = int(min(max(i, 0), n - 1))
+        g = lambda k: float(np.nan_to_num(full[k][i]))
+        px, py = g("pivot_y"), -g("pivot_x")
+        bx, by = g("bob_y"), -g("bob_x")
+        ax, ay = g("absorber_y"), -g("absorber_x")
+        far = (ax, ay) if math.hypot(ax - px, ay - py) > math.hypot(bx - px, by - py) else (bx, by)
+        v = self.views
+        with pn.io.hold(self._doc) if self._doc is not None else contextlib.nullcontext():
+            v.frame.data = {"x": [px, bx, ax], "y": [py, by, ay], "what": ["pivot Q", "bob M", "absorber m"],
+                            "size": [8, 18, 14], "color": ["black", "#1f77b4", "#ff7f0e"]}
+            v.rod.data = {"x": [px, far[0]], "y": [py, far[1]]}
+            j0 = max(0, i - 150)
+            v.trail.data = {"x": np.nan_to_num(full["absorber_y"][j0:i + 1]),
+                            "y": -np.nan_to_num(full["absorber_x"][j0:i + 1])}
+            t = float(full["t"][i])
+            for c in v.cursors:
+                c.location = t
+
+    def _update_validity(self):
+        res, p = self.result, self.params
+        if res is None or p is None:
+            return
+        words = list(res.validity)
+        words += svc.hat_warnings(p)
+        if res.status != "ok":
+            words.append(f"The numerical solution stopped early: {res.message}.")
+        phi = res.full["phi"]
+        amp = float(np.nanmax(np.abs(phi))) if np.any(np.isfinite(phi)) else float("nan")
+        if math.isfinite(amp) and amp / p.eps > 5:
+            words.append(f"The pendulum swings to {amp:.3g} rad, {amp / p.eps:.1f} times ε: the expansion assumes "
+                         "about ε, so expect the perturbation solution to drift.")
+        sig = svc.detunings(p, self.state.model)
+        for key in self.state.resonance.split(","):
+            if key in sig and abs(sig[key][0]) > 20:
+                words.append(f"The detuning of the '{key}' resonance is large (σ = {sig[key][0]:.3g}): the "
+                             "frequencies are far from that resonance for this ε; choose a closer frequency or "
+                             "another resonance set.")
+        if res.mst is None:
+            words.append(res.mst_message or svc.MST_UNAVAILABLE)
+        else:
+            err = np.nanmax(np.abs(res.full["phi"] - res.mst.get("phi", np.nan)))
+            if math.isfinite(err) and math.isfinite(amp) and amp > 0 and err / amp > 0.2:
+                words.append(f"Numerical and perturbation solutions differ by {100 * err / amp:.0f}% of the "
+                             "amplitude in this window.")
+        if words:
+            self.validity.alert_type = "warning"
+            self.validity.object = "\n".join(f"- {w}" for w in words)
+        else:
+            self.validity.alert_type = "success"
+            self.validity.object = ("The perturbation solution should be reliable here: hatted values are O(1), "
+                                    "amplitudes are of order ε and the detunings are moderate.")
+
+    def _update_latex(self):
+        eng = svc.perturbation_engine()
+        rh = svc.routh_hurwitz_latex(4)
+        key = (self.state.model, self.state.resonance)
+        if eng is None:
+            body = r"\text{Modulation equations: perturbation engine not available.}"
+        elif key in self._latex_cache:
+            body = self._latex_cache[key]
+        else:
+            try:
+                body = eng.modulation_equations(*key).latex()
+            except Exception as exc:  # show, do not fail
+                body = r"\text{modulation equations unavailable: " + _tex_escape(str(exc)) + "}"
+            self._latex_cache[key] = body
+        text = (f"$$\\begin{{gathered}}{body}\\end{{gathered}}$$\n\n"
+                f"Stability of a steady state (Routh–Hurwitz, on the Jacobian's characteristic polynomial): "
+                f"$${rh}$$")
+        with set_curdoc(self._doc) if self._doc is not None else contextlib.nullcontext():
+            self.latex.object = text
+
+    def _curve_range(self, p, vary):
+        v0 = getattr(p, vary)
+        if vary in ("Omega1", "Omega"):
+            half = 5 * p.eps if "internal-2to1" in self.state.resonance else max(8 * p.eps**2, 0.02)
+            base = v0 if v0 > 0 else p.omega_linear(self.state.model)[0]
+            return max(base - half, 1e-3), base + half
+        return 0.0, (3 * v0 if v0 > 0 else 3e-3)
+
+    def _update_curve(self):
+        """Resonance curve of the MST steady states (engine) + the numerical operating point."""
+        p, v = self.params, self.views
+        if p is None:
+            return
+        vary = self.state.vary
+        v.fig_curve.xaxis.axis_label = _VARY_LABEL[vary]
+        start, stop = self._curve_range(p, vary)
+        with set_curdoc(self._doc) if self._doc is not None else contextlib.nullcontext():
+            if self.result is not None:
+                phi = self.result.full["phi"]
+                tail = phi[int(0.75 * len(phi)):]
+                amp = float(np.nanmax(np.abs(tail))) if np.any(np.isfinite(tail)) else float("nan")
+                v.operating.data = {"x": [getattr(p, vary)], "y": [amp]}
+            eng = svc.perturbation_engine()
+            if eng is None or not hasattr(eng, "resonance_curve"):
+                self.curve_msg.object = ("**Resonance curve:** perturbation engine not available yet; the star is "
+                                         "the numerical amplitude over the last quarter of the run.")
+                for s in (v.curve_s, v.curve_u, v.curve_s2, v.curve_u2):
+                    s.data = {"x": np.zeros(0), "y": np.zeros(0)}
+                v.folds.data = {"x": np.zeros(0), "y": np.zeros(0), "label": []}
+                return
+            key = (p, self.state.model, self.state.resonance, vary, start, stop)
+            try:
+                if key not in self._curve_cache:
+                    self._curve_cache[key] = eng.resonance_curve(p, model=self.state.model,
+                                                                 resonance=self.state.resonance, vary=vary,
+                                                                 start=start, stop=stop, points=120)
+                curve = self._curve_cache[key]
+            except Exception as exc:  # ParameterError or engine failure: say so, keep the page
+                self.curve_msg.object = f"**Resonance curve not available:** {exc}"
+                return
+            self.curve = curve
+            self.counts["curves"] += 1
+            d = _curve_data(curve)
+            v.curve_s.data, v.curve_u.data = d["phi_s"], d["phi_u"]
+            v.curve_s2.data, v.curve_u2.data = d["u_s"], d["u_u"]
+            v.folds.data = d["folds"]
+            msg = str(getattr(curve, "message", "") or "")
+            self.curve_msg.object = ("Solid: stable steady states, dashed: unstable; diamonds: folds (jumps); "
+                                     "star: numerical amplitude over the last quarter of the run. " + msg)
+            for fn in self.overlay_providers:  # issue 5 hook: full-equation points
+                try:
+                    x, y = fn(p, self.state.model, vary, start, stop)
+                    v.overlay.data = {"x": np.asarray(x, float), "y": np.asarray(y, float)}
+                except Exception as exc:
+                    self.curve_msg.object += f" (overlay failed: {exc})"
+
+    # ------------------------------------------------------------------------------------
+    # downloads
+    # ------------------------------------------------------------------------------------
+    def csv_text(self) -> str:
+        """The current curves as CSV (header row, one row per sample)."""
+        res = self.result
+        if res is None:
+            return "t\n"
+        cols = {"t": res.full["t"], "phi": res.full["phi"], "dphi": res.full["dphi"], "u": res.full["u"],
+                "du": res.full["du"]}
+        if res.mst is not None:
+            cols.update({f"{k}_mst": v for k, v in res.mst.items()})
+        if res.locked is not None:
+            cols.update({f"{k}_locked": v for k, v in res.locked.items()})
+        buf = io.StringIO()
+        arr = np.column_stack([np.asarray(v, float) for v in cols.values()])
+        buf.write(",".join(cols) + "\n")
+        np.savetxt(buf, arr, delimiter=",", fmt="%.10g")
+        return buf.getvalue()
+
+    def _csv(self):
+        return io.StringIO(self.csv_text())
+
+    def json_text(self) -> str:
+        """The parameters as ``pendabsorb simulate --params FILE`` reads them."""
+        if self.params is None:
+            raise ParameterError("parameters", None, "a valid parameter set")
+        return json.dumps(export_dict(self.params, self.state.model), indent=2)
+
+    def _json(self):
+        return io.StringIO(self.json_text())
+
+    def png_bytes(self) -> bytes:
+        """φ(t) and u(t) (numerical and MST) rendered server side as a PNG."""
+        from .png import render_time_histories
+
+        return render_time_histories(self.result, self.params, self.state.model)
+
+    def _png(self):
+        return io.BytesIO(self.png_bytes())
+
+
+# ------------------------------------------------------------------------------------------
+# pure helpers (tested without a server)
+# ------------------------------------------------------------------------------------------
+
+
+def _tex_escape(s: str) -> str:
+    return "".join("\\" + c if c in "{}_^#%&$" else c for c in s)
+
+
+def _run_columns(req, chunk) -> dict:
+    """Map a service chunk onto the ``run`` source's columns (physical units, v = u - u_s)."""
+    p, model = req.params, req.model
+    us = p.u_s(model)
+    w1, w2 = p.omega_linear(model)
+    f = chunk.full
+    n = len(f["t"])
+    nan = np.full(n, np.nan)
+    v, dv = f["u"] - us, f["du"]
+    out = {"t": f["t"], "phi": f["phi"], "dphi": f["dphi"], "v": v, "dv": dv,
+           "env1": svc.envelope(f["phi"], f["dphi"], w1), "env2": svc.envelope(v, dv, w2)}
+    m = chunk.mst
+    if m is not None and "phi" in m:
+        out.update(phi_m=m["phi"], dphi_m=m.get("dphi", nan), v_m=m.get("u", nan + us) - us,
+                   dv_m=m.get("du", nan))
+        out["A1"] = p.eps * np.abs(m["a1"]) if "a1" in m else nan
+        out["A2"] = p.eps * np.abs(m["a2"]) if "a2" in m else nan
+    else:
+        out.update(phi_m=nan, dphi_m=nan, v_m=nan, dv_m=nan, A1=nan, A2=nan)
+    out["phi_e"] = out["phi"] - out["phi_m"]
+    out["v_e"] = out["v"] - out["v_m"]
+    lk = chunk.locked
+    out["phi_l"] = lk["phi"] if lk is not None else nan
+    out["v_l"] = lk["u"] - us if lk is not None else nan
+    return {k: np.ascontiguousarray(out[k], dtype=float) for k in RUN_COLUMNS}
+
+
+def _curve_data(curve) -> dict:
+    """NaN-separated stable/unstable polylines and fold markers from a ResonanceCurve."""
+    def split(x, y, stable):
+        xs, ys, xu, yu = [], [], [], []
+        for i in range(len(x)):
+            s = bool(stable[i])
+            # a point joins the polyline of its stability; neighbours of a switch are shared so lines meet
+            nb = (i > 0 and bool(stable[i - 1]) != s) or (i + 1 < len(x) and bool(stable[i + 1]) != s)
+            for arr_x, arr_y, keep in ((xs, ys, s or nb), (xu, yu, (not s) or nb)):
+                arr_x.append(x[i] if keep else np.nan)
+                arr_y.append(y[i] if keep else np.nan)
+        return (np.array(xs, float), np.array(ys, float)), (np.array(xu, float), np.array(yu, float))
+
+    acc = {k: ([], []) for k in ("phi_s", "phi_u", "u_s", "u_u")}
+    fx, fy, fl = [], [], []
+    for br in getattr(curve, "branches", []):
+        x = np.asarray(br.values, float)
+        stable = np.asarray(getattr(br, "stable", np.ones_like(x, bool)), bool)
+        for key, ycol in (("phi", "phi_amp"), ("u", "u_amp")):
+            y = np.asarray(getattr(br, ycol), float)
+            (sx, sy), (ux, uy) = split(x, y, stable)
+            for k, (a, b) in ((f"{key}_s", (sx, sy)), (f"{key}_u", (ux, uy))):
+                acc[k][0].extend(list(a) + [np.nan])
+                acc[k][1].extend(list(b) + [np.nan])
+        for fold in getattr(br, "folds", []) or []:
+            fx.append(float(fold[0]) if not hasattr(fold, "value") else float(fold.value))
+            fy.append(float(fold[1]) if not hasattr(fold, "phi_amp") else float(fold.phi_amp))
+            fl.append(str(getattr(fold, "label", "fold")))
+    out = {k: {"x": np.array(v[0], float), "y": np.array(v[1], float)} for k, v in acc.items()}
+    out["folds"] = {"x": np.array(fx, float), "y": np.array(fy, float), "label": fl}
+    return out
+
+
+def _info_markdown(p, model) -> str:
+    r = p.reduced
+    rows = [
+        ("β = m/(ℓ²(m+M))", f"{r.beta:.5g} 1/m²"), ("ℓc (equivalent length)", f"{r.ellc:.5g} m"),
+        ("W₁ = √(g/ℓc)", f"{r.W1:.5g} rad/s"), ("c₁ = C₁/(ℓ²(m+M))", f"{r.c1:.5g} 1/s"),
+        ("c₂ = C₂/m", f"{r.c2:.5g} 1/s"), ("f = F*/(ℓ²(m+M))", f"{r.f:.5g} 1/s²"),
+        ("ω₂ = √(k₁/m)", f"{r.omega2:.5g} rad/s"), ("α = k₂/m", f"{r.alpha:.5g} 1/(m² s²)"),
+    ]
+    lines = ["| reduced parameter (Eq. 5) | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows]
+    lines += ["", "| model | u_s (m) | ω₁ (rad/s) | ω₂ (rad/s) |", "|---|---|---|---|",
+              f"| Eq. (5) | 0 | {r.omega1_eq5:.6g} | {r.omega2:.6g} |"]
+    for mo in MODELS:
+        mark = " ← in use" if mo == model else ""
+        lines.append(f"| {mo}{mark} | {r.u_s[mo]:.4g} | {r.omega1_lin[mo]:.6g} | {r.omega2_lin[mo]:.6g} |")
+    lines += ["", "| resonance | relation | detuning σ |", "|---|---|---|"]
+    rel = {"primary": "Ω₁ = ω₁ + ε²σ₁", "pivot-pendulum": "Ω = ω₁ + ε²σ₂", "pivot-absorber": "Ω = ω₂ + ε²σ₂",
+           "internal-1to1": "ω₂ = ω₁ + ε²σ₃", "internal-2to1": "ω₂ = 2ω₁ + εσ₃"}
+    for k, (sig, _tex) in svc.detunings(p, model).items():
+        lines.append(f"| {k} | {rel[k]} | {sig:.4g} |")
+    return "\n".join(lines)
+
+
+__all__ = ["App"]

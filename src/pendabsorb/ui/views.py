@@ -1,0 +1,146 @@
+"""Bokeh figures of the dashboard and the data sources they draw from.
+
+Every figure is built once per session; updates replace or stream ``ColumnDataSource.data``
+(never a new figure), so the browser only receives new numbers.
+
+Sources
+-------
+``run``     one row per sample: ``t``; numerical ``phi, dphi, v, dv`` (v = u - u_s, the absorber's
+            offset from static equilibrium, comparable across models); MST ``phi_m, dphi_m, v_m,
+            dv_m``; differences ``phi_e, v_e``; numerical envelopes ``env1, env2`` and MST
+            amplitudes ``A1, A2`` (physical units); locked-absorber ``phi_l, v_l``.
+``frame``   the mechanism at the scrubber's time; ``rod`` its rod; ``ellipse`` the pivot's path.
+``curve_s`` / ``curve_u``  stable / unstable resonance-curve points (NaN-separated);
+``folds``, ``operating``, ``overlay`` (hook for full-equation points, issue 5).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from bokeh.models import ColumnDataSource, HoverTool, Legend, Range1d, Span
+from bokeh.plotting import figure
+
+RUN_COLUMNS = ("t", "phi", "dphi", "v", "dv", "phi_m", "dphi_m", "v_m", "dv_m", "phi_e", "v_e", "env1",
+               "env2", "A1", "A2", "phi_l", "v_l")
+
+FULL_COLOR = "#1f77b4"   # numerical solution: blue
+MST_COLOR = "#ff7f0e"    # multiple scales: orange
+LOCK_COLOR = "#7f7f7f"   # locked absorber: grey
+ERR_COLOR = "#d62728"
+
+_TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
+
+
+def empty_run() -> dict:
+    return {k: np.zeros(0) for k in RUN_COLUMNS}
+
+
+def _fig(title, x_label, y_label, height=260, **kw):
+    f = figure(title=title, x_axis_label=x_label, y_axis_label=y_label, tools=_TOOLS, height=height,
+               sizing_mode="stretch_width", output_backend="canvas", **kw)
+    f.toolbar.logo = None
+    f.title.text_font_size = "13px"
+    return f
+
+
+def _legend(f, items):
+    leg = Legend(items=items, location="top_right", click_policy="hide", label_text_font_size="11px",
+                 background_fill_alpha=0.6, spacing=0, padding=4)
+    f.add_layout(leg)
+
+
+class Views:
+    """The figures and sources of one session."""
+
+    def __init__(self):
+        self.run = ColumnDataSource(empty_run(), name="run")
+        self.frame = ColumnDataSource({"x": [0.0, 0.0, 0.0], "y": [0.0, 0.0, 0.0],
+                                       "what": ["pivot Q", "bob M", "absorber m"],
+                                       "size": [8, 18, 14], "color": ["black", FULL_COLOR, MST_COLOR]},
+                                      name="frame")
+        self.rod = ColumnDataSource({"x": [0.0, 0.0], "y": [0.0, 0.0]}, name="rod")
+        self.ellipse = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="ellipse")
+        self.trail = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="trail")
+        self.curve_s = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="curve_s")
+        self.curve_u = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="curve_u")
+        self.curve_s2 = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="curve_s2")
+        self.curve_u2 = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="curve_u2")
+        self.folds = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0), "label": []}, name="folds")
+        self.operating = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="operating")
+        self.overlay = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="overlay")
+
+        src = self.run
+        cursor = dict(location=0.0, dimension="height", line_color="#2ca02c", line_width=1.5, line_dash="dotted")
+        self.cursors = [Span(**cursor) for _ in range(4)]
+
+        self.fig_phi = _fig("Pendulum angle φ(t): numerical (blue) vs multiple scales (orange)", "t (s)", "φ (rad)")
+        r1 = self.fig_phi.line("t", "phi", source=src, color=FULL_COLOR, line_width=1.4)
+        r2 = self.fig_phi.line("t", "phi_m", source=src, color=MST_COLOR, line_width=1.4, line_dash="dashed")
+        r3 = self.fig_phi.line("t", "phi_l", source=src, color=LOCK_COLOR, line_width=1.2, alpha=0.8)
+        _legend(self.fig_phi, [("numerical", [r1]), ("multiple scales", [r2]), ("absorber locked", [r3])])
+        self.locked_renderers = [r3]
+
+        self.fig_u = _fig("Absorber offset u(t) − u_s: numerical vs multiple scales", "t (s)", "u − u_s (m)",
+                          x_range=self.fig_phi.x_range)
+        r1 = self.fig_u.line("t", "v", source=src, color=FULL_COLOR, line_width=1.4)
+        r2 = self.fig_u.line("t", "v_m", source=src, color=MST_COLOR, line_width=1.4, line_dash="dashed")
+        r3 = self.fig_u.line("t", "v_l", source=src, color=LOCK_COLOR, line_width=1.2, alpha=0.8)
+        _legend(self.fig_u, [("numerical", [r1]), ("multiple scales", [r2]), ("absorber locked", [r3])])
+        self.locked_renderers.append(r3)
+
+        self.fig_err = _fig("Difference numerical − multiple scales", "t (s)", "difference (rad or m)",
+                            x_range=self.fig_phi.x_range)
+        r1 = self.fig_err.line("t", "phi_e", source=src, color=ERR_COLOR, line_width=1.2)
+        r2 = self.fig_err.line("t", "v_e", source=src, color="#9467bd", line_width=1.2)
+        _legend(self.fig_err, [("φ error (rad)", [r1]), ("u error (m)", [r2])])
+
+        self.fig_amp = _fig("Amplitudes: MST a₁, a₂ (scaled back to φ, u) vs envelope of the numerical solution",
+                            "t (s)", "amplitude (rad or m)", x_range=self.fig_phi.x_range)
+        r1 = self.fig_amp.line("t", "env1", source=src, color=FULL_COLOR, line_width=1.2)
+        r2 = self.fig_amp.line("t", "A1", source=src, color=MST_COLOR, line_width=2, line_dash="dashed")
+        r3 = self.fig_amp.line("t", "env2", source=src, color="#17becf", line_width=1.2)
+        r4 = self.fig_amp.line("t", "A2", source=src, color="#bcbd22", line_width=2, line_dash="dashed")
+        _legend(self.fig_amp, [("φ envelope", [r1]), ("ε a₁", [r2]), ("u envelope", [r3]), ("ε a₂", [r4])])
+
+        for f, c in zip((self.fig_phi, self.fig_u, self.fig_err, self.fig_amp), self.cursors):
+            f.add_layout(c)
+
+        self.fig_pp1 = _fig("Phase portrait of the pendulum (φ, φ′)", "φ (rad)", "φ′ (rad/s)")
+        r1 = self.fig_pp1.line("phi", "dphi", source=src, color=FULL_COLOR, line_width=1, alpha=0.8)
+        r2 = self.fig_pp1.line("phi_m", "dphi_m", source=src, color=MST_COLOR, line_width=1, alpha=0.8,
+                               line_dash="dashed")
+        _legend(self.fig_pp1, [("numerical", [r1]), ("multiple scales", [r2])])
+        self.fig_pp2 = _fig("Phase portrait of the absorber (u − u_s, u′)", "u − u_s (m)", "u′ (m/s)")
+        r1 = self.fig_pp2.line("v", "dv", source=src, color=FULL_COLOR, line_width=1, alpha=0.8)
+        r2 = self.fig_pp2.line("v_m", "dv_m", source=src, color=MST_COLOR, line_width=1, alpha=0.8,
+                               line_dash="dashed")
+        _legend(self.fig_pp2, [("numerical", [r1]), ("multiple scales", [r2])])
+
+        self.fig_curve = _fig("Resonance curve (click to set the parameter)", "Ω₁ (rad/s)", "steady amplitude",
+                              height=300)
+        r1 = self.fig_curve.line("x", "y", source=self.curve_s, color=FULL_COLOR, line_width=2)
+        r2 = self.fig_curve.line("x", "y", source=self.curve_u, color=FULL_COLOR, line_width=2, line_dash="dashed")
+        r3 = self.fig_curve.line("x", "y", source=self.curve_s2, color=MST_COLOR, line_width=2)
+        r4 = self.fig_curve.line("x", "y", source=self.curve_u2, color=MST_COLOR, line_width=2, line_dash="dashed")
+        r5 = self.fig_curve.scatter("x", "y", source=self.folds, marker="diamond", size=11, color="black")
+        r6 = self.fig_curve.scatter("x", "y", source=self.operating, marker="star", size=16, color=ERR_COLOR)
+        r7 = self.fig_curve.scatter("x", "y", source=self.overlay, marker="circle", size=6, color="#2ca02c")
+        _legend(self.fig_curve, [("φ amplitude, stable", [r1]), ("φ amplitude, unstable", [r2]),
+                                 ("u amplitude, stable", [r3]), ("u amplitude, unstable", [r4]),
+                                 ("fold (jump)", [r5]), ("operating point (numerical)", [r6]),
+                                 ("full equations", [r7])])
+        self.fig_curve.add_tools(HoverTool(renderers=[r1, r2, r3, r4], tooltips=[("x", "@x"), ("amp", "@y")]))
+
+        self.fig_anim = figure(title="The mechanism (pivot on the ellipse, rod, bob, absorber)",
+                               tools="pan,wheel_zoom,reset",
+                               height=320, width=320, match_aspect=True, x_axis_label="y, horizontal (m)",
+                               y_axis_label="−x, up (m)", x_range=Range1d(-2.2, 2.2), y_range=Range1d(-2.6, 0.6))
+        self.fig_anim.toolbar.logo = None
+        self.fig_anim.title.text_font_size = "13px"
+        self.fig_anim.line("x", "y", source=self.ellipse, color="black", line_dash="dotted")
+        self.fig_anim.line("x", "y", source=self.trail, color=MST_COLOR, alpha=0.35)
+        self.fig_anim.line("x", "y", source=self.rod, color="#444444", line_width=3)
+        self.fig_anim.scatter("x", "y", source=self.frame, size="size", color="color", marker="circle")
+
+        self.time_figures = [self.fig_phi, self.fig_u, self.fig_err, self.fig_amp]
+        self.all_figures = self.time_figures + [self.fig_pp1, self.fig_pp2, self.fig_curve, self.fig_anim]
