@@ -1,0 +1,86 @@
+"""Faults: stopping a multi-process server, killing its parent, a session dropped mid-work.
+
+A Dask worker killed mid-sweep is tested next to the sweeps themselves
+(``tests/test_distributed.py``, owned with ``src/pendabsorb/distributed.py``).
+"""
+
+import signal
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
+
+import serving  # noqa: E402
+
+
+def _wait_gone(pids, timeout=20.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        left = [p for p in pids if serving.alive(p)]
+        if not left:
+            return []
+        time.sleep(0.1)
+    return left
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_stopping_a_two_process_server_stops_every_worker(sig):
+    with serving.Server("--num-procs", "2") as s:
+        workers = s.workers()
+        assert len(workers) == 2, s.output()
+        # both workers serve (the kernel spreads connections; liveness answers from either)
+        for _ in range(4):
+            assert serving.get(s.url + "liveness")[0] == 200
+        rc = s.stop(sig)
+        assert rc == 0, s.output()
+        assert _wait_gone(workers) == [], s.output()
+        assert "restarting" not in s.output()  # Tornado did not respawn a worker while we stopped
+
+
+def test_killing_the_parent_leaves_no_worker_behind():
+    with serving.Server("--num-procs", "2") as s:
+        workers = s.workers()
+        assert len(workers) == 2
+        s.proc.kill()  # SIGKILL: no handler runs in the parent; PR_SET_PDEATHSIG must fire
+        s.proc.wait(10)
+        assert _wait_gone(workers) == [], s.output()
+
+
+def test_a_dead_worker_is_replaced_and_the_server_keeps_answering():
+    with serving.Server("--num-procs", "2") as s:
+        victim = s.workers()[0]
+        import os
+
+        os.kill(victim, signal.SIGKILL)
+        assert _wait_gone([victim]) == []
+        end = time.monotonic() + 30
+        while time.monotonic() < end and len(s.workers()) < 2:
+            time.sleep(0.2)
+        assert len(s.workers()) == 2, s.output()
+        assert serving.wait_liveness(s.url, timeout=20)
+        assert s.stop() == 0
+
+
+def test_session_dropped_mid_computation_leaves_no_running_work(tmp_path):
+    """The fixture app starts 60 s of cancellable work per session and cancels it in
+    ``pn.state.on_session_destroyed``; the server must destroy the session soon after its
+    websocket closes (idle cleanup), and the work must stop with it."""
+    import bkclient
+
+    jobfile = tmp_path / "jobs"
+    with serving.Server("--unused-session-lifetime", "500", "--check-unused-sessions", "200",
+                        env={"PENDABSORB_TEST_JOBFILE": str(jobfile)}) as s:
+        page = serving.get(s.url + "?work=60")[2]
+        sess = bkclient.open_session(s.url, serving.session_token(page))
+        end = time.monotonic() + 20
+        while time.monotonic() < end and not (jobfile.exists() and jobfile.read_text() == "1"):
+            time.sleep(0.05)
+        assert jobfile.read_text() == "1", s.output()  # work is running for this session
+        sess.close()  # the student closes the tab mid-computation
+        end = time.monotonic() + 20
+        while time.monotonic() < end and jobfile.read_text() != "0":
+            time.sleep(0.1)
+        assert jobfile.read_text() == "0", s.output()
