@@ -10,6 +10,5 @@ import panel as pn
 from pendabsorb.ui import App
 
 pn.extension("katex", inline=True, sizing_mode="stretch_width", notifications=False)
-pn.config.title = "pendabsorb lab"
 
 App().servable(title="pendabsorb lab")

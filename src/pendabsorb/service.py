@@ -142,7 +142,7 @@ def _rk4_grid(mid, p, y0, t, substeps, locked, out):
     return n
 
 
-def _substeps(params: Parameters, model: str, dt: float, per_period: int = 80) -> int:
+def _substeps(params: Parameters, model: str, dt: float, per_period: int = 200) -> int:
     """RK4 substeps per sample so the fastest relevant period gets >= ``per_period`` steps."""
     w1, w2 = params.omega_linear(model)
     wmax = max(w1, w2, params.Omega, params.Omega1, 1e-9)
@@ -155,8 +155,8 @@ def locked_response(params: Parameters, model: str, t: np.ndarray, y0: np.ndarra
 
     The model's own right-hand side is integrated with the absorber's equation frozen
     (``du/dt = d(du)/dt = 0``) from ``[phi0, dphi0, u_s, 0]``, by fixed-step RK4 with at least
-    80 steps per period of the fastest linear or forcing frequency (global error about
-    ``(omega h)^4``, far below plotting resolution).  This is what the absorber "buys": compare
+    200 steps per period of the fastest linear or forcing frequency (global error about
+    ``(omega h)^4``, about 1e-7 relative, far below plotting resolution).  This is what the absorber "buys": compare
     it with the free-absorber response.
 
     Parameters

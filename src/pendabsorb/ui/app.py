@@ -46,6 +46,8 @@ class App(pn.viewable.Viewer):
     ----------
     sync : bool, optional
         Apply every chunk synchronously (default: when there is no Bokeh server session).
+    doc : bokeh.document.Document, optional
+        The session's document (default ``pn.state.curdoc``); later chunks are scheduled on it.
     **values
         Initial control values (names of :class:`LabState`).
 
@@ -62,12 +64,12 @@ class App(pn.viewable.Viewer):
         ``recomputes``, ``chunks_applied``, ``stale_dropped``, ``errors`` (for tests and bench).
     """
 
-    def __init__(self, sync: bool | None = None, **values):
+    def __init__(self, sync: bool | None = None, doc=None, **values):
         super().__init__()
         self.state = LabState(**values)
         self.views = Views()
         self.service = svc.SimulationService()
-        self._doc = pn.state.curdoc
+        self._doc = doc if doc is not None else pn.state.curdoc
         has_session = self._doc is not None and getattr(self._doc, "session_context", None) is not None
         self.sync = (not has_session) if sync is None else sync
         self.params = None
