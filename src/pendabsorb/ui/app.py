@@ -106,43 +106,44 @@ class App(pn.viewable.Viewer):
             p = st.param[name]
             lo, hi = p.softbounds
             cls = pn.widgets.EditableIntSlider if name == "points" else pn.widgets.EditableFloatSlider
-            w = cls(name=label(name), start=lo, end=hi, step=p.step, value=getattr(st, name),
+            w = cls(label=label(name), start=lo, end=hi, step=p.step, value=getattr(st, name),
                     sizing_mode="stretch_width", css_classes=[f"ctl-{name}"], format="0[.]00000")
             if name == "points":
                 w.format = "0"
             w.param.watch(partial(self._widget_to_state, name), ["value_throttled"])
             st.param.watch(partial(self._state_to_widget, w), [name])
             self.widgets[name] = w
-        self.w_preset = pn.widgets.Select(name="preset", options=list(PRESETS) + ["custom"], value=st.preset,
+        self.w_preset = pn.widgets.Select(label="preset", options=list(PRESETS) + ["custom"], value=st.preset,
                                           description="named parameter set, tuned to the chosen model",
                                           css_classes=["ctl-preset"])
         self.w_preset.param.watch(self._on_preset_widget, ["value"])
-        self.w_model = pn.widgets.Select.from_param(st.param.model, name="model (equation set)",
+        self.w_model = pn.widgets.Select.from_param(st.param.model, label="model (equation set)",
                                                     css_classes=["ctl-model"])
-        self.w_resonance = pn.widgets.Select.from_param(st.param.resonance, name="resonance set (multiple scales)",
+        self.w_resonance = pn.widgets.Select.from_param(st.param.resonance, label="resonance set (multiple scales)",
                                                         css_classes=["ctl-resonance"])
-        self.w_entry = pn.widgets.RadioButtonGroup.from_param(st.param.entry, button_type="primary",
-                                                              button_style="outline", css_classes=["ctl-entry"])
+        self.w_entry = pn.widgets.RadioButtonGroup.from_param(st.param.entry, color="primary",
+                                                              variant="outline", css_classes=["ctl-entry"])
         self.w_locked = pn.widgets.Checkbox.from_param(st.param.locked, css_classes=["ctl-locked"])
         self.w_vary = pn.widgets.Select.from_param(st.param.vary, css_classes=["ctl-vary"])
-        self.player = pn.widgets.Player(name="time", start=0, end=max(st.points - 1, 1), value=0, interval=60,
-                                        loop_policy="loop", show_value=False, width=330, height=70,
+        self.player = pn.widgets.Player(label="time", start=0, end=max(st.points - 1, 1), value=0, interval=60,
+                                        loop_policy="loop", show_value=False, show_loop_controls=False, width=330,
+                                        height=60,
                                         css_classes=["ctl-player"])
-        self.w_speed = pn.widgets.RadioButtonGroup(name="speed", options=list(_SPEEDS), value="×5",
-                                                   button_type="default", css_classes=["ctl-speed"])
+        self.w_speed = pn.widgets.RadioButtonGroup(label="speed", options=list(_SPEEDS), value="×5",
+                                                   color="default", css_classes=["ctl-speed"])
         self.w_speed.param.watch(lambda e: setattr(self.player, "step", _SPEEDS[e.new]), ["value"])
         self.player.step = _SPEEDS[self.w_speed.value]
         self.dl_csv = pn.widgets.FileDownload(callback=self._csv, filename="pendabsorb_curves.csv",
-                                              label="curves (CSV)", button_type="light", css_classes=["dl-csv"])
+                                              label="curves (CSV)", color="light", css_classes=["dl-csv"])
         self.dl_json = pn.widgets.FileDownload(callback=self._json, filename="pendabsorb_parameters.json",
-                                               label="parameters (JSON)", button_type="light", css_classes=["dl-json"])
+                                               label="parameters (JSON)", color="light", css_classes=["dl-json"])
         self.dl_png = pn.widgets.FileDownload(callback=self._png, filename="pendabsorb_time_histories.png",
-                                              label="plots (PNG)", button_type="light", css_classes=["dl-png"])
+                                              label="plots (PNG)", color="light", css_classes=["dl-png"])
 
     def _build_panes(self):
         self.error = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["error-box"],
                                    sizing_mode="stretch_width")
-        self.busy = pn.indicators.LoadingSpinner(value=False, size=22, name="computing", css_classes=["busy"])
+        self.busy = pn.indicators.LoadingSpinner(value=False, size=22, css_classes=["busy"])
         self.status = pn.pane.Markdown("", css_classes=["status-line"], margin=(0, 10))
         self.model_note = pn.pane.Markdown("", css_classes=["model-note"], styles={"font-size": "12px"})
         self.preset_note = pn.pane.Markdown("", css_classes=["preset-note"], styles={"font-size": "12px"})

@@ -1,0 +1,165 @@
+"""The dashboard's logic driven through its param state, with no server and no browser."""
+
+from __future__ import annotations
+
+import io
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from bokeh.document import Document
+from PIL import Image
+
+from pendabsorb import Parameters
+from pendabsorb import service as svc
+from pendabsorb.parameters import load_parameters
+from pendabsorb.presets import PRESETS
+from pendabsorb.ui import App, LabState
+
+
+@pytest.fixture(scope="module")
+def app():
+    return App(t_end=40.0, points=801)
+
+
+def test_default_state_is_the_primary_preset():
+    assert LabState().to_parameters() == Parameters.preset("primary", "centered")
+
+
+def test_scaled_entry_maps_hatted_values_by_powers_of_eps():
+    st = LabState(eps=0.05, c1_hat=2.0, c2_hat=0.3, f_hat=1.5, a_hat=0.7, b_hat=0.2, gamma0=0.4, xi0=-0.6)
+    p = st.to_parameters()
+    I = p.ell**2 * (p.m + p.M)  # C1 = c1 ell^2 (m+M), F = f ell^2 (m+M) (Eq. 5)
+    assert p.C1 == pytest.approx(2.0 * 0.05**2 * I, rel=1e-12)
+    assert p.C2 == pytest.approx(0.3 * 0.05**2 * p.m, rel=1e-12)
+    assert p.F == pytest.approx(1.5 * 0.05**3 * I, rel=1e-12)
+    assert (p.a, p.b) == pytest.approx((0.7 * 0.05**3, 0.2 * 0.05**3), rel=1e-12)
+    assert (p.phi0, p.u0) == pytest.approx((0.02, -0.03), rel=1e-12)
+
+
+def test_physical_entry_uses_si_values():
+    st = LabState(entry="physical", C1=0.02, F=0.004, phi0=0.07, eps=0.2)
+    p = st.to_parameters()
+    assert (p.C1, p.F, p.phi0, p.eps) == (0.02, 0.004, 0.07, 0.2)
+    assert p.scaled.gamma0 == pytest.approx(0.07 / 0.2)
+
+
+def test_initial_run_fills_every_view(app):
+    d = app.views.run.data
+    assert len(d["t"]) == 801 and np.all(np.isfinite(d["phi"]))
+    np.testing.assert_allclose(d["t"], np.linspace(0, 40, 801))
+    assert d["phi"][0] == pytest.approx(app.params.phi0)
+    assert len(app.views.ellipse.data["x"]) > 0
+    assert len(app.views.operating.data["x"]) == 1
+    assert "ω₁" in app.info.object and "Routh" in app.latex.object
+    assert app.result is not None and not app.error.visible
+
+
+def test_eps_changes_the_curves(app):
+    before = np.array(app.views.run.data["phi"])
+    app.state.eps = 0.05
+    after = np.array(app.views.run.data["phi"])
+    # scaled entry: phi(0) = eps gamma0, so the initial angle halves with eps (physics.md s4)
+    assert after[0] == pytest.approx(0.5 * before[0])
+    assert app.params.eps == 0.05
+    if svc.perturbation_engine() is not None:
+        assert np.all(np.isfinite(app.views.run.data["phi_m"]))
+    app.state.eps = 0.1
+
+
+def test_invalid_value_shows_error_and_keeps_last_plots(app):
+    good = app.params
+    data = app.views.run.data["phi"]
+    app.state.k1 = -5.0
+    assert app.error.visible and "k1" in app.error.object and "> 0" in app.error.object
+    assert app.params == good and app.views.run.data["phi"] is data
+    app.state.k1 = 20.0  # the page keeps working
+    assert not app.error.visible and app.params == good
+
+
+def test_preset_switch_sets_parameters_and_resonance(app):
+    app.w_preset.value = "saturation"
+    assert app.state.preset == "saturation"
+    assert app.params == Parameters.preset("saturation", app.state.model)
+    assert app.state.resonance == PRESETS["saturation"].resonance
+    assert "Saturation" in app.preset_note.object
+    app.state.model = "exact"  # untouched preset: re-tuned to the new model's frequencies
+    w1, w2 = app.params.omega_linear("exact")
+    assert app.params.Omega == pytest.approx(w2, rel=1e-12)
+    assert w2 == pytest.approx(2 * w1, rel=1e-9)
+    assert "Lagrange" in app.model_note.object
+    app.state.model = "centered"
+    app.w_preset.value = "primary"
+    assert app.params == Parameters.preset("primary", "centered")
+
+
+def test_entry_switch_keeps_parameters_and_shows_other_form(app):
+    p = app.params
+    app.state.entry = "physical"
+    assert app.params == p and app.state.C1 == pytest.approx(p.C1)
+    assert "Scaled values" in app.other_form.object
+    app.state.C1 = 2 * p.C1
+    assert app.state.c1_hat == pytest.approx(2 * p.scaled.c1_hat)
+    app.state.entry = "scaled"
+    assert app.params.C1 == pytest.approx(2 * p.C1)
+    assert "Physical values" in app.other_form.object
+    app.state.c1_hat = p.scaled.c1_hat
+    assert app.params.C1 == pytest.approx(p.C1)
+
+
+def test_locked_toggle_overlays_locked_response(app):
+    assert np.all(np.isnan(app.views.run.data["phi_l"]))
+    app.state.locked = True
+    d = app.views.run.data
+    ref = svc.locked_response(app.params, app.state.model, np.asarray(d["t"]))
+    np.testing.assert_allclose(d["phi_l"], ref[:, 0], atol=1e-12)
+    assert all(r.visible for r in app.views.locked_renderers)
+    app.state.locked = False
+    assert not any(r.visible for r in app.views.locked_renderers)
+
+
+def test_tap_on_resonance_curve_sets_parameter(app):
+    app.state.vary = "Omega1"
+    app._on_tap(SimpleNamespace(x=2.6))
+    assert app.params.Omega1 == pytest.approx(2.6) and app.state.Omega1 == pytest.approx(2.6)
+    app.w_preset.value = "free"
+    app.w_preset.value = "primary"
+
+
+def test_downloads_are_well_formed(app):
+    text = app.csv_text()
+    rows = list(filter(None, text.splitlines()))
+    header = rows[0].split(",")
+    assert header[:5] == ["t", "phi", "dphi", "u", "du"]
+    arr = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1)
+    assert arr.shape == (801, len(header))
+    np.testing.assert_allclose(arr[:, 0], np.linspace(0, 40, 801), rtol=1e-9)
+    p, model = load_parameters(json.loads(app.json_text()))
+    assert p == app.params and model == app.state.model
+    img = Image.open(io.BytesIO(app.png_bytes()))
+    assert img.format == "PNG" and img.size == (900, 620)
+    assert len(img.getcolors(maxcolors=100000) or []) > 2  # something was drawn
+
+
+def test_stale_chunks_are_never_applied():
+    doc = Document()  # chunks after the first go to the doc's next-tick queue, run by hand here
+    a = App(sync=False, doc=doc, t_end=100.0, points=3001)
+    first = len(a.views.run.data["t"])
+    assert first == svc.ServiceOptions().first_chunk  # first samples at once
+    queued = list(doc.callbacks.session_callbacks)
+    a.state.eps = 0.05  # supersedes the run in flight
+    for cb in queued:  # the old run's pending chunk callbacks: all dropped
+        cb.callback()
+    assert a.counts["stale_dropped"] >= 1
+    while True:
+        pending = [cb for cb in doc.callbacks.session_callbacks if cb not in queued]
+        if not pending:
+            break
+        for cb in pending:
+            queued.append(cb)
+            cb.callback()
+    d = a.views.run.data
+    assert len(d["t"]) == 3001 and a.result.request.params.eps == 0.05
+    ref = svc.SimulationService().run(a.request())
+    np.testing.assert_array_equal(d["phi"], ref.full["phi"])
