@@ -37,6 +37,7 @@ from numba import njit
 from scipy.integrate import solve_ivp
 
 from pendabsorb import Parameters, models, simulate
+from pendabsorb.integrate import guard_numba_cache
 
 
 @njit(cache=True)
@@ -53,6 +54,10 @@ def _rhs_loop(model, y, p, n, chained, dy):
         models.rhs(model, 1e-3 * k, y, p, dy)
         acc += dy[1] + dy[3]
     return acc
+
+
+# the loop inlines models.rhs: recompile it when models.py changes (see guard_numba_cache)
+guard_numba_cache([_rhs_loop], [models.__file__], "bench-integrate.models-stamp")
 
 
 def rhs_cost(model_id: int, y0: np.ndarray, p: np.ndarray, chained: bool, n: int = 1_000_000,

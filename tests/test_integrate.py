@@ -270,3 +270,50 @@ def test_options_accept_good_values(t_start, span, points, rtol, atol):
 def test_options_t_end_must_exceed_t_start():
     with pytest.raises(ParameterError, match="t_end"):
         SimulationOptions(t_start=5.0, t_end=5.0)
+
+
+# ---- the numba cache follows changes of models.py -------------------------------------------------
+_DEP = '''from numba import njit
+
+
+@njit(cache=True)
+def value():
+    return {v}
+'''
+_USER = '''import sys
+from numba import njit
+
+import dep
+from pendabsorb.integrate import guard_numba_cache
+
+
+@njit(cache=True)
+def call():
+    return dep.value()
+
+
+if "--guard" in sys.argv:
+    guard_numba_cache([call], [dep.__file__], "user.dep-stamp")
+print(call())
+'''
+
+
+@pytest.mark.slow
+def test_guard_numba_cache_recompiles_after_dependency_change(tmp_path):
+    """Without the guard numba reuses a kernel that inlined the old dependency; with it, not."""
+    import subprocess
+    import sys
+    import time
+
+    (tmp_path / "user.py").write_text(_USER)
+
+    def run(v, guard):
+        (tmp_path / "dep.py").write_text(_DEP.format(v=v))
+        time.sleep(0.02)  # distinct mtime for numba's own stamp of dep.py
+        cmd = [sys.executable, "user.py"] + (["--guard"] if guard else [])
+        out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, check=True)
+        return float(out.stdout.split()[-1])
+
+    assert run(1.0, guard=True) == 1.0
+    assert run(2.0, guard=False) == 1.0  # numba's documented limitation: stale inlined code
+    assert run(3.0, guard=True) == 3.0   # the guard notices the new source and recompiles

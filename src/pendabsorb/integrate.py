@@ -305,32 +305,58 @@ def _energy_impl(Y, n_out, p, out):
         out[k] = models.energy_exact(Y[k], p)
 
 
-# numba's on-disk cache is keyed on this file's timestamp only: a change to models.rhs (say a
-# new variational system) would leave the cached kernel above calling the *old* rhs.  Keep a
-# hash of models.py beside the cache and drop this module's cached kernels when it moves.
-def _guard_stale_cache() -> None:
+def guard_numba_cache(dispatchers, dependencies, stamp_name: str) -> bool:
+    """Drop the on-disk numba cache of ``dispatchers`` when a dependency's source changed.
+
+    numba stamps a cached function with its *own* file only ("cache invalidation fails to
+    recognize changes in symbols defined in a different file", numba's caching notes; numba
+    issue 8851, PR 8396 still open): a kernel that
+    inlines ``models.rhs`` keeps running the old right-hand side after ``models.py`` changes
+    (say, a new variational system) until its own file is touched.  This keeps a hash of the
+    ``dependencies`` beside the cache (file ``stamp_name``) and flushes the dispatchers'
+    cache indexes when it moves, so the next call recompiles.
+
+    Parameters
+    ----------
+    dispatchers : sequence of numba dispatchers
+        ``@njit(cache=True)`` functions sharing one cache directory.
+    dependencies : sequence of str
+        Source files whose code those functions inline.
+    stamp_name : str
+        File name of the stamp inside the cache directory.
+
+    Returns
+    -------
+    bool
+        True when the cache was flushed.
+    """
     try:
-        with open(models.__file__, "rb") as fh:
-            stamp = hashlib.sha256(fh.read()).hexdigest()
-        cache_dir = _dop853_impl._cache.cache_path
-        stamp_file = os.path.join(cache_dir, "integrate.models-stamp")
+        h = hashlib.sha256()
+        for path in dependencies:
+            with open(path, "rb") as fh:
+                h.update(fh.read())
+        stamp = h.hexdigest()
+        cache_dir = dispatchers[0]._cache.cache_path
+        stamp_file = os.path.join(cache_dir, stamp_name)
         old = None
         if os.path.exists(stamp_file):
             with open(stamp_file, encoding="ascii") as fh:
                 old = fh.read().strip()
-        if old != stamp:
-            _dop853_impl._cache.flush()
-            _energy_impl._cache.flush()
-            os.makedirs(cache_dir, exist_ok=True)
-            tmp = f"{stamp_file}.{os.getpid()}"
-            with open(tmp, "w", encoding="ascii") as fh:
-                fh.write(stamp)
-            os.replace(tmp, stamp_file)
-    except Exception:  # pragma: no cover - a read-only tree: compile in memory as usual
-        pass
+        if old == stamp:
+            return False
+        for d in dispatchers:
+            d._cache.flush()
+        os.makedirs(cache_dir, exist_ok=True)
+        tmp = f"{stamp_file}.{os.getpid()}"
+        with open(tmp, "w", encoding="ascii") as fh:
+            fh.write(stamp)
+        os.replace(tmp, stamp_file)
+        return True
+    except Exception:  # pragma: no cover - read-only tree: numba then compiles in memory anyway
+        return False
 
 
-_guard_stale_cache()
+guard_numba_cache([_dop853_impl, _energy_impl], [models.__file__], "integrate.models-stamp")
 
 
 # ---- low-level API -----------------------------------------------------------------------
