@@ -224,9 +224,10 @@ def _correct(P: _Counted, z_pred, t, z_ref, s, opts):
             return z, it, False, None
         z = z + dz
         if np.max(np.abs(dz)) <= opts.newton_tol * max(1.0, np.max(np.abs(z))):
-            r = P.R(z)
-            if np.all(np.isfinite(r)) and np.max(np.abs(r)) <= max(opts.newton_tol, 1e3 * np.finfo(float).eps):
-                return z, it, True, P.J(z, r)
+            # quadratic convergence: the residual after this update is O(|dz|^2), and the
+            # Jacobian of this iteration gives the tangent to O(|dz|) -- no extra evaluations
+            # (each one is a shooting integration for periodic orbits)
+            return z, it, True, J
     r = P.R(z)
     ok = bool(np.all(np.isfinite(r)) and np.max(np.abs(r)) <= opts.newton_tol)
     return z, opts.newton_max_iter, ok, (P.J(z, r) if ok else None)

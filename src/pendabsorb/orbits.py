@@ -1,0 +1,1012 @@
+"""Periodic orbits of the full equations: shooting, Floquet multipliers, branch following.
+
+A periodic response to periodic forcing is a fixed point of the period map ``P(x0) = x(T; x0)``
+where ``T`` is the forcing period (the common period of the torque, frequency ``Omega1``, and
+the pivot, frequency ``Omega``, when ``Omega/Omega1`` is rational; see :func:`forcing_period`).
+Shooting solves ``R(x0, lam) = P(x0; lam) - x0 = 0`` by Newton's method with the exact
+Jacobian ``dP/dx0 - I`` from the variational equations (``models.rhs`` with ids
+``>= models.VARIATIONAL``), integrated together with the state by the compiled DOP853.  The
+monodromy matrix ``dP/dx0`` also gives the Floquet multipliers ``mu``: the orbit is
+asymptotically stable when all ``|mu| < 1``.
+
+Branches in ``Omega1``, ``Omega``, ``F``, ``a``, ``b`` or ``eps`` are followed with
+:func:`pendabsorb.continuation.continuation`.  When a frequency is the parameter, ``T``
+changes along the branch: the residual integrates over ``T(lam)`` from the fixed forcing
+phase ``t = 0``, so it is smooth in ``lam`` and no rescaling of time is needed.
+
+Bifurcations along a branch (labels of :class:`OrbitBranch`):
+
+``fold``
+    the tangent's lam-component changes sign (located by the continuation); a multiplier
+    passes +1 there;
+``period-doubling``
+    a real multiplier crosses -1 (the period-2T branch is followed by
+    :func:`follow_period_doubled`);
+``neimark-sacker``
+    a complex pair crosses ``|mu| = 1`` (a torus: amplitude-modulated response).
+
+This module imports numpy (and, lazily, the perturbation engine for comparisons) only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+from . import models
+from .continuation import Branch, ContinuationOptions, continuation, newton
+from .errors import ParameterError
+from .integrate import integrate_raw
+from .parameters import Parameters, _check_model
+
+__all__ = [
+    "VARY", "OrbitOptions", "PeriodicOrbit", "OrbitBranch", "forcing_period", "linear_response",
+    "periodic_orbit", "follow_orbits", "follow_period_doubled", "floquet_multipliers", "orbit_stats",
+    "resonance_rows", "compare_with_mst", "format_multipliers", "locate_period_doubling",
+]
+
+VARY = ("Omega1", "Omega", "F", "a", "b", "eps")
+"""Parameters a branch of periodic orbits can be continued in."""
+
+_I4 = np.eye(4).ravel()
+
+
+@dataclass(frozen=True)
+class OrbitOptions:
+    """Options of shooting and of the orbit statistics.
+
+    Parameters
+    ----------
+    rtol, atol : float
+        Tolerances of the integrations (state and variational equations together).
+    newton_tol : float
+        Newton tolerance on ``max|P(x0) - x0|`` (rad, rad/s, m, m/s).
+    newton_max_iter : int
+        Newton iterations of a single shooting solve.
+    samples : int
+        Samples per orbit period for amplitudes and harmonics (a power of two is fastest).
+    rational_tol : float
+        Relative tolerance of the commensurability test of ``Omega/Omega1``.
+    max_denominator : int
+        Largest ``q`` of ``Omega/Omega1 = p/q`` treated as commensurate.
+    unit_tol : float
+        ``max|mu| <= 1 + unit_tol`` counts as stable (neutral orbits of undamped runs included).
+    settle_periods : int
+        Periods integrated from the initial state when a first Newton solve fails.
+    """
+
+    rtol: float = 1e-11
+    atol: float = 1e-13
+    newton_tol: float = 1e-10
+    newton_max_iter: int = 25
+    samples: int = 128
+    rational_tol: float = 1e-9
+    max_denominator: int = 12
+    unit_tol: float = 1e-6
+    settle_periods: int = 200
+
+    def __post_init__(self):
+        for name in ("rtol", "atol", "newton_tol", "rational_tol", "unit_tol"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ParameterError(name, v, f"a finite {name} > 0")
+        for name, lo, hi in (("newton_max_iter", 1, 1000), ("samples", 8, 65536), ("max_denominator", 1, 1000),
+                             ("settle_periods", 0, 10_000_000)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not (lo <= v <= hi):
+                raise ParameterError(name, v, f"an integer in [{lo}, {hi}]")
+
+
+# ---- periods --------------------------------------------------------------------------------
+def _active(params: Parameters, vary: str | None = None) -> tuple[bool, bool]:
+    torque = params.Omega1 > 0 and (params.F > 0 or vary == "F")
+    pivot = params.Omega > 0 and (params.a > 0 or params.b > 0 or vary in ("a", "b"))
+    return torque, pivot
+
+
+def forcing_period(params: Parameters, *, vary: str | None = None, options: OrbitOptions | None = None) -> float:
+    """The period T (s) of the forcing: ``2 pi/Omega1``, ``2 pi/Omega`` or their common period.
+
+    With both forcings active and ``Omega/Omega1 = p/q`` (lowest terms, ``q <= max_denominator``,
+    relative tolerance ``rational_tol``), ``T = 2 pi q/Omega1 = 2 pi p/Omega``.
+
+    Raises
+    ------
+    ParameterError
+        Without any forcing (no periodic orbit to shoot for: the free motion has no fixed
+        period), for incommensurate frequencies (the response is quasi-periodic: only sweeps
+        apply), or when ``vary`` is a frequency while both forcings are active (their ratio
+        would change along the branch).
+    """
+    opts = options or OrbitOptions()
+    torque, pivot = _active(params, vary)
+    if not torque and not pivot:
+        raise ParameterError("F", params.F, "a forcing: F > 0 with Omega1 > 0, or a, b > 0 with Omega > 0",
+                             "a periodic orbit is a response to periodic forcing; the unforced motion has no "
+                             "fixed period")
+    if torque and not pivot:
+        return 2 * math.pi / params.Omega1
+    if pivot and not torque:
+        return 2 * math.pi / params.Omega
+    if vary in ("Omega", "Omega1"):
+        raise ParameterError("vary", vary, "F, a, b or eps while both the torque and the pivot drive the system",
+                             "varying one frequency makes Omega/Omega1 irrational almost everywhere: the response "
+                             "is quasi-periodic and only sweeps apply")
+    r = params.Omega / params.Omega1
+    fr = Fraction(r).limit_denominator(opts.max_denominator)
+    if fr.numerator == 0 or abs(fr.numerator / fr.denominator - r) > opts.rational_tol * r:
+        raise ParameterError("Omega", params.Omega,
+                             f"Omega/Omega1 = p/q with q <= {opts.max_denominator} (relative tolerance "
+                             f"{opts.rational_tol:g}); here Omega/Omega1 = {r:.12g}",
+                             "the forcing frequencies are incommensurate, so the response is quasi-periodic: "
+                             "there is no periodic orbit to shoot for, only sweeps (method 'sweep') apply")
+    return 2 * math.pi * fr.denominator / params.Omega1
+
+
+# ---- the linear model's exact frequency response ------------------------------------------------
+def linear_response(params: Parameters) -> dict:
+    """Exact steady response of the ``linear`` model (closed form, superposed per forcing).
+
+    The ``linear`` model is ``I0 phi'' + c1 phi' + k phi = f cos(Omega1 t) + Omega^2 G0 b sin(Omega t)``
+    and ``v'' + c2 v' + w2^2 v = Omega^2 a cos(Omega t)`` (``v = u - u_s``, ``G0 = 1/ellc + beta u_s``,
+    ``k = g G0``, ``I0 = M/(m+M) + beta (ell+ell0+u_s)^2``, ``w2^2 = omega2_lin^2``): for each forcing
+    ``Re(Fc e^{i w t})`` the complex amplitudes solve the 2x2 system
+    ``(K - w^2 Mm + i w C) Q = Fc`` with ``Mm = diag(I0, 1)``, ``C = diag(c1, c2)``, ``K = diag(k, w2^2)``.
+
+    Returns
+    -------
+    dict
+        ``{"terms": [(w, Q_phi, Q_v), ...], "x0": state at t = 0 (u includes u_s),
+        "phi_amp", "u_amp"}`` (amplitudes are exact half peak-to-peak values when one
+        frequency is present, else the sum of the moduli, an upper bound).
+    """
+    r = params.reduced
+    us = r.u_s["linear"]
+    G0 = 1.0 / r.ellc + r.beta * us
+    Mm = np.diag([r.inertia0["linear"], 1.0])
+    C = np.diag([r.c1, r.c2])
+    K = np.diag([params.g * G0, r.omega2_lin["linear"] ** 2])
+    forcings = []
+    if params.F > 0 and params.Omega1 > 0:
+        forcings.append((params.Omega1, np.array([r.f, 0.0], dtype=complex)))
+    if params.Omega > 0 and (params.a > 0 or params.b > 0):
+        W2 = params.Omega**2
+        # sin(W t) = Re(-i e^{iWt})
+        forcings.append((params.Omega, np.array([-1j * W2 * G0 * params.b, W2 * params.a], dtype=complex)))
+    terms, x0 = [], np.array([0.0, 0.0, us, 0.0])
+    for w, Fc in forcings:
+        Q = np.linalg.solve(K - w * w * Mm + 1j * w * C, Fc)
+        terms.append((w, complex(Q[0]), complex(Q[1])))
+        x0 += np.array([Q[0].real, (1j * w * Q[0]).real, Q[1].real, (1j * w * Q[1]).real])
+    return {"terms": terms, "x0": x0, "phi_amp": sum(abs(q[1]) for q in terms),
+            "u_amp": sum(abs(q[2]) for q in terms)}
+
+
+# ---- Fourier statistics of one period ---------------------------------------------------------
+def _extrema(c: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """Max and min of the trigonometric interpolant with rfft coefficients ``c`` of samples ``y``.
+
+    Sampled extrema are off by O((pi/N)^2) relative; Newton on the interpolant's derivative
+    from the best samples makes half peak-to-peak spectrally accurate.
+    """
+    N = len(y)
+    k = np.arange(len(c))
+    w = np.full(len(c), 2.0)
+    w[0] = 1.0
+    if N % 2 == 0:
+        w[-1] = 1.0
+    out = []
+    for j0 in (int(np.argmax(y)), int(np.argmin(y))):
+        tau = j0 / N  # fraction of the period
+        for _ in range(8):
+            e = np.exp(2j * np.pi * k * tau)
+            d1 = np.real(np.sum(w * c * (2j * np.pi * k) * e))
+            d2 = np.real(np.sum(w * c * (2j * np.pi * k) ** 2 * e))
+            if d2 == 0:
+                break
+            step = -d1 / d2
+            if abs(step) > 1.0 / N:  # stay in the sample's neighbourhood
+                break
+            tau += step
+            if abs(step) < 1e-15:
+                break
+        out.append(float(np.real(np.sum(w * c * np.exp(2j * np.pi * k * tau)))))
+    return out[0], out[1]
+
+
+def orbit_stats(Y: np.ndarray, period: float, params: Parameters, model: str) -> dict:
+    """Amplitude (half peak-to-peak), RMS of the fluctuation, mean and harmonics of one period.
+
+    Parameters
+    ----------
+    Y : ndarray (N, >= 4)
+        ``N`` uniform samples of ``[phi, dphi, u, du]`` over one period, end point excluded.
+    period : float
+        The orbit's period (s).
+
+    Returns
+    -------
+    dict
+        ``phi_amp, u_amp`` (rad, m), ``phi_rms, u_rms`` (RMS of ``x - mean``), ``phi_mean,
+        u_mean``, and ``a1, a2``: the amplitudes of the phi harmonic nearest omega1 and of the u
+        harmonic nearest omega2 (linear frequencies of ``model``), divided by eps (the scaled
+        amplitudes of the multiple-scales solution, physics.md section 4).
+    """
+    N = Y.shape[0]
+    wb = 2 * math.pi / period
+    w1, w2 = params.omega_linear(model)
+    out = {}
+    for name, col, wj, key in (("phi", 0, w1, "a1"), ("u", 2, w2, "a2")):
+        y = Y[:, col]
+        c = np.fft.rfft(y) / N
+        ymax, ymin = _extrema(c, y)
+        mean = float(c[0].real)
+        out[f"{name}_amp"] = 0.5 * (ymax - ymin)
+        out[f"{name}_rms"] = float(np.sqrt(np.mean((y - mean) ** 2)))
+        out[f"{name}_mean"] = mean
+        kh = min(max(1, int(round(wj / wb))), len(c) - 1)
+        out[key] = float(2 * abs(c[kh])) / params.eps
+    return out
+
+
+def floquet_multipliers(monodromy: np.ndarray) -> np.ndarray:
+    """Eigenvalues of the monodromy matrix, sorted by decreasing modulus."""
+    mu = np.linalg.eigvals(monodromy)
+    return mu[np.argsort(-np.abs(mu), kind="stable")]
+
+
+def format_multipliers(mu) -> str:
+    """``"re+imj;..."`` with 10 significant digits (the ``multipliers`` column)."""
+    return ";".join(f"{complex(m).real:.10g}{complex(m).imag:+.10g}j" for m in mu)
+
+
+# ---- shooting problem ------------------------------------------------------------------------
+class _Shooting:
+    """``R(x0, lam) = x(T(lam); x0, lam) - x0`` of ``model`` with cached monodromy."""
+
+    _FAST = {"Omega1": models.P_OMEGA1, "Omega": models.P_OMEGA, "a": models.P_A, "b": models.P_B}
+
+    def __init__(self, params: Parameters, model: str, vary: str | None, multiple: int, opts: OrbitOptions):
+        self.params, self.model, self.vary, self.multiple, self.opts = params, model, vary, multiple, opts
+        self.mid = models.model_id(model)
+        self.pk0 = models.pack(params, model)
+        self._lam_cache: dict = {}
+        self._last = None
+        self.n_integrations = 0
+        self.n_rhs = 0
+        self.n_failed = 0
+        self.lam_base = getattr(params, vary) if vary else None
+
+    def params_at(self, lam) -> Parameters:
+        if self.vary is None or lam == self.lam_base:
+            return self.params
+        return self.params.with_values(**{self.vary: float(lam)})
+
+    def setup(self, lam):
+        """(packed parameters, period) at ``lam``; frequencies and amplitudes patch the vector."""
+        if self.vary is None:
+            key = None
+        else:
+            key = float(lam)
+        hit = self._lam_cache.get(key)
+        if hit is not None:
+            return hit
+        if self.vary is None:
+            pk, P = self.pk0, self.params
+        elif self.vary in self._FAST:
+            pk = self.pk0.copy()
+            pk[self._FAST[self.vary]] = lam
+            P = None
+        elif self.vary == "F":
+            pk = self.pk0.copy()
+            pk[models.P_F] = lam / (self.params.ell**2 * (self.params.m + self.params.M))
+            P = None
+        else:  # eps moves every scaled small quantity: rebuild
+            P = self.params_at(lam)
+            pk = models.pack(P, self.model)
+        if P is None:
+            # the period only depends on the frequencies and which forcings are on
+            W1 = pk[models.P_OMEGA1]
+            W = pk[models.P_OMEGA]
+            T = self._period(W, W1)
+        else:
+            T = forcing_period(P, vary=self.vary, options=self.opts)
+        out = (pk, T * self.multiple)
+        if len(self._lam_cache) > 64:
+            self._lam_cache.clear()
+        self._lam_cache[key] = out
+        return out
+
+    def _period(self, W, W1):
+        # one active forcing when a frequency varies (forcing_period refused the other case);
+        # F, a, b leave the period alone
+        if self.vary in ("Omega", "Omega1"):
+            torque, _ = _active(self.params, self.vary)
+            return 2 * math.pi / (W1 if torque else W)
+        return forcing_period(self.params, vary=self.vary, options=self.opts)
+
+    def flow(self, x, lam, variational: bool, samples: int = 0):
+        pk, T = self.setup(lam)
+        if samples:
+            te = np.linspace(0.0, T, samples + 1)
+        else:
+            te = np.array([0.0, T])
+        if variational:
+            y0 = np.concatenate([x, _I4])
+            mid = models.VARIATIONAL + self.mid
+        else:
+            y0 = np.asarray(x, dtype=float)
+            mid = self.mid
+        Y, n_out, status, _ns, _na, _nr, n_rhs = integrate_raw(mid, y0, pk, te, self.opts.rtol, self.opts.atol)
+        self.n_integrations += 1
+        self.n_rhs += n_rhs
+        if status != 0 or n_out != len(te):
+            self.n_failed += 1
+            return None, T
+        return Y, T
+
+    def residual(self, x, lam):
+        x = np.asarray(x, dtype=float)
+        Y, _ = self.flow(x, lam, True)
+        if Y is None:
+            return np.full(4, np.nan)
+        self._last = (x.copy(), lam, Y[-1, 4:].reshape(4, 4).copy())
+        self._last_end = Y[-1, :4].copy()
+        return Y[-1, :4] - x
+
+    def monodromy(self, x, lam):
+        if self._last is not None and self._last[1] == lam and np.array_equal(self._last[0], x):
+            return self._last[2]
+        r = self.residual(x, lam)
+        if not np.all(np.isfinite(r)):
+            return np.full((4, 4), np.nan)
+        return self._last[2]
+
+    def jacobian(self, x, lam):
+        x = np.asarray(x, dtype=float)
+        Jx = self.monodromy(x, lam) - np.eye(4)
+        if self.vary is None:
+            return Jx, np.zeros(4)
+        # forward difference against the flow just computed for the residual (cached): one
+        # integration; its O(h) error only slows the corrector's last digits, not the answer
+        h = 1e-7 * max(1.0, abs(lam))
+        base = self._last_end if self._last is not None and self._last[1] == lam and np.array_equal(
+            self._last[0], x) else None
+        if base is None:
+            Y0, _ = self.flow(x, lam, False)
+            if Y0 is None:
+                return Jx, np.full(4, np.nan)
+            base = Y0[-1]
+        Yp, _ = self.flow(x, lam + h, False)
+        if Yp is None:
+            return Jx, np.full(4, np.nan)
+        return Jx, (Yp[-1] - base) / h
+
+    def describe(self, x, lam) -> dict:
+        """Multipliers, stability and statistics of the orbit through ``x`` at ``lam``."""
+        N = self.opts.samples
+        Y, T = self.flow(np.asarray(x, float), lam, True, samples=N)
+        if Y is None:
+            return {"stable": False, "multipliers": np.full(4, np.nan + 0j), "period": T}
+        Mo = Y[-1, 4:].reshape(4, 4)
+        mu = floquet_multipliers(Mo)
+        P = self.params_at(lam)
+        st = orbit_stats(Y[:N, :4], T, P, self.model)
+        st.update(stable=bool(np.max(np.abs(mu)) <= 1 + self.opts.unit_tol), multipliers=mu, period=T,
+                  monodromy=Mo)
+        return st
+
+
+# ---- results ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PeriodicOrbit:
+    """One periodic orbit of the full equations.
+
+    Attributes
+    ----------
+    x0 : ndarray (4,)
+        State ``[phi, dphi, u, du]`` at ``t = 0`` (forcing phase 0).
+    period : float
+        Period (s): the forcing period times ``period_multiple``.
+    multipliers : ndarray (4,) complex
+        Floquet multipliers, by decreasing modulus.
+    stable : bool
+    monodromy : ndarray (4, 4)
+    stats : dict
+        :func:`orbit_stats` (``phi_amp, u_amp, phi_rms, u_rms, phi_mean, u_mean, a1, a2``).
+    status, message : str
+        ``"converged"`` or ``"failed"``.
+    n_newton, n_integrations, n_rhs : int
+    params : Parameters
+    model : str
+    period_multiple : int
+    """
+
+    x0: np.ndarray
+    period: float
+    multipliers: np.ndarray
+    stable: bool
+    monodromy: np.ndarray
+    stats: dict
+    status: str
+    message: str
+    n_newton: int
+    n_integrations: int
+    n_rhs: int
+    params: Parameters
+    model: str
+    period_multiple: int = 1
+
+    @property
+    def success(self) -> bool:
+        return self.status == "converged"
+
+
+@dataclass(frozen=True)
+class OrbitBranch:
+    """A branch of periodic orbits continued in ``vary``.
+
+    Attributes
+    ----------
+    vary : str
+        The parameter (one of :data:`VARY`).
+    lam : ndarray (k,)
+        Its values along the branch.
+    x0 : ndarray (k, 4)
+        Orbit states at ``t = 0``.
+    period : ndarray (k,)
+    multipliers : ndarray (k, 4) complex
+    stable : ndarray (k,) bool
+    phi_amp, u_amp, phi_rms, u_rms, phi_mean, u_mean, a1, a2 : ndarray (k,)
+        Orbit statistics (:func:`orbit_stats`).
+    labels : list of (int, str)
+        ``fold``, ``period-doubling``, ``neimark-sacker`` at branch indices.
+    status, message : str
+        Of the continuation (``"done"`` when the whole range was covered).
+    n_steps, n_newton, n_integrations, n_rhs : int
+    params : Parameters
+        The parameter set at the start (``vary`` replaced along the branch).
+    model : str
+    period_multiple : int
+    continuation : Branch
+        The raw continuation result.
+    """
+
+    vary: str
+    lam: np.ndarray
+    x0: np.ndarray
+    period: np.ndarray
+    multipliers: np.ndarray
+    stable: np.ndarray
+    phi_amp: np.ndarray
+    u_amp: np.ndarray
+    phi_rms: np.ndarray
+    u_rms: np.ndarray
+    phi_mean: np.ndarray
+    u_mean: np.ndarray
+    a1: np.ndarray
+    a2: np.ndarray
+    labels: list
+    status: str
+    message: str
+    n_steps: int
+    n_newton: int
+    n_integrations: int
+    n_rhs: int
+    params: Parameters
+    model: str
+    period_multiple: int
+    continuation: Branch = field(repr=False)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "done"
+
+    def label_at(self, i: int) -> str:
+        return ",".join(lab for j, lab in self.labels if j == i)
+
+    def indices(self, label: str) -> list[int]:
+        return [j for j, lab in self.labels if lab == label]
+
+    def __len__(self) -> int:
+        return len(self.lam)
+
+
+# ---- public API -------------------------------------------------------------------------------
+def _check_common(params, model, options):
+    if not isinstance(params, Parameters):
+        raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
+    _check_model(model)
+    opts = options or OrbitOptions()
+    if not isinstance(opts, OrbitOptions):
+        raise ParameterError("options", type(opts).__name__, "an OrbitOptions")
+    return opts
+
+
+def _check_multiple(period_multiple):
+    if isinstance(period_multiple, bool) or period_multiple not in (1, 2, 3, 4, 6, 8):
+        raise ParameterError("period_multiple", period_multiple, "one of 1, 2, 3, 4, 6, 8")
+
+
+def _initial_guess(params: Parameters, model: str) -> np.ndarray:
+    """The linear response shifted to ``model``'s equilibrium: exact for ``linear``, and a good
+    Newton start off resonance for the others."""
+    lin = linear_response(params)["x0"]
+    x = lin.copy()
+    x[2] = lin[2] - params.u_s("linear") + params.u_s(model)
+    return x
+
+
+def periodic_orbit(params: Parameters, *, model: str = "centered", x0=None, options: OrbitOptions | None = None,
+                   period_multiple: int = 1) -> PeriodicOrbit:
+    """Shoot for the periodic orbit of ``model`` at ``params``.
+
+    Parameters
+    ----------
+    params : Parameters
+    model : str
+    x0 : array_like (4,), optional
+        Newton start; default the linear response (exact for the ``linear`` model), and if
+        Newton fails from there, the state after ``settle_periods`` forcing periods from the
+        parameters' initial state.
+    options : OrbitOptions
+    period_multiple : int
+        Shoot on ``period_multiple * T`` (2 for a period-doubled orbit).
+
+    Returns
+    -------
+    PeriodicOrbit
+        ``status == "failed"`` (with a message) when Newton does not converge.
+
+    Raises
+    ------
+    ParameterError
+        For bad inputs, no forcing, or incommensurate forcing frequencies.
+    """
+    opts = _check_common(params, model, options)
+    _check_multiple(period_multiple)
+    forcing_period(params, options=opts)  # raises for no forcing / quasi-periodic response
+    if x0 is not None:
+        x0 = np.asarray(x0, dtype=float).ravel()
+        if x0.shape != (4,) or not np.all(np.isfinite(x0)):
+            raise ParameterError("x0", x0, "4 finite numbers [phi, dphi, u, du]")
+    return _periodic_orbit_impl(params, model, x0, opts, period_multiple)
+
+
+def _newton_orbit(S: _Shooting, x, lam, opts):
+    co = ContinuationOptions(newton_tol=opts.newton_tol, newton_max_iter=opts.newton_max_iter)
+    return newton(S.residual, x, 0.0 if lam is None else lam, co, jacobian=S.jacobian)
+
+
+def _periodic_orbit_impl(params, model, x0, opts, multiple) -> PeriodicOrbit:
+    S = _Shooting(params, model, None, multiple, opts)
+    guesses = [x0] if x0 is not None else [_initial_guess(params, model)]
+    n_newton = 0
+    x, ok = None, False
+    for attempt in range(2):
+        g = guesses[-1]
+        x, ok, it = _newton_orbit(S, g, None, opts)
+        n_newton += it
+        if ok or attempt == 1 or opts.settle_periods == 0:
+            break
+        # settle from the initial state by brute force, then Newton again
+        pk, T = S.setup(None)
+        te = np.array([0.0, T * max(1, opts.settle_periods // multiple) * multiple])
+        Y, n_out, status, *_ = integrate_raw(S.mid, models.initial_state(params, model), pk, te, 1e-9, 1e-11)
+        S.n_integrations += 1
+        if status != 0:
+            break
+        guesses.append(Y[-1])
+    d = S.describe(x, None) if ok else {}
+    T = S.setup(None)[1]
+    if not ok:
+        return PeriodicOrbit(x0=np.asarray(x), period=T, multipliers=np.full(4, np.nan + 0j), stable=False,
+                             monodromy=np.full((4, 4), np.nan), stats={}, status="failed",
+                             message=f"shooting did not converge within {opts.newton_max_iter} Newton iterations",
+                             n_newton=n_newton, n_integrations=S.n_integrations, n_rhs=S.n_rhs, params=params,
+                             model=model, period_multiple=multiple)
+    stats = {k: d[k] for k in ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2")}
+    return PeriodicOrbit(x0=np.asarray(x), period=T, multipliers=d["multipliers"], stable=d["stable"],
+                         monodromy=d["monodromy"], stats=stats, status="converged",
+                         message=f"converged in {n_newton} Newton iterations; max|mu| = "
+                                 f"{np.max(np.abs(d['multipliers'])):.6g}",
+                         n_newton=n_newton, n_integrations=S.n_integrations, n_rhs=S.n_rhs, params=params,
+                         model=model, period_multiple=multiple)
+
+
+def _check_vary(params, vary, start, stop):
+    if vary not in VARY:
+        raise ParameterError("vary", vary, "one of " + ", ".join(VARY))
+    for name, v in (("start", start), ("stop", stop)):
+        if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
+            raise ParameterError(name, v, "a finite real number")
+    if start == stop:
+        raise ParameterError("stop", stop, f"stop != start = {start!r}")
+    lo = min(start, stop)
+    if vary == "eps" and not (0 < lo and max(start, stop) <= 0.5):
+        raise ParameterError("start" if not 0 < start <= 0.5 else "stop", lo, "0 < eps <= 0.5")
+    if vary != "eps" and lo < 0:
+        raise ParameterError("start" if start < 0 else "stop", lo, f"{vary} >= 0")
+    if vary in ("Omega", "Omega1") and lo <= 0:
+        raise ParameterError("start" if start <= 0 else "stop", lo, f"{vary} > 0 rad/s")
+
+
+def _default_cont_options(S: _Shooting, x0, start, stop, points: int | None, opts: OrbitOptions):
+    """Arclength scaled by the lam range and by the orbit's size, steps sized for ``points``.
+
+    The size comes from the larger of the first orbit and the linear response over the range
+    (closed form, cheap); the arclength of that linear branch in the scaled variables sets
+    the step, so a resonance peak gets as many points as its flanks.
+    """
+    d = S.describe(x0, start)
+    grid = np.linspace(start, stop, 41)
+    lin = []
+    for lam in grid:
+        try:
+            P = S.params if lam == S.lam_base else S.params.with_values(**{S.vary: float(lam)})
+            lin.append(linear_response(P)["x0"])
+        except ParameterError:
+            continue
+    lin = np.array(lin) if lin else np.zeros((1, 4))
+    w = 2 * math.pi / S.setup(start)[1] * S.multiple
+    amp_phi = max(d.get("phi_amp", 0.0), float(np.max(np.abs(lin[:, 0]))), float(np.max(np.abs(lin[:, 1]))) / w,
+                  1e-6)
+    amp_u = max(d.get("u_amp", 0.0), float(np.max(np.abs(lin[:, 3]))) / w, 0.1 * amp_phi, 1e-7)
+    xs = np.array([amp_phi, amp_phi * w, amp_u, amp_u * w])
+    n = 200 if points is None else max(points, 2)
+    if len(lin) == len(grid):
+        Z = np.column_stack([lin / xs[None, :], (grid - start) / abs(stop - start)])
+        arc = float(np.sum(np.linalg.norm(np.diff(Z, axis=0), axis=1)))
+    else:
+        arc = 1.0
+    ds = max(arc, 1.0) / (n - 1)
+    return ContinuationOptions(ds=ds, ds_min=1e-9 * ds, ds_max=2 * ds, max_steps=20 * n, newton_tol=opts.newton_tol,
+                               newton_max_iter=12, lam_scale=abs(stop - start), x_scale=tuple(xs), max_turn=0.6)
+
+
+def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "Omega1", start: float,
+                  stop: float, x0=None, options: OrbitOptions | None = None,
+                  continuation_options: ContinuationOptions | None = None, period_multiple: int = 1,
+                  points: int | None = None) -> OrbitBranch:
+    """Continue the periodic orbit at ``vary = start`` to ``vary = stop`` (pseudo-arclength).
+
+    Parameters
+    ----------
+    params : Parameters
+        The parameter set; ``vary`` is replaced by ``start`` first.
+    model : str
+    vary : str
+        ``Omega1``, ``Omega`` (rad/s), ``F`` (N m), ``a``, ``b`` (m) or ``eps`` (scaled values
+        held, so every small effect moves with it).
+    start, stop : float
+    x0 : array_like (4,), optional
+        Newton start of the first orbit (default as in :func:`periodic_orbit`).
+    options : OrbitOptions
+    continuation_options : ContinuationOptions, optional
+        Default: arclength measured in the lam range and the first orbit's amplitudes, about
+        ``points`` (default 200) steps over a branch without folds.
+    period_multiple : int
+        Follow orbits of ``period_multiple`` forcing periods.
+    points : int, optional
+        Target number of points (sets the default step).
+
+    Returns
+    -------
+    OrbitBranch
+        Labels ``fold``, ``period-doubling``, ``neimark-sacker``; check ``status``.
+
+    Raises
+    ------
+    ParameterError
+        For bad inputs, quasi-periodic forcing, or when no first orbit is found.
+    """
+    opts = _check_common(params, model, options)
+    _check_vary(params, vary, start, stop)
+    _check_multiple(period_multiple)
+    if points is not None and (isinstance(points, bool) or not isinstance(points, (int, np.integer))
+                               or not 2 <= points <= 1_000_000):
+        raise ParameterError("points", points, "an integer in [2, 1000000]")
+    p0 = params.with_values(**{vary: float(start)})
+    forcing_period(p0, vary=vary, options=opts)
+    return _follow_impl(p0, model, vary, float(start), float(stop), x0, opts, continuation_options,
+                        period_multiple, points)
+
+
+def _follow_impl(p0, model, vary, start, stop, x0, opts, copts, multiple, points) -> OrbitBranch:
+    S = _Shooting(p0, model, vary, multiple, opts)
+    if x0 is None:
+        orb = _periodic_orbit_impl(p0, model, None, opts, multiple)
+        if not orb.success:
+            raise ParameterError("start", start, f"a {vary} where a periodic orbit is found by shooting",
+                                 orb.message)
+        x0 = orb.x0
+    x0 = np.asarray(x0, dtype=float)
+    if copts is None:
+        copts = _default_cont_options(S, x0, start, stop, points, opts)
+    br = continuation(S.residual, x0, start, stop, copts, jacobian=S.jacobian, monitor=S.describe)
+    return _branch_result(br, S, vary, p0, model, multiple)
+
+
+def _crossing_label(mu_a, mu_b) -> str | None:
+    """Type of the unit-circle crossing between consecutive multiplier sets, if any."""
+    na = int(np.sum(np.abs(mu_a) > 1))
+    nb = int(np.sum(np.abs(mu_b) > 1))
+    if na == nb:
+        return None
+    # the crossing multiplier: on the side with more multipliers outside, the outside one
+    # nearest the unit circle (a complex pair that collides on the real axis and leaves
+    # through -1 within one step is a period doubling, not a torus)
+    out = mu_b if nb > na else mu_a
+    cand = out[np.abs(out) > 1]
+    m = cand[np.argmin(np.abs(cand) - 1)]
+    if abs(m.imag) > 1e-6 * max(1.0, abs(m)):
+        return "neimark-sacker"
+    return "fold" if m.real > 0 else "period-doubling"
+
+
+def _branch_result(br: Branch, S: _Shooting, vary, p0, model, multiple) -> OrbitBranch:
+    k = len(br)
+    info = list(br.info)  # the monitor's S.describe at every accepted point
+    stats = {key: np.array([d.get(key, np.nan) for d in info]) for key in
+             ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2", "period")}
+    mu = np.array([d["multipliers"] for d in info]) if k else np.empty((0, 4), complex)
+    stable = np.array([d["stable"] for d in info], dtype=bool)
+    labels = list(br.labels)
+    folds = set(br.folds())
+    for i in range(k - 1):
+        lab = _crossing_label(mu[i], mu[i + 1])
+        if lab is None:
+            continue
+        if lab == "fold":
+            # already labelled when the tangent turned within one index; otherwise keep it
+            # (a branch point, or a fold the tangent test missed)
+            if any(abs(j - i) <= 1 or abs(j - (i + 1)) <= 1 for j in folds):
+                continue
+        j = i + 1 if abs(abs(mu[i + 1]).max() - 1) < abs(abs(mu[i]).max() - 1) else i
+        labels.append((j, lab))
+    labels.sort()
+    return OrbitBranch(vary=vary, lam=br.lam, x0=br.x, period=stats.pop("period"), multipliers=mu, stable=stable,
+                       labels=labels, status=br.status, message=br.message, n_steps=br.n_steps,
+                       n_newton=br.n_newton, n_integrations=S.n_integrations, n_rhs=S.n_rhs, params=p0,
+                       model=model, period_multiple=multiple, continuation=br, **stats)
+
+
+def locate_period_doubling(branch: OrbitBranch, index: int, options: OrbitOptions | None = None) -> dict:
+    """Refine a ``period-doubling`` label: the lam where ``det(M + I) = 0`` (a multiplier at -1).
+
+    Secant (Illinois) iteration in ``lam`` between the labelled point and the neighbour across
+    which ``det(M + I)`` changes sign; each trial point is a Newton shooting solve at fixed lam.
+
+    Returns
+    -------
+    dict
+        ``lam, x0, multipliers, monodromy, residual`` (the final ``det(M + I)``).
+    """
+    opts = options or OrbitOptions()
+    S = _Shooting(branch.params, branch.model, branch.vary, branch.period_multiple, opts)
+    g = np.real(np.prod(branch.multipliers + 1.0, axis=1))
+    pair = None
+    for a, b in ((index - 1, index), (index, index + 1), (index - 2, index - 1), (index + 1, index + 2)):
+        if 0 <= a and b < len(branch) and g[a] * g[b] <= 0:
+            pair = (a, b)
+            break
+    if pair is None:
+        raise ParameterError("index", index, "a period-doubling label with det(M + I) changing sign beside it")
+    a, b = pair
+    la, lb, xa, xb, fa, fb = branch.lam[a], branch.lam[b], branch.x0[a], branch.x0[b], g[a], g[b]
+    best = (la, xa, fa) if abs(fa) < abs(fb) else (lb, xb, fb)
+    co = ContinuationOptions(newton_tol=opts.newton_tol, newton_max_iter=opts.newton_max_iter)
+    for _ in range(40):
+        lc = lb - fb * (lb - la) / (fb - fa) if fb != fa else 0.5 * (la + lb)
+        if not min(la, lb) < lc < max(la, lb):
+            lc = 0.5 * (la + lb)
+        w = (lc - la) / (lb - la)
+        xc, ok, _ = newton(S.residual, xa + w * (xb - xa), lc, co, jacobian=S.jacobian)
+        if not ok:
+            break
+        fc = float(np.real(np.linalg.det(S.monodromy(xc, lc) + np.eye(4))))
+        best = (lc, xc, fc)
+        if abs(fc) < 1e-12 or abs(lb - la) < 1e-13 * max(1.0, abs(lc)):
+            break
+        if fc * fb < 0:
+            la, xa, fa = lb, xb, fb
+        else:
+            fa *= 0.5
+        lb, xb, fb = lc, xc, fc
+    lam, x, f = best
+    Mo = S.monodromy(x, lam)
+    return {"lam": float(lam), "x0": np.asarray(x), "multipliers": floquet_multipliers(Mo), "monodromy": Mo,
+            "residual": f}
+
+
+def follow_period_doubled(branch: OrbitBranch, index: int | None = None, *, stop: float | None = None,
+                          offset: float = 0.02, options: OrbitOptions | None = None,
+                          continuation_options: ContinuationOptions | None = None,
+                          points: int | None = None) -> OrbitBranch:
+    """Follow the period-2T branch born at a period-doubling point of ``branch``.
+
+    The PD point is refined (:func:`locate_period_doubling`); the period-doubled orbit is then
+    sought at ``lam_pd +- offset * span`` by shooting on ``2T`` from the PD orbit perturbed
+    along the eigenvector of the multiplier -1 (phi perturbations 0.01, 0.05, 0.2 rad, both
+    signs), and failing that from the state where the perturbed orbit, or the motion from
+    rest with ``phi = 0.05``, settles (:func:`pendabsorb.sweeps.settle`; after a subcritical
+    PD the motion jumps to a distant period-2T orbit).  It is continued towards ``stop``
+    (default: the end of ``branch`` on the side where it was found).
+
+    Raises
+    ------
+    ParameterError
+        When ``branch`` has no period-doubling label (or ``index`` is not one), or no
+        period-2 orbit is found near it.
+    """
+    opts = options or OrbitOptions()
+    pds = branch.indices("period-doubling")
+    if index is None:
+        if not pds:
+            raise ParameterError("branch", "no period-doubling", "a branch with a period-doubling label")
+        index = pds[0]
+    if index not in pds:
+        raise ParameterError("index", index, "an index labelled period-doubling: " + repr(pds))
+    vary = branch.vary
+    pd = locate_period_doubling(branch, index, opts)
+    lam_pd, x_pd = pd["lam"], pd["x0"]
+    w, V = np.linalg.eig(pd["monodromy"])
+    v = np.real(V[:, np.argmin(np.abs(w + 1))])
+    # normalise on the largest of phi and u/L, whichever the eigenvector moves
+    L = branch.params.ell + branch.params.ell0
+    v = v / max(abs(v[0]), abs(v[2]) / L, 1e-300)
+    scale = np.array([max(branch.phi_amp[index], 1e-2)] * 2 + [max(branch.u_amp[index], 1e-3)] * 2)
+    lo, hi = float(branch.lam.min()), float(branch.lam.max())
+    span = hi - lo
+    mult = 2 * branch.period_multiple
+    found = None
+    trials = [(side, f) for side in (+1, -1) for f in (1.0, 5.0, 15.0)]
+    for side, f in trials:
+        lam_try = lam_pd + side * f * offset * span
+        if not lo <= lam_try <= hi and stop is None:
+            continue
+        P_try = branch.params.with_values(**{vary: lam_try})
+        S2 = _Shooting(P_try, branch.model, None, mult, opts)
+        guesses = [x_pd + sgn * amp * v for amp in (0.01, 0.05, 0.2) for sgn in (1, -1)]
+        rest = models.initial_state(P_try, branch.model)
+        rest[0] = 0.05
+        for g0 in guesses + [x_pd + 0.05 * v, rest]:
+            if not any(g0 is g for g in guesses):
+                # settle (a subcritical PD jumps to a distant period-2T orbit), then shoot
+                from .sweeps import settle
+
+                st = settle(P_try, model=branch.model, y0=g0)
+                if st["diverged"] or st["response_periods"] != 2:
+                    continue
+                g0 = st["x_end"]
+            x, ok, _ = _newton_orbit(S2, g0, None, opts)
+            if ok and _is_period_two(S2, x, scale):
+                found = (lam_try, x, side)
+                break
+        if found:
+            break
+    if found is None:
+        raise ParameterError("index", index, "a period-doubling point with a period-2T orbit nearby",
+                             "shooting on 2T from the perturbed orbit converged only to the period-T orbit")
+    lam_try, x, side = found
+    if stop is None:
+        stop = hi if side > 0 else lo
+        if stop == lam_try:
+            stop = lam_try + side * offset * span
+    return follow_orbits(branch.params, model=branch.model, vary=vary, start=lam_try, stop=stop, x0=x,
+                         options=opts, continuation_options=continuation_options, period_multiple=mult,
+                         points=points)
+
+
+def _is_period_two(S2: _Shooting, x, scale) -> bool:
+    """True when the orbit through ``x`` is not already periodic with half its period."""
+    pk, T2 = S2.setup(None)
+    te = np.array([0.0, 0.5 * T2])
+    Y, n_out, status, *_ = integrate_raw(S2.mid, np.asarray(x, float), pk, te, S2.opts.rtol, S2.opts.atol)
+    return status == 0 and np.max(np.abs(Y[-1] - x) / scale) > 1e-4
+
+
+# ---- rows for the resonance CLI -----------------------------------------------------------------
+ROW_KEYS = ("branch", "phi_amp", "u_amp", "a1", "a2", "stable", "label", "multipliers")
+
+
+def resonance_rows(params: Parameters, *, model: str = "centered", vary: str = "Omega1", start: float,
+                   stop: float, points: int = 200, method: str = "orbits", options: OrbitOptions | None = None,
+                   follow_pd: bool = False) -> list[dict]:
+    """Resonance-curve rows of the full equations, the same columns as the multiple-scales rows.
+
+    Parameters
+    ----------
+    method : {"orbits", "sweep"}
+        ``orbits``: a branch of periodic orbits (``branch`` 0; 1 for the period-doubled branch
+        when ``follow_pd``), with stability from the Floquet multipliers and bifurcation labels.
+        ``sweep``: an up sweep (``branch`` 0) and a down sweep (``branch`` 1) of ``points`` values
+        each, settled by the stroboscopic-map criterion of :mod:`pendabsorb.sweeps`; ``stable``
+        is True where the sweep settled, ``multipliers`` is empty.
+
+    Returns
+    -------
+    list of dict
+        Keys ``<vary>, branch, phi_amp, u_amp, a1, a2, stable, label, multipliers``.
+    """
+    if method not in ("orbits", "sweep"):
+        raise ParameterError("method", method, "orbits or sweep (mst is the perturbation engine's)")
+    if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or not 2 <= points <= 100_000:
+        raise ParameterError("points", points, "an integer in [2, 100000]")
+    if method == "sweep":
+        from .sweeps import sweep
+
+        _check_vary(params, vary, start, stop)
+        res = sweep(params, model=model, vary=vary, values=np.linspace(start, stop, points), direction="both")
+        rows = []
+        for b, part in enumerate((res.up, res.down)):
+            for i in range(len(part.values)):
+                rows.append({vary: float(part.values[i]), "branch": b, "phi_amp": float(part.phi_amp[i]),
+                             "u_amp": float(part.u_amp[i]), "a1": float(part.a1[i]), "a2": float(part.a2[i]),
+                             "stable": bool(part.settled[i]), "label": "", "multipliers": ""})
+        return rows
+    br = follow_orbits(params, model=model, vary=vary, start=start, stop=stop, options=options, points=points)
+    branches = [br]
+    if follow_pd and br.indices("period-doubling"):
+        try:
+            branches.append(follow_period_doubled(br, options=options, points=points))
+        except ParameterError:
+            pass
+    rows = []
+    for b, B in enumerate(branches):
+        for i in range(len(B)):
+            rows.append({vary: float(B.lam[i]), "branch": b, "phi_amp": float(B.phi_amp[i]),
+                         "u_amp": float(B.u_amp[i]), "a1": float(B.a1[i]), "a2": float(B.a2[i]),
+                         "stable": bool(B.stable[i]), "label": B.label_at(i),
+                         "multipliers": format_multipliers(B.multipliers[i])})
+    return rows
+
+
+# ---- comparison with the multiple-scales engine -----------------------------------------------
+def compare_with_mst(full: OrbitBranch, mst_lam, mst_amp, mst_stable, *, mst_folds=(), quantity: str = "phi_amp"):
+    """Discrepancy between a multiple-scales branch and a full-equation branch.
+
+    Parameters
+    ----------
+    full : OrbitBranch
+    mst_lam, mst_amp, mst_stable : array_like
+        The MST branch (e.g. from ``pendabsorb.perturbation.resonance_curve``): parameter
+        values, amplitudes comparable with ``full.<quantity>`` (half peak-to-peak), stability.
+    mst_folds : sequence of float
+        Parameter values of the MST folds.
+
+    Returns
+    -------
+    dict
+        ``max_rel_gap`` (max over stable MST points of ``|A_mst - A_full| / A_full`` with
+        ``A_full`` the nearest stable full-equation amplitude at that lam, interpolated along
+        stable segments), ``n_compared``, ``full_folds``, ``mst_folds``, ``fold_gaps`` (each MST
+        fold minus the nearest full fold).
+    """
+    lam_f = np.asarray(full.lam)
+    amp_f = np.asarray(getattr(full, quantity))
+    st_f = np.asarray(full.stable)
+    mst_lam = np.asarray(mst_lam, float)
+    mst_amp = np.asarray(mst_amp, float)
+    mst_stable = np.asarray(mst_stable, bool)
+    gaps = []
+    for lam, A in zip(mst_lam[mst_stable], mst_amp[mst_stable]):
+        cands = []
+        for i in range(len(lam_f) - 1):
+            if not (st_f[i] and st_f[i + 1]):
+                continue
+            l0, l1 = lam_f[i], lam_f[i + 1]
+            if min(l0, l1) <= lam <= max(l0, l1) and l1 != l0:
+                w = (lam - l0) / (l1 - l0)
+                cands.append(amp_f[i] + w * (amp_f[i + 1] - amp_f[i]))
+        if cands:
+            Af = min(cands, key=lambda a: abs(a - A))
+            if Af > 0:
+                gaps.append(abs(A - Af) / Af)
+    ffolds = [float(lam_f[i]) for i in full.indices("fold")]
+    fold_gaps = [float(m - min(ffolds, key=lambda f: abs(f - m))) for m in mst_folds] if ffolds else []
+    return {"max_rel_gap": float(max(gaps)) if gaps else float("nan"), "n_compared": len(gaps),
+            "full_folds": ffolds, "mst_folds": [float(m) for m in mst_folds], "fold_gaps": fold_gaps}

@@ -1,0 +1,619 @@
+"""Up/down sweeps of the full equations, stroboscopic (Poincare) sections and spectra.
+
+A sweep steps a parameter (``Omega1``, ``Omega``, ``F``, ``a``, ``b`` or ``eps``) through a list
+of values, continuing the state from one value to the next as an experiment does, and at each
+value integrates until the transient has died out: the stroboscopic map ``x_k = x(kT)`` (``T``
+the forcing period) has converged.  Convergence is judged on the estimated *distance* to the
+fixed point, not on the last step alone: with light damping the map contracts by
+``rho ~ 1 - c T/2`` per period, so ``|x_{k+1} - x_k|`` understates the distance by ``1/(1-rho)``;
+``rho`` is estimated from the decay of the differences over each chunk of periods (the
+geometric tail, as in Aitken's method).  A period-2 response (``x_{k+2} = x_k``) is recognised
+too.  Each point then records amplitude (half peak-to-peak), RMS of the fluctuation and mean of
+``phi`` and ``u`` over one response period, and the harmonics ``a1, a2``.  Up and down sweeps
+through a fold region settle on different branches: the jumps and the hysteresis loop.
+
+Two engines run the same algorithm with the same settle criterion: ``"compiled"`` (the numba
+DOP853 of :mod:`pendabsorb.integrate`) and ``"scipy"`` (``solve_ivp(method="DOP853")`` on
+:func:`pendabsorb.models.rhs_python`), the baseline of ``bench/sweep.py``.
+
+This module imports numpy and scipy only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+from . import models
+from .errors import ParameterError
+from .integrate import integrate_raw
+from .orbits import VARY, _check_vary, linear_response, orbit_stats
+from .parameters import Parameters, _check_model
+
+__all__ = ["SweepOptions", "SweepBranch", "SweepResult", "sweep", "settle", "strobe_period", "poincare",
+           "PoincareSection", "spectrum", "Spectrum", "trajectory_spectrum", "WINDOWS"]
+
+WINDOWS = ("hann", "hamming", "blackman", "rect")
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """Options of the settling integration at each sweep point.
+
+    Parameters
+    ----------
+    rtol, atol : float
+        Integration tolerances.
+    settle_tol : float
+        Settled when the estimated distance of the stroboscopic map to its fixed point is below
+        ``settle_tol`` times the response size (per component: amplitude, or ``amp_floor``).
+    min_periods, max_periods : int
+        Forcing periods integrated at least / at most per point (the cap: then ``settled`` is
+        False and the statistics are those of the last ``record_unsettled`` periods).
+    chunk_periods : int
+        Periods per integration call (the convergence test runs once per chunk).
+    samples_per_period : int
+        Samples of the recorded period (amplitudes from the trigonometric interpolant).
+    record_unsettled : int
+        Periods recorded for a point that did not settle (quasi-periodic or chaotic motion).
+    amp_floor : tuple of float
+        Smallest (phi, u) sizes (rad, m) used to scale the differences: the absolute floor of
+        the criterion when a coordinate is at rest.
+    noise_factor : float
+        Differences below ``noise_factor * (atol + rtol |x|)`` are the integration's own noise
+        over one period and count as zero.
+    engine : {"compiled", "scipy"}
+    """
+
+    rtol: float = 1e-9
+    atol: float = 1e-11
+    settle_tol: float = 1e-5
+    min_periods: int = 20
+    max_periods: int = 20_000
+    chunk_periods: int = 20
+    samples_per_period: int = 64
+    record_unsettled: int = 20
+    amp_floor: tuple = (1e-5, 1e-6)
+    noise_factor: float = 300.0
+    engine: str = "compiled"
+
+    def __post_init__(self):
+        for name in ("rtol", "atol", "settle_tol", "noise_factor"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ParameterError(name, v, f"a finite {name} > 0")
+        for name, lo, hi in (("min_periods", 1, 10**8), ("max_periods", 1, 10**8), ("chunk_periods", 3, 100_000),
+                             ("samples_per_period", 8, 4096), ("record_unsettled", 1, 100_000)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+                raise ParameterError(name, v, f"an integer in [{lo}, {hi}]")
+        if self.max_periods < self.min_periods:
+            raise ParameterError("max_periods", self.max_periods, f"max_periods >= min_periods = {self.min_periods}")
+        if self.engine not in ("compiled", "scipy"):
+            raise ParameterError("engine", self.engine, "compiled or scipy")
+        fl = tuple(float(v) for v in self.amp_floor)
+        if len(fl) != 2 or not all(math.isfinite(v) and v > 0 for v in fl):
+            raise ParameterError("amp_floor", self.amp_floor, "two finite positive sizes (phi rad, u m)")
+        object.__setattr__(self, "amp_floor", fl)
+
+
+# ---- periods and parameter patches --------------------------------------------------------------
+def strobe_period(params: Parameters, max_denominator: int = 12, rational_tol: float = 1e-9) -> tuple[float, bool]:
+    """Stroboscopic period (s) and whether it is a true period of the forcing.
+
+    The common period when the forcing is periodic; with incommensurate torque and pivot
+    frequencies (quasi-periodic forcing) the torque's period, flagged False.
+    """
+    torque = params.Omega1 > 0 and params.F > 0
+    pivot = params.Omega > 0 and (params.a > 0 or params.b > 0)
+    if torque and pivot:
+        r = params.Omega / params.Omega1
+        fr = Fraction(r).limit_denominator(max_denominator)
+        if fr.numerator > 0 and abs(fr.numerator / fr.denominator - r) <= rational_tol * r:
+            return 2 * math.pi * fr.denominator / params.Omega1, True
+        return 2 * math.pi / params.Omega1, False
+    if torque:
+        return 2 * math.pi / params.Omega1, True
+    if pivot:
+        return 2 * math.pi / params.Omega, True
+    if params.Omega1 > 0:
+        return 2 * math.pi / params.Omega1, True
+    if params.Omega > 0:
+        return 2 * math.pi / params.Omega, True
+    raise ParameterError("Omega1", params.Omega1, "Omega1 > 0 or Omega > 0 rad/s",
+                         "a sweep settles onto the response to periodic forcing; without a forcing frequency "
+                         "there is no stroboscopic map")
+
+
+# ---- one point -------------------------------------------------------------------------------
+class _Integrator:
+    """The two engines behind one call: strobe/dense samples from ``x`` over ``t_eval``."""
+
+    def __init__(self, params: Parameters, model: str, opts: SweepOptions):
+        self.params, self.model, self.opts = params, model, opts
+        self.mid = models.model_id(model)
+        self.pk = models.pack(params, model)
+        self.n_rhs = 0
+        self.n_calls = 0
+        self._f = None
+
+    def run(self, x, t_eval):
+        self.n_calls += 1
+        if self.opts.engine == "compiled":
+            Y, n_out, status, _s, _a, _r, n_rhs = integrate_raw(self.mid, x, self.pk, t_eval, self.opts.rtol,
+                                                                 self.opts.atol)
+            self.n_rhs += n_rhs
+            return (Y if status == 0 and n_out == len(t_eval) else None)
+        from scipy.integrate import solve_ivp
+
+        if self._f is None:
+            self._f = models.rhs_python(self.params, self.model)
+        sol = solve_ivp(self._f, (t_eval[0], t_eval[-1]), x, method="DOP853", t_eval=t_eval, rtol=self.opts.rtol,
+                        atol=self.opts.atol)
+        self.n_rhs += sol.nfev
+        if sol.status != 0 or sol.y.shape[1] != len(t_eval) or not np.all(np.isfinite(sol.y)):
+            return None
+        return sol.y.T
+
+
+@dataclass(frozen=True)
+class _Point:
+    x_end: np.ndarray
+    stats: dict
+    settled: bool
+    response_periods: int  # 1, 2, or 0 when not settled
+    periods: int  # forcing periods integrated
+    distance: float  # estimated relative distance to the fixed point at the end
+    diverged: bool
+
+
+def _settle_impl(I: _Integrator, x, T: float, scale: np.ndarray, opts: SweepOptions) -> _Point:
+    m = opts.chunk_periods
+    te = np.arange(m + 1) * T
+    periods = 0
+    est = math.inf
+    resp = 0
+    while periods < opts.max_periods:
+        Y = I.run(x, te)
+        if Y is None:
+            return _Point(x_end=np.full(4, np.nan), stats={}, settled=False, response_periods=0, periods=periods,
+                          distance=math.inf, diverged=True)
+        periods += m
+        x = Y[-1].copy()
+        # per-period and per-two-period differences of the stroboscopic map, less the
+        # integration's own noise over a period (~steps x local tolerance), scaled
+        noise = opts.noise_factor * (opts.atol + opts.rtol * np.abs(Y[-1]))
+        d1 = np.max(np.maximum(np.abs(np.diff(Y, axis=0)) - noise[None, :], 0.0) / scale[None, :], axis=1)
+        d2 = np.max(np.maximum(np.abs(Y[2:] - Y[:-2]) - noise[None, :], 0.0) / scale[None, :], axis=1)
+        est1 = _distance(d1)
+        est2 = _distance(d2)
+        est = min(est1, est2)
+        if periods >= opts.min_periods and est <= opts.settle_tol:
+            resp = 1 if est1 <= opts.settle_tol else 2
+            break
+    settled = resp > 0
+    n_rec = resp if settled else opts.record_unsettled
+    N = opts.samples_per_period * n_rec
+    te = np.linspace(0.0, n_rec * T, N + 1)
+    Y = I.run(x, te)
+    if Y is None:
+        return _Point(x_end=np.full(4, np.nan), stats={}, settled=False, response_periods=0, periods=periods,
+                      distance=est, diverged=True)
+    if settled:
+        stats = orbit_stats(Y[:N], n_rec * T, I.params, I.model)
+    else:
+        stats = _window_stats(Y[:N], n_rec * T, I.params, I.model)
+    return _Point(x_end=Y[-1].copy(), stats=stats, settled=settled, response_periods=resp, periods=periods,
+                  distance=est, diverged=False)
+
+
+def _distance(d: np.ndarray) -> float:
+    """Estimated distance to the fixed point from the last difference and the decay rate."""
+    d = d[np.isfinite(d)]
+    if len(d) < 3:
+        return math.inf
+    last = d[-1]
+    if np.max(d[len(d) // 2:]) == 0.0:
+        return 0.0
+    half = len(d) // 2
+    a, b = np.max(d[:half]), np.max(d[half:])  # maxima over halves: robust to oscillating decay
+    if a <= 0:
+        return last
+    rho = (b / a) ** (1.0 / max(len(d) - half, 1)) if b > 0 else 0.0
+    rho = min(rho, 0.9999)
+    return float(np.max(d[half:]) / (1.0 - rho))
+
+
+def _window_stats(Y, window, params, model) -> dict:
+    """Statistics over a window that is not a period: sampled extrema, RMS, mean, and the
+    harmonics of a Hann-windowed FFT at the linear frequencies."""
+    out = {}
+    w1, w2 = params.omega_linear(model)
+    dt = window / len(Y)
+    for name, col, wj, key in (("phi", 0, w1, "a1"), ("u", 2, w2, "a2")):
+        y = Y[:, col]
+        mean = float(np.mean(y))
+        out[f"{name}_amp"] = 0.5 * float(np.max(y) - np.min(y))
+        out[f"{name}_rms"] = float(np.sqrt(np.mean((y - mean) ** 2)))
+        out[f"{name}_mean"] = mean
+        sp = spectrum(y, dt, window="hann")
+        out[key] = float(sp.amplitude[np.argmin(np.abs(sp.omega - wj))]) / params.eps
+    return out
+
+
+def _scale(stats: dict | None, lin: dict, T: float, opts: SweepOptions) -> np.ndarray:
+    w = 2 * math.pi / T
+    ap = max(stats.get("phi_amp", 0.0) if stats else 0.0, lin.get("phi_amp", 0.0), opts.amp_floor[0])
+    au = max(stats.get("u_amp", 0.0) if stats else 0.0, lin.get("u_amp", 0.0), opts.amp_floor[1])
+    return np.array([ap, ap * w, au, au * w])
+
+
+def settle(params: Parameters, *, model: str = "centered", y0=None, options: SweepOptions | None = None) -> dict:
+    """Integrate from ``y0`` (default the parameters' initial state) until settled; statistics.
+
+    Returns
+    -------
+    dict
+        ``phi_amp, u_amp, phi_rms, u_rms, phi_mean, u_mean, a1, a2, settled, response_periods,
+        periods, distance, diverged, x_end, n_rhs``.
+    """
+    opts = options or SweepOptions()
+    if not isinstance(params, Parameters):
+        raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
+    _check_model(model)
+    x = models.initial_state(params, model) if y0 is None else np.asarray(y0, dtype=float).ravel()
+    if x.shape != (4,) or not np.all(np.isfinite(x)):
+        raise ParameterError("y0", y0, "4 finite numbers [phi, dphi, u, du]")
+    T, _ = strobe_period(params)
+    I = _Integrator(params, model, opts)
+    pt = _settle_impl(I, x, T, _scale(None, _lin(params), T, opts), opts)
+    out = dict(pt.stats)
+    out.update(settled=pt.settled, response_periods=pt.response_periods, periods=pt.periods, distance=pt.distance,
+               diverged=pt.diverged, x_end=pt.x_end, n_rhs=I.n_rhs)
+    return out
+
+
+def _lin(params: Parameters) -> dict:
+    try:
+        return linear_response(params)
+    except (ParameterError, np.linalg.LinAlgError):
+        return {}
+
+
+# ---- sweeps -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SweepBranch:
+    """One sweep direction: per value, the settled statistics.
+
+    Attributes
+    ----------
+    values : ndarray (k,)
+        Parameter values in the order swept.
+    phi_amp, u_amp : ndarray
+        Half peak-to-peak (rad, m) over the recorded response period(s).
+    phi_rms, u_rms, phi_mean, u_mean, a1, a2 : ndarray
+    settled : ndarray of bool
+        The stroboscopic map converged within ``max_periods``.
+    response_periods : ndarray of int
+        1 (period T), 2 (period 2T) or 0 (not settled).
+    periods : ndarray of int
+        Forcing periods integrated to settle.
+    states : ndarray (k, 4)
+        State at the end of each point (the start of the next).
+    """
+
+    direction: str
+    values: np.ndarray
+    phi_amp: np.ndarray
+    u_amp: np.ndarray
+    phi_rms: np.ndarray
+    u_rms: np.ndarray
+    phi_mean: np.ndarray
+    u_mean: np.ndarray
+    a1: np.ndarray
+    a2: np.ndarray
+    settled: np.ndarray
+    response_periods: np.ndarray
+    periods: np.ndarray
+    states: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    def columns(self, vary: str) -> dict:
+        return {vary: self.values, "phi_amp": self.phi_amp, "u_amp": self.u_amp, "phi_rms": self.phi_rms,
+                "u_rms": self.u_rms, "phi_mean": self.phi_mean, "u_mean": self.u_mean, "a1": self.a1,
+                "a2": self.a2, "settled": self.settled.astype(float),
+                "response_periods": self.response_periods.astype(float), "periods": self.periods.astype(float)}
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Up and/or down sweep of ``vary`` with the options, counts and parameters that made it."""
+
+    vary: str
+    up: SweepBranch | None
+    down: SweepBranch | None
+    status: str
+    message: str
+    n_points: int
+    n_rhs: int
+    n_calls: int
+    params: Parameters
+    model: str
+    options: SweepOptions = field(repr=False)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "done"
+
+
+def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", values, direction: str = "both",
+          y0=None, options: SweepOptions | None = None, progress=None) -> SweepResult:
+    """Sweep ``vary`` up and/or down through ``values``, continuing the state point to point.
+
+    Parameters
+    ----------
+    params : Parameters
+    model : str
+    vary : str
+        One of :data:`pendabsorb.orbits.VARY`.
+    values : array_like
+        The values (any order; the up sweep takes them ascending, the down sweep descending).
+    direction : {"both", "up", "down"}
+        ``both``: up from ``y0``, then down from where the up sweep ended.
+    y0 : array_like (4,), optional
+        Start state (default: the parameters' initial state at the first value).
+    options : SweepOptions
+    progress : callable, optional
+        ``progress(done, total)`` after each point.
+
+    Returns
+    -------
+    SweepResult
+        Points that diverge are recorded as NaN (status ``"diverged"``, the sweep restarts from
+        the initial state).
+    """
+    opts = options or SweepOptions()
+    if not isinstance(opts, SweepOptions):
+        raise ParameterError("options", type(opts).__name__, "a SweepOptions")
+    if not isinstance(params, Parameters):
+        raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
+    _check_model(model)
+    if vary not in VARY:
+        raise ParameterError("vary", vary, "one of " + ", ".join(VARY))
+    vals = np.asarray(values, dtype=float).ravel()
+    if vals.size < 1 or not np.all(np.isfinite(vals)):
+        raise ParameterError("values", values, "one or more finite values")
+    if vals.size > 1:
+        _check_vary(params, vary, float(vals.min()), float(vals.max()))
+    if direction not in ("both", "up", "down"):
+        raise ParameterError("direction", direction, "both, up or down")
+    if y0 is not None:
+        y0 = np.asarray(y0, dtype=float).ravel()
+        if y0.shape != (4,) or not np.all(np.isfinite(y0)):
+            raise ParameterError("y0", y0, "4 finite numbers [phi, dphi, u, du]")
+    return _sweep_impl(params, model, vary, np.sort(vals), direction, y0, opts, progress)
+
+
+def _sweep_impl(params, model, vary, vals, direction, y0, opts, progress) -> SweepResult:
+    dirs = ["up", "down"] if direction == "both" else [direction]
+    total = len(vals) * len(dirs)
+    done = 0
+    n_rhs = n_calls = 0
+    x = None if y0 is None else y0.copy()
+    stats_prev = None
+    out = {}
+    any_div = False
+    for d in dirs:
+        order = vals if d == "up" else vals[::-1]
+        cols = {k: [] for k in ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2")}
+        settled, resp, periods, states = [], [], [], []
+        for lam in order:
+            P = params.with_values(**{vary: float(lam)})
+            if x is None:
+                x = models.initial_state(P, model)
+            T, _ = strobe_period(P)
+            I = _Integrator(P, model, opts)
+            pt = _settle_impl(I, x, T, _scale(stats_prev, _lin(P), T, opts), opts)
+            n_rhs += I.n_rhs
+            n_calls += I.n_calls
+            for k in cols:
+                cols[k].append(pt.stats.get(k, np.nan))
+            settled.append(pt.settled)
+            resp.append(pt.response_periods)
+            periods.append(pt.periods)
+            states.append(pt.x_end)
+            if pt.diverged:
+                any_div = True
+                x, stats_prev = None, None  # restart the next point from rest
+            else:
+                x, stats_prev = pt.x_end, pt.stats
+            done += 1
+            if progress is not None:
+                progress(done, total)
+        out[d] = SweepBranch(direction=d, values=np.array(order), settled=np.array(settled, dtype=bool),
+                             response_periods=np.array(resp, dtype=int), periods=np.array(periods, dtype=int),
+                             states=np.array(states), **{k: np.array(v, dtype=float) for k, v in cols.items()})
+    n_unsettled = sum(int(np.sum(~b.settled)) for b in out.values())
+    status = "diverged" if any_div else "done"
+    msg = (f"{total} points swept ({', '.join(dirs)}); {total - n_unsettled} settled, {n_unsettled} hit "
+           f"max_periods = {opts.max_periods}" + ("; some points diverged (NaN)" if any_div else ""))
+    return SweepResult(vary=vary, up=out.get("up"), down=out.get("down"), status=status, message=msg,
+                       n_points=total, n_rhs=n_rhs, n_calls=n_calls, params=params, model=model, options=opts)
+
+
+# ---- Poincare sections ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PoincareSection:
+    """Stroboscopic samples ``x(t_k)``, ``t_k = (skip + k + phase) T``."""
+
+    k: np.ndarray
+    t: np.ndarray
+    phi: np.ndarray
+    dphi: np.ndarray
+    u: np.ndarray
+    du: np.ndarray
+    period: float
+    periodic_forcing: bool
+    status: str
+    message: str
+    n_rhs: int
+    params: Parameters
+    model: str
+
+    def columns(self) -> dict:
+        return {"k": self.k, "t": self.t, "phi": self.phi, "dphi": self.dphi, "u": self.u, "du": self.du}
+
+
+def poincare(params: Parameters, *, model: str = "centered", periods: int = 500, skip_periods: int = 0,
+             phase: float = 0.0, y0=None, frequency: float | None = None, rtol: float = 1e-9,
+             atol: float = 1e-11) -> PoincareSection:
+    """Stroboscopic (Poincare) section of the trajectory from ``y0`` (default the initial state).
+
+    Parameters
+    ----------
+    periods : int
+        Number of section points (1 .. 10^6).
+    skip_periods : int
+        Periods skipped first (transient).
+    phase : float
+        Section phase as a fraction of the period, in [0, 1).
+    frequency : float, optional
+        Strobe at ``2 pi/frequency`` (rad/s) instead of the forcing period (which is the common
+        period, or the torque's for quasi-periodic forcing).
+    """
+    if not isinstance(params, Parameters):
+        raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
+    _check_model(model)
+    for name, v, lo, hi in (("periods", periods, 1, 10**6), ("skip_periods", skip_periods, 0, 10**7)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+            raise ParameterError(name, v, f"an integer in [{lo}, {hi}]")
+    if not (isinstance(phase, (int, float)) and 0.0 <= phase < 1.0):
+        raise ParameterError("phase", phase, "0 <= phase < 1 (fraction of the period)")
+    if frequency is not None:
+        if not (isinstance(frequency, (int, float)) and math.isfinite(frequency) and frequency > 0):
+            raise ParameterError("frequency", frequency, "a strobe frequency > 0 rad/s")
+        T, periodic = 2 * math.pi / frequency, True
+    else:
+        T, periodic = strobe_period(params)
+    x = models.initial_state(params, model) if y0 is None else np.asarray(y0, dtype=float).ravel()
+    if x.shape != (4,) or not np.all(np.isfinite(x)):
+        raise ParameterError("y0", y0, "4 finite numbers [phi, dphi, u, du]")
+    k = np.arange(periods)
+    t = (skip_periods + k + phase) * T
+    te = np.concatenate([[0.0], t]) if t[0] > 0 else t
+    if len(te) < 2:
+        te = np.array([0.0, T * 1e-12]) if t[0] == 0 else te
+    Y, n_out, status, _s, _a, _r, n_rhs = integrate_raw(models.model_id(model), x, models.pack(params, model), te,
+                                                        rtol, atol)
+    Y = Y[len(te) - len(t):]
+    n_ok = max(0, n_out - (len(te) - len(t)))
+    msg = f"{n_ok} section points, period {T:.10g} s" + ("" if periodic else
+                                                          " (torque period: the forcing is quasi-periodic)")
+    if status != 0:
+        msg = f"integration stopped after {n_ok} section points (status {status}): the motion diverged"
+    return PoincareSection(k=k[:n_ok], t=t[:n_ok], phi=Y[:n_ok, 0], dphi=Y[:n_ok, 1], u=Y[:n_ok, 2],
+                           du=Y[:n_ok, 3], period=T, periodic_forcing=periodic,
+                           status="success" if status == 0 else "diverged", message=msg, n_rhs=n_rhs,
+                           params=params, model=model)
+
+
+# ---- spectra ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Spectrum:
+    """One-sided amplitude spectrum: a sinusoid ``A cos(w t)`` on a bin shows ``amplitude = A``.
+
+    Attributes
+    ----------
+    omega : ndarray
+        Angular frequencies (rad/s); ``freq = omega/(2 pi)`` (Hz).
+    amplitude : ndarray
+        ``2 |sum w_j x_j e^{-i omega t_j}| / sum w_j`` (DC: without the 2), corrected for the
+        window's coherent gain.
+    window : str
+    n : int
+    dt : float
+    """
+
+    omega: np.ndarray
+    amplitude: np.ndarray
+    window: str
+    n: int
+    dt: float
+
+    @property
+    def freq(self) -> np.ndarray:
+        return self.omega / (2 * math.pi)
+
+    def peak(self) -> tuple[float, float]:
+        """(omega, amplitude) of the largest non-DC line."""
+        j = 1 + int(np.argmax(self.amplitude[1:])) if len(self.amplitude) > 1 else 0
+        return float(self.omega[j]), float(self.amplitude[j])
+
+
+def _window(name: str, n: int) -> np.ndarray:
+    if name == "hann":
+        return np.hanning(n + 1)[:-1] if n > 1 else np.ones(n)  # periodic form: exact coherent gain 1/2
+    if name == "hamming":
+        return np.hamming(n + 1)[:-1] if n > 1 else np.ones(n)
+    if name == "blackman":
+        return np.blackman(n + 1)[:-1] if n > 1 else np.ones(n)
+    return np.ones(n)
+
+
+def spectrum(x, dt: float, *, window: str = "hann", detrend: bool = True) -> Spectrum:
+    """Windowed FFT amplitude spectrum of uniformly sampled ``x`` (sample step ``dt`` s).
+
+    Parameters
+    ----------
+    x : array_like (n,), n >= 4
+    dt : float
+        Sample step (s), > 0.
+    window : {"hann", "hamming", "blackman", "rect"}
+    detrend : bool
+        Remove the mean first (the DC line is then the removed mean).
+    """
+    y = np.asarray(x, dtype=float).ravel()
+    if y.size < 4 or not np.all(np.isfinite(y)):
+        raise ParameterError("x", f"{y.size} samples", "at least 4 finite samples")
+    if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+        raise ParameterError("dt", dt, "a sample step > 0 s")
+    if window not in WINDOWS:
+        raise ParameterError("window", window, "one of " + ", ".join(WINDOWS))
+    mean = float(np.mean(y)) if detrend else 0.0
+    w = _window(window, y.size)
+    X = np.fft.rfft((y - mean) * w)
+    amp = 2.0 * np.abs(X) / np.sum(w)
+    amp[0] = abs(mean) if detrend else amp[0] / 2.0
+    if y.size % 2 == 0:
+        amp[-1] /= 2.0
+    omega = 2 * math.pi * np.fft.rfftfreq(y.size, dt)
+    return Spectrum(omega=omega, amplitude=amp, window=window, n=int(y.size), dt=float(dt))
+
+
+def trajectory_spectrum(traj, *, t_from: float | None = None, window: str = "hann") -> dict:
+    """Spectra of ``phi`` and ``u`` of a :class:`~pendabsorb.integrate.Trajectory` from ``t_from``.
+
+    Returns
+    -------
+    dict
+        ``{"omega": ..., "phi": amplitudes, "u": amplitudes, "window": window}``.
+    """
+    t = np.asarray(traj.t)
+    if len(t) < 4:
+        raise ParameterError("trajectory", len(t), "at least 4 samples")
+    dts = np.diff(t)
+    dt = float(dts.mean())
+    if np.max(np.abs(dts - dt)) > 1e-9 * max(dt, 1.0):
+        raise ParameterError("trajectory", "non-uniform", "uniformly sampled times")
+    i0 = 0 if t_from is None else int(np.searchsorted(t, t_from))
+    if len(t) - i0 < 4:
+        raise ParameterError("t_from", t_from, f"a time leaving >= 4 samples (t_end = {t[-1]:g} s)")
+    sp = spectrum(np.asarray(traj.phi)[i0:], dt, window=window)
+    su = spectrum(np.asarray(traj.u)[i0:], dt, window=window)
+    return {"omega": sp.omega, "phi": sp.amplitude, "u": su.amplitude, "window": window}
+
