@@ -108,7 +108,7 @@ def static_sag(k1: float, k2: float, m: float, g: float) -> float:
     if al < 0:
         # k1 u + k2 u^3 peaks at u* = sqrt(k1/(3|k2|)); the stable root lies below it.
         ustar = math.sqrt(w2 / (3 * -al))
-        peak = w2 * ustar + al * ustar**3
+        peak = 2.0 / 3.0 * w2 * ustar  # = w2 u* + al u*^3, without overflowing u*^3
         if peak <= g * (1 + 1e-9):
             kmin = -(4 * k1**3) / (27 * (m * g) ** 2)
             raise ParameterError(
