@@ -109,6 +109,27 @@ def test_arbitrary_sorted_output_times():
     assert np.max(np.abs(Y - ref.sol(t_eval).T)) <= 1e-9
 
 
+def test_any_state_dimension_variational_system():
+    """The core is n-generic: the 20-dim variational system (models.rhs ids >= 10) vs solve_ivp."""
+    if not hasattr(models, "VARIATIONAL"):
+        pytest.skip("models.rhs has no variational systems yet")
+    params = Parameters.preset("primary", "exact")
+    mid = models.VARIATIONAL + models.MODEL_ID["exact"]
+    p = models.pack(params, "exact")
+    y0 = np.concatenate([models.initial_state(params, "exact"), np.eye(4).ravel()])
+
+    def fun(t, y):  # scipy drives the same compiled RHS: this isolates the integrator
+        dy = np.empty(20)
+        models.rhs(mid, t, np.ascontiguousarray(y), p, dy)
+        return dy
+
+    t_eval = np.linspace(0.0, 10.0, 51)
+    Y, n_out, status, *_ = integrate_raw(mid, y0, p, t_eval, 1e-11, 1e-13)
+    ref = solve_ivp(fun, (0.0, 10.0), y0, method="DOP853", rtol=1e-12, atol=1e-14, t_eval=t_eval)
+    assert status == 0 and n_out == 51 and Y.shape == (51, 20)
+    assert np.max(np.abs(Y - ref.y.T) / (1.0 + np.abs(ref.y.T))) <= 1e-8
+
+
 # ---- convergence order -------------------------------------------------------------------------
 def test_fixed_step_error_shows_order_eight():
     """Global error at t = 10 s vs constant h: log-log slope ~ 8 (a wrong coefficient drops it)."""
