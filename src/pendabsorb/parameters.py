@@ -82,8 +82,9 @@ def _check_finite(name: str, value: Any) -> float:
         raise ParameterError(name, value, "a finite real number")
     try:
         v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, value, "a finite real number") from None
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond float range (JSON 1e400-style)
+        raise ParameterError(name, "<huge number>" if isinstance(value, int) else value,
+                             "a finite real number") from None
     if not math.isfinite(v):
         raise ParameterError(name, value, "a finite real number")
     if abs(v) > _BOUND:
@@ -434,6 +435,8 @@ def load_parameters(source: str | Mapping) -> tuple[Parameters, str | None]:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ParameterError("--params", "<file>", "valid JSON", str(exc)) from None
+        except RecursionError:  # a nesting bomb such as "[[[[..." must not crash the CLI
+            raise ParameterError("--params", "<file>", "valid JSON nested at most a few levels deep") from None
     if not isinstance(data, Mapping):
         raise ParameterError("--params", type(data).__name__, "a JSON object")
     block = data.get("parameters", data) if "format" in data or "parameters" in data else data
