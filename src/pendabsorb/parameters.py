@@ -115,7 +115,8 @@ def static_sag(k1: float, k2: float, m: float, g: float) -> float:
             raise ParameterError(
                 "k2", k2, f"k2 > {kmin:.6g} N/m^3 for these k1, m, g",
                 "no static equilibrium of the absorber exists: the softening spring cannot carry m g")
-        lo, hi = 0.0, ustar
+        # on [0, u*] the force is >= 2/3 of the linear one, so the root is below 1.5 g/w2
+        lo, hi = g / w2, min(ustar, 1.5 * g / w2)
     else:  # the root lies below both the linear and the pure-cubic sag
         lo, hi = 0.0, min(g / w2, (g / al) ** (1.0 / 3.0))
     # Newton from the linear guess, safeguarded by bisection on [lo, hi].
