@@ -1,0 +1,149 @@
+"""Sweeps against periodic orbits and Floquet stability; Poincare sections; spectra."""
+
+import math
+
+import numpy as np
+import pytest
+
+from pendabsorb import Parameters
+from pendabsorb.errors import ParameterError
+from pendabsorb.orbits import follow_orbits, periodic_orbit
+from pendabsorb.presets import preset
+from pendabsorb.sweeps import SweepOptions, poincare, settle, spectrum, sweep, trajectory_spectrum
+
+
+@pytest.fixture(scope="module")
+def hysteresis():
+    """A hardening primary resonance with a wide fold window, computed both ways."""
+    p = preset("primary", "centered", eps=0.1).with_values(f_hat=3.0)
+    w1 = p.Omega1
+    br = follow_orbits(p, model="centered", vary="Omega1", start=0.995 * w1, stop=1.02 * w1, points=80)
+    vals = w1 * np.array([0.998, 1.000, 1.002, 1.004, 1.0055, 1.007, 1.009, 1.012])
+    sw = sweep(p, model="centered", vary="Omega1", values=vals, options=SweepOptions(settle_tol=1e-5))
+    return p, br, sw
+
+
+def _orbit_amps_at(br, lam):
+    """Amplitudes and stability of every branch point-pair bracketing ``lam`` (interpolated)."""
+    out = []
+    for i in range(len(br) - 1):
+        l0, l1 = br.lam[i], br.lam[i + 1]
+        if min(l0, l1) <= lam <= max(l0, l1) and l0 != l1:
+            w = (lam - l0) / (l1 - l0)
+            amp = br.phi_amp[i] + w * (br.phi_amp[i + 1] - br.phi_amp[i])
+            out.append((amp, bool(br.stable[i] and br.stable[i + 1]), bool(br.stable[i] or br.stable[i + 1])))
+    return out
+
+
+def test_sweeps_settle_only_on_floquet_stable_orbits(hysteresis):
+    p, br, sw = hysteresis
+    assert sw.status == "done" and sw.up.settled.all() and sw.down.settled.all()
+    for part in (sw.up, sw.down):
+        for lam, A, x in zip(part.values, part.phi_amp, part.states):
+            # the settled state is a periodic orbit (shooting from it converges to it) and
+            # its Floquet multipliers call it stable
+            orb = periodic_orbit(p.with_values(Omega1=float(lam)), model="centered", x0=x)
+            assert orb.success and orb.stable, (lam, A, orb.multipliers)
+            assert orb.stats["phi_amp"] == pytest.approx(A, rel=1e-4)
+            # settled to within ~10 settle_tol of the orbit (phi and dphi scaled as phi_amp, w phi_amp)
+            assert np.max(np.abs(orb.x0 - x)[:2] / (A * np.array([1.0, lam]))) < 1e-4
+            cands = _orbit_amps_at(br, lam)
+            assert cands, lam
+            for amp, _st, any_st in cands:
+                if not any_st:  # never where the branch's unstable orbit is
+                    assert abs(amp - A) > 0.05 * A
+
+
+def test_hysteresis_in_the_fold_window(hysteresis):
+    p, br, sw = hysteresis
+    f1, f2 = sorted(br.lam[br.indices("fold")])
+    up = dict(zip(np.round(sw.up.values, 12), sw.up.phi_amp))
+    down = dict(zip(np.round(sw.down.values, 12), sw.down.phi_amp))
+    inside = [v for v in up if f1 < v < f2]
+    outside = [v for v in up if not f1 - 1e-3 < v < f2 + 1e-3]
+    assert inside and outside
+    # hardening: the up sweep rides the upper branch (until, with finite steps, it jumps a
+    # little before the fold), the down sweep the lower one
+    assert sum(up[v] > 2 * down[v] for v in inside) >= 2
+    assert all(up[v] >= down[v] * (1 - 1e-4) for v in inside)
+    for v in outside:
+        assert up[v] == pytest.approx(down[v], rel=1e-4)
+
+
+def test_scipy_engine_same_point():
+    # the baseline engine runs the same algorithm: same settled amplitudes
+    p = preset("primary", "centered", eps=0.1).with_values(c1_hat=3.0, c2_hat=3.0)
+    opts = SweepOptions(settle_tol=1e-4, chunk_periods=10)
+    a = settle(p, model="centered", options=opts)
+    b = settle(p, model="centered", options=SweepOptions(settle_tol=1e-4, chunk_periods=10, engine="scipy"))
+    assert a["settled"] and b["settled"]
+    assert a["phi_amp"] == pytest.approx(b["phi_amp"], rel=1e-6)
+    assert a["periods"] == b["periods"]
+
+
+def test_period_two_response_recognised():
+    p = preset("saturation", "centered", eps=0.1).with_values(a=1e-4, phi0=0.01)
+    r = settle(p, model="centered")
+    assert r["settled"] and r["response_periods"] == 2 and r["phi_amp"] > 1e-3
+
+
+def test_poincare_of_linear_response_is_a_point_and_matches_closed_form():
+    p = preset("primary", "linear", eps=0.1).with_values(c1_hat=5.0, phi0=0.0)
+    sec = poincare(p, model="linear", periods=5, skip_periods=400)
+    assert sec.status == "success" and len(sec.t) == 5
+    T = 2 * math.pi / p.Omega1
+    np.testing.assert_allclose(np.diff(sec.t), T, rtol=1e-12)
+    r = p.reduced
+    I0 = r.inertia0["linear"]
+    k = p.g * (1 / r.ellc + r.beta * r.u_s["linear"])
+    Q = r.f / (k - I0 * p.Omega1**2 + 1j * r.c1 * p.Omega1)
+    np.testing.assert_allclose(sec.phi, Q.real, atol=1e-7 * abs(Q))  # transient left: ~exp(-c t)
+    with pytest.raises(ParameterError):
+        poincare(p, model="linear", phase=1.0)
+
+
+def test_poincare_quasi_periodic_forcing_fills_a_curve():
+    p = Parameters(F=0.05, Omega1=2.5, Omega=2.5 * math.sqrt(2), b=0.003, C1=0.3, C2=0.3, phi0=0.0)
+    sec = poincare(p, model="centered", periods=50, skip_periods=200)
+    assert not sec.periodic_forcing and "quasi-periodic" in sec.message
+    assert np.std(sec.phi) > 1e-4  # a closed curve, not a fixed point
+
+
+@pytest.mark.parametrize("window", ["hann", "hamming", "blackman", "rect"])
+def test_spectrum_recovers_amplitude_and_frequency(window):
+    dt, n = 0.01, 4096
+    t = np.arange(n) * dt
+    k = 137  # on a bin: exact for every window
+    w = 2 * math.pi * k / (n * dt)
+    sp = spectrum(0.3 + 0.7 * np.cos(w * t + 0.4) + 0.05 * np.sin(3 * w * t), dt, window=window)
+    wp, ap = sp.peak()
+    assert wp == pytest.approx(w, rel=1e-12)
+    assert ap == pytest.approx(0.7, rel=1e-10)
+    assert sp.amplitude[3 * k] == pytest.approx(0.05, rel=1e-8)
+    assert sp.amplitude[0] == pytest.approx(0.3, rel=1e-12)
+    with pytest.raises(ParameterError):
+        spectrum([1.0, 2.0], dt)
+
+
+def test_trajectory_spectrum_peak_at_forcing():
+    from pendabsorb.integrate import simulate
+
+    p = preset("primary", "centered", eps=0.1).with_values(c1_hat=5.0)
+    tr = simulate(p, model="centered", t_end=400.0, points=8001)
+    sp = trajectory_spectrum(tr, t_from=200.0)
+    j = 1 + np.argmax(sp["phi"][1:])
+    assert abs(sp["omega"][j] - p.Omega1) <= sp["omega"][1] - sp["omega"][0]
+
+
+def test_sweep_validation():
+    p = preset("primary", "centered", eps=0.1)
+    with pytest.raises(ParameterError):
+        sweep(p, vary="k1", values=[1, 2])
+    with pytest.raises(ParameterError):
+        sweep(p, vary="Omega1", values=[np.nan])
+    with pytest.raises(ParameterError):
+        sweep(p, vary="Omega1", values=[1.0, 2.0], direction="sideways")
+    with pytest.raises(ParameterError):
+        SweepOptions(engine="fortran")
+    with pytest.raises(ParameterError):
+        settle(Parameters(), model="centered")  # nothing forces it: no stroboscopic map
