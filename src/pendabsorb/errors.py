@@ -27,7 +27,10 @@ class ParameterError(PendabsorbError, ValueError):
         self.name = name
         self.value = value
         self.allowed = allowed
-        msg = f"{name} = {value!r} is not allowed: {allowed}"
+        # a name the user typed may hold newlines or control characters: show those escaped so
+        # the message stays one line and cannot rewrite a terminal or the page
+        shown = name if not isinstance(name, str) or name.isprintable() else repr(name)
+        msg = f"{shown} = {value!r} is not allowed: {allowed}"
         if hint:
             msg += f" ({hint})"
         super().__init__(msg)

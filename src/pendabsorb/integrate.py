@@ -379,7 +379,7 @@ def _finite(name: str, value) -> float:
         raise ParameterError(name, value, "a finite real number")
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: int beyond float range
         raise ParameterError(name, value, "a finite real number") from None
     if not math.isfinite(v):
         raise ParameterError(name, value, "a finite real number")

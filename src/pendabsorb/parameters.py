@@ -432,6 +432,8 @@ def load_parameters(source: str | Mapping) -> tuple[Parameters, str | None]:
                     text = fh.read()
             except OSError as exc:
                 raise ParameterError("--params", source, "a readable JSON file", str(exc)) from None
+            except UnicodeDecodeError:  # a binary or latin-1 file: say so instead of a traceback
+                raise ParameterError("--params", source, "a UTF-8 text file of JSON") from None
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:

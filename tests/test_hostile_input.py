@@ -1,0 +1,326 @@
+"""Hostile input over the API and the CLI: every bad value gets a clear message, never a crash.
+
+The threat model is a student on a shared server (docs/server.md): anything they can type --
+URL values, widget values, ``--params`` files, CLI flags -- must end in either a valid result
+or a :class:`~pendabsorb.errors.ParameterError` naming what was wrong (exit code 2 and one line
+on stderr for the CLI), never a traceback, a hang or NaN output.  Hypothesis generates the
+inputs; the properties are "ParameterError or a finite, valid result".
+"""
+
+import io
+import json
+import math
+import os
+import subprocess
+import sys
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from pendabsorb import cli
+from pendabsorb.errors import ParameterError
+from pendabsorb.limits import BudgetExceeded, Deadline, Limits
+from pendabsorb.parameters import PHYSICAL_NAMES, SCALED_NAMES, Parameters, apply_overrides, load_parameters
+from pendabsorb.serve import options_from_env
+
+FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+# values a student (or a script) can put anywhere a number is expected
+hostile_number = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, -0.0, 1e-320, 5e-324, 1e308, -1e308, 1e6, 1e6 + 1, -1e6 - 1]),
+    st.integers(min_value=-(10**400), max_value=10**400),
+)
+hostile_value = st.one_of(hostile_number, st.booleans(), st.none(), st.text(max_size=12),
+                          st.lists(st.floats(), max_size=3), st.dictionaries(st.text(max_size=3), st.integers(),
+                                                                              max_size=2))
+hostile_text = st.one_of(
+    st.text(max_size=30),
+    st.sampled_from(["nan", "NaN", "inf", "-inf", "Infinity", "1e400", "-1e400", "0x10", "1_000", " 5 ", "",
+                     "1e-400", "10" * 40, "\x00", "5;rm -rf /", "<script>alert(1)</script>", "1,5", "½"]),
+)
+
+
+def _finite(p: Parameters) -> bool:
+    return all(math.isfinite(v) for v in p.as_dict().values())
+
+
+def _param_error_names_something(exc: ParameterError) -> None:
+    assert isinstance(exc, ValueError)
+    # the name is what the user typed (possibly an empty key), followed by the allowed range
+    shown = exc.name if exc.name.isprintable() else repr(exc.name)
+    assert isinstance(exc.name, str) and str(exc).startswith(shown) and "is not allowed:" in str(exc)
+    assert "\n" not in str(exc).split("is not allowed:")[0]
+    assert str(exc).split("is not allowed:", 1)[1].strip()
+
+
+# ---- API: parameters -------------------------------------------------------------------------
+@FAST
+@given(st.dictionaries(st.sampled_from(PHYSICAL_NAMES), hostile_value, max_size=6))
+def test_parameters_are_valid_or_refused_by_name(kw):
+    try:
+        p = Parameters(**kw)
+    except ParameterError as exc:
+        _param_error_names_something(exc)
+        assert exc.name in PHYSICAL_NAMES
+    else:
+        assert _finite(p)
+        r = p.reduced
+        assert all(math.isfinite(v) for v in (r.beta, r.ellc, r.W1, r.omega1_eq5, r.omega2))
+
+
+@FAST
+@given(st.dictionaries(st.one_of(st.sampled_from(PHYSICAL_NAMES + SCALED_NAMES), st.text(max_size=8)),
+                       hostile_value, max_size=5))
+def test_overrides_with_unknown_keys_and_bad_values(kw):
+    try:
+        p = apply_overrides(Parameters(), kw)
+    except ParameterError as exc:
+        _param_error_names_something(exc)
+    else:
+        assert _finite(p)
+
+
+json_leaf = st.one_of(st.none(), st.booleans(), st.floats(allow_nan=True, allow_infinity=True),
+                      st.integers(min_value=-(10**400), max_value=10**400), st.text(max_size=8))
+json_value = st.recursive(json_leaf, lambda c: st.one_of(st.lists(c, max_size=3),
+                                                         st.dictionaries(st.text(max_size=6), c, max_size=3)),
+                          max_leaves=8)
+param_doc = st.one_of(
+    st.dictionaries(st.sampled_from(PHYSICAL_NAMES), json_value, max_size=5),
+    st.builds(lambda b, m: {"format": "pendabsorb-parameters", "parameters": b, "model": m},
+              st.one_of(json_value, st.dictionaries(st.sampled_from(PHYSICAL_NAMES), json_leaf, max_size=5)),
+              st.one_of(json_leaf, st.sampled_from(["exact", "centered", "printed", "linear"]))),
+    json_value,
+)
+nasty_text = st.one_of(
+    st.text(max_size=60),
+    st.sampled_from(["", "{", "}", "{}", "[]", "null", '{"k1": }', '{"k1": NaN}', '{"k1": Infinity}',
+                     '{"k1": -Infinity}', '{"k1": 1' + "0" * 400 + "}", '{"k1": 1e400}', "[" * 50_000,
+                     '{"a":' * 50_000, '{"k1": 20, "k1": "x"}', "\ufeff{}", '{"parameters": 5}',
+                     '{"format": "pendabsorb-parameters"}', '{"model": "warp"}', '{"eps": 0.1}\x00']),
+)
+
+
+@FAST
+@given(st.one_of(param_doc.map(lambda d: json.dumps(d, allow_nan=True)), nasty_text))
+def test_params_text_is_loaded_or_refused_by_name(text):
+    try:
+        p, model = load_parameters(text if text.lstrip().startswith("{") else "{}" if not text else text)
+    except ParameterError as exc:
+        _param_error_names_something(exc)
+    else:
+        assert _finite(p)
+        assert model is None or model in ("printed", "centered", "exact", "linear")
+
+
+@FAST
+@given(param_doc)
+def test_params_mapping_is_loaded_or_refused(doc):
+    try:
+        p, _ = load_parameters(doc) if isinstance(doc, dict) else load_parameters(json.dumps(doc))
+    except ParameterError as exc:
+        _param_error_names_something(exc)
+    else:
+        assert _finite(p)
+
+
+# ---- API: per-request limits and server options ------------------------------------------------
+LIMIT_VARS = ("PENDABSORB_MAX_T_END", "PENDABSORB_MAX_POINTS", "PENDABSORB_MAX_SWEEP_POINTS",
+              "PENDABSORB_MAX_CONTINUATION_POINTS", "PENDABSORB_COMPUTE_BUDGET_S")
+
+
+@FAST
+@given(st.dictionaries(st.sampled_from(LIMIT_VARS), hostile_text, max_size=3))
+def test_limits_from_hostile_environment(env):
+    try:
+        lim = Limits.from_env(env)
+    except ParameterError as exc:
+        assert exc.name in env  # the message names the variable the operator must fix
+    else:
+        assert all(math.isfinite(v) and v > 0 for v in lim.as_dict().values())
+
+
+@FAST
+@given(st.dictionaries(st.sampled_from(["t_end", "points", "sweep_points", "continuation_points"]), hostile_value,
+                       min_size=1, max_size=4))
+def test_limit_checks_refuse_by_name_and_clip_to_the_cap(req):
+    lim = Limits(max_t_end=100.0, max_points=1000, max_sweep_points=10, max_continuation_points=50)
+    try:
+        lim.check(**req)
+    except ParameterError as exc:
+        assert exc.name in req
+        over = [k for k in req if "of this server" in str(exc)]
+        if over:
+            assert "PENDABSORB_MAX_" in str(exc)  # the user learns the cap, the operator its knob
+    try:
+        values, notes = lim.clip(**req)
+    except ParameterError as exc:
+        assert exc.name in req
+    else:
+        caps = {"t_end": 100.0, "points": 1000, "sweep_points": 10, "continuation_points": 50}
+        for k, v in values.items():
+            assert v is None or 0 < v <= caps[k]
+        assert len(notes) == sum(1 for k, v in req.items() if v is not None and float(v) > caps[k])
+
+
+def test_deadline_cancels_with_a_message():
+    now = [0.0]
+    d = Deadline(2.0, clock=lambda: now[0])
+    d.check()
+    now[0] = 2.5
+    with pytest.raises(BudgetExceeded) as ei:
+        d.check("the sweep")
+    assert isinstance(ei.value, ParameterError) and "the sweep was cancelled after 2.5 s" in str(ei.value)
+    assert "PENDABSORB_COMPUTE_BUDGET_S" in str(ei.value)
+
+
+SERVE_VARS = ("PENDABSORB_ADDRESS", "PENDABSORB_PORT", "PENDABSORB_ALLOW_WEBSOCKET_ORIGIN", "PENDABSORB_NUM_PROCS",
+              "PENDABSORB_MAX_SESSIONS", "PENDABSORB_UNUSED_SESSION_LIFETIME", "PENDABSORB_DASK_SCHEDULER",
+              "PENDABSORB_USE_XHEADERS", "PENDABSORB_SESSION_TOKEN_EXPIRATION")
+
+
+@FAST
+@given(st.dictionaries(st.sampled_from(SERVE_VARS), hostile_text, max_size=3))
+def test_serve_options_from_hostile_environment(env):
+    try:
+        o = options_from_env(env)
+    except ParameterError as exc:
+        assert exc.name in env
+    else:
+        assert 0 <= o.port <= 65535 and 1 <= o.num_procs <= 32 and o.max_sessions >= 1
+
+
+# ---- API: the integrator and the dashboard's service ------------------------------------------
+@FAST
+@given(t_end=hostile_value, points=hostile_value)
+def test_simulate_refuses_bad_spans_by_name(t_end, points):
+    from pendabsorb import simulate
+
+    # keep the legal corner cheap: a valid request may not ask for a long run in this test
+    if isinstance(t_end, (int, float)) and not isinstance(t_end, bool) and 0 < t_end and t_end > 50:
+        t_end = -abs(t_end)
+    if isinstance(points, int) and not isinstance(points, bool) and points > 5000:
+        points = -points
+    try:
+        tr = simulate(Parameters(), t_end=t_end, points=points)
+    except ParameterError as exc:
+        _param_error_names_something(exc)
+    else:
+        assert np.all(np.isfinite(tr.phi)) and np.all(np.isfinite(tr.u))
+
+
+def test_a_diverging_simulation_is_reported_not_plotted_as_nan():
+    from pendabsorb import simulate
+
+    # a strongly forced, undamped pendulum on a soft spring: the state runs away
+    p = Parameters(F=2e4, Omega1=3.0, k1=0.5, k2=-0.001, m=0.1, phi0=3.0, dphi0=1e3)
+    tr = simulate(p, model="printed", t_end=50.0, points=501)
+    assert not tr.success and tr.status != "ok" and tr.message
+    assert np.all(np.isfinite(tr.phi)) and np.all(np.isfinite(tr.u))
+
+
+@FAST
+@given(t_end=hostile_value, points=hostile_value, model=st.one_of(st.text(max_size=8), hostile_value))
+def test_service_requests_refuse_bad_values_by_name(t_end, points, model):
+    svc = pytest.importorskip("pendabsorb.service")
+    try:
+        svc.RunRequest(Parameters(), model=model, t_end=t_end, points=points)
+    except ParameterError as exc:
+        _param_error_names_something(exc)
+
+
+# ---- CLI -----------------------------------------------------------------------------------------
+def _main(argv):
+    """Run the CLI in-process: (exit code, stdout, stderr); any exception but SystemExit fails."""
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        try:
+            rc = cli.main(argv)
+        except SystemExit as exc:
+            rc = exc.code
+    return rc, out.getvalue(), err.getvalue()
+
+
+def _check_cli(rc, err):
+    assert rc in (0, 2), (rc, err)
+    assert "Traceback" not in err
+    if rc == 2:
+        lines = err.strip().split("\n")
+        assert lines and lines[-1].startswith("pendabsorb: error:")
+        # argparse prints usage above its one-line error; ours is the single line
+        assert len([ln for ln in lines if not ln.startswith("usage:") and not ln.startswith(" ")]) == 1, err
+
+
+@FAST
+@given(st.one_of(param_doc.map(lambda d: json.dumps(d, allow_nan=True)), nasty_text))
+def test_cli_params_file_never_tracebacks(tmp_path_factory, text):
+    path = tmp_path_factory.mktemp("p") / "p.json"
+    path.write_text(text, encoding="utf-8", errors="surrogatepass") if False else path.write_bytes(
+        text.encode("utf-8", "surrogatepass"))
+    rc, out, err = _main(["info", "--json", "--params", str(path)])
+    _check_cli(rc, err)
+    if rc == 0:
+        doc = json.loads(out)
+        assert all(math.isfinite(v) for v in doc["parameters"].values())
+
+
+flag_value = st.one_of(hostile_text, hostile_number.map(repr))
+
+
+@FAST
+@given(st.lists(st.tuples(st.sampled_from(["--set", "--preset", "--model", "--t-end", "--points", "--rtol",
+                                           "--atol", "--solution", "--resonance", "--bogus", "--params"]),
+                          flag_value), max_size=3),
+       st.sampled_from(["simulate", "info"]))
+def test_cli_hostile_flags_exit_0_or_2_with_one_line(tmp_path_factory, flags, command):
+    argv = [command]
+    for flag, value in flags:
+        if flag == "--set" and "=" not in value:
+            value = f"{np.random.default_rng(len(value)).choice(PHYSICAL_NAMES + SCALED_NAMES)}={value}"
+        argv += [flag, value]
+    if command == "simulate":
+        # bound the legal corner: at most a short run, written to a temp file
+        argv = [a for a in argv]
+        argv += ["--t-end", "0.5", "--points", "11"] if "--t-end" not in argv else []
+        argv += ["--out", str(tmp_path_factory.mktemp("o") / "o.csv")]
+    rc, out, err = _main(argv)
+    if command == "simulate" and rc == 0 and "--t-end" in argv:
+        pass
+    _check_cli(rc, err)
+
+
+@pytest.mark.parametrize("text", ['{"k1": 1' + "0" * 400 + "}", "[" * 100_000, '{"k1": NaN}', '{"zz": 1}',
+                                  '{"k1": "20"}', "not json", '{"model": "warp"}', "\xff\xfe".encode("latin-1")
+                                  .decode("latin-1")])
+def test_cli_process_bad_params_file_exit_2_one_line(tmp_path, text):
+    path = tmp_path / "p.json"
+    path.write_bytes(text.encode("latin-1") if "\xff" in text else text.encode())
+    r = subprocess.run([sys.executable, "-m", "pendabsorb.cli", "info", "--params", str(path)],
+                       capture_output=True, text=True, timeout=120, env=dict(os.environ, PYTHONFAULTHANDLER="0"))
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith("pendabsorb: error:")
+
+
+def test_cli_missing_and_directory_params_file(tmp_path):
+    for path in (tmp_path / "nope.json", tmp_path):
+        rc, _, err = _main(["info", "--params", str(path)])
+        assert rc == 2 and "--params" in err
+        _check_cli(rc, err)
+
+
+def test_cli_huge_points_and_span_are_refused(tmp_path):
+    for argv in (["--points", str(10**12)], ["--t-end", "1e300"], ["--t-end", "nan"], ["--t-end", "-inf"],
+                 ["--points", "1e3"], ["--rtol", "nan"], ["--atol", "-1"]):
+        rc, _, err = _main(["simulate", *argv, "--out", str(tmp_path / "x.csv")])
+        assert rc == 2, (argv, err)
+        _check_cli(rc, err)
+
+
+def test_fixture_paths_exist():
+    assert Path(__file__).with_name("fixtures").is_dir()
