@@ -60,9 +60,10 @@ def _rhs_loop(model, y, p, n, chained, dy):
 guard_numba_cache([_rhs_loop], [models.__file__], "bench-integrate.models-stamp")
 
 
-def rhs_cost(model_id: int, y0: np.ndarray, p: np.ndarray, chained: bool, n: int = 1_000_000,
-             repeats: int = 5) -> float:
-    """Seconds per compiled RHS evaluation (best of ``repeats``)."""
+def rhs_cost(model_id: int, y0: np.ndarray, p: np.ndarray, chained: bool, n: int = 100_000,
+             repeats: int = 10) -> float:
+    """Seconds per compiled RHS evaluation (best of ``repeats`` loops of ``n``; short loops, so
+    the best of them dodges other jobs' bursts on a shared machine)."""
     y, dy = y0.copy(), np.zeros_like(y0)
     _rhs_loop(model_id, y, p, 10, chained, dy)  # compile / load
     best = np.inf
@@ -131,15 +132,21 @@ def main(argv=None) -> int:
 
     # interleaved rounds: on a shared machine (2 cores, others' jobs) load comes and goes, and
     # best-of over rounds spread across the whole measurement compares like with like
+    mid, pk = models.MODEL_ID[model], models.pack(params, model)
     t_ours, t_scipy, ratios = np.inf, np.inf, []
+    cost, cost_chained, floor_ratios = np.inf, np.inf, []
     for _ in range(args.scipy_repeats):
         t_o, traj = best_of(lambda: simulate(params, **kw), args.repeats)
+        c = rhs_cost(mid, y0, pk, chained=False)
         t_s, sol = best_of(lambda: solve_ivp(fun, (0.0, args.t_end), y0, method="DOP853", rtol=args.rtol,
                                              atol=args.atol, t_eval=t_eval), 1)
+        cost_chained = min(cost_chained, rhs_cost(mid, y0, pk, chained=True))
         t_o2, _ = best_of(lambda: simulate(params, **kw), args.repeats)
+        c = min(c, rhs_cost(mid, y0, pk, chained=False))
         t_o = min(t_o, t_o2)
         ratios.append(t_s / t_o)
-        t_ours, t_scipy = min(t_ours, t_o), min(t_scipy, t_s)
+        floor_ratios.append(t_o / (traj.n_rhs * c))
+        t_ours, t_scipy, cost = min(t_ours, t_o), min(t_s, t_scipy), min(cost, c)
     t0 = time.perf_counter()
     ref = solve_ivp(fun, (0.0, args.t_end), y0, method="DOP853", rtol=1e-13, atol=1e-15, t_eval=t_eval)
     t_ref = time.perf_counter() - t0
@@ -148,8 +155,6 @@ def main(argv=None) -> int:
     err_scipy = np.max(np.abs(sol.y.T - ref.y.T))
     err_between = np.max(np.abs(Yours - sol.y.T))
 
-    cost = rhs_cost(models.MODEL_ID[model], y0, models.pack(params, model), chained=False)
-    cost_chained = rhs_cost(models.MODEL_ID[model], y0, models.pack(params, model), chained=True)
     floor = traj.n_rhs * cost
 
     print()
@@ -165,7 +170,8 @@ def main(argv=None) -> int:
           f"{', '.join(f'{r:.0f}x' for r in ratios)}   (target >= 100x at equal or smaller error; "
           f"error ratio ours/scipy = {err_ours / err_scipy:.3g})")
     print(f"floor: {traj.n_rhs} RHS x {cost * 1e9:.1f} ns (independent evaluations in a jitted loop) = "
-          f"{floor * 1e3:.3f} ms; ours = {t_ours * 1e3:.3f} ms = {t_ours / floor:.2f}x the floor")
+          f"{floor * 1e3:.3f} ms; ours = {t_ours * 1e3:.3f} ms = {t_ours / floor:.2f}x the floor "
+          f"(per round {', '.join(f'{r:.2f}x' for r in floor_ratios)})")
     print(f"       (chained evaluations, as RK stages are: {cost_chained * 1e9:.1f} ns each -> "
           f"{traj.n_rhs * cost_chained * 1e3:.3f} ms, ours = {t_ours / (traj.n_rhs * cost_chained):.2f}x)")
 
