@@ -99,3 +99,18 @@ def test_bad_map_inputs(tmp_path):
     with pytest.raises(ParameterError):
         run_map(P, x="Omega1", x_values=[1.0], y="F", y_values=[0.1], out=str(tmp_path / "m.csv"),
                 scheduler="localhost:8786")
+
+
+def test_cli_sweep_2d_map(tmp_path):
+    from pendabsorb.cli import main
+
+    out = tmp_path / "map.csv"
+    rc = main(["sweep", "--preset", "primary", "--set", "c1_hat=20", "--set", "c2_hat=20", "--x", "Omega1",
+               "--x-from", str(0.95 * W1), "--x-to", str(1.05 * W1), "--x-points", "3", "--y", "F", "--y-from",
+               "0.002", "--y-to", "0.004", "--y-points", "2", "--settle-tol", "1e-4", "--no-progress",
+               "--workers", "2", "--chunk", "2", "--out", str(out)])
+    assert rc == 0
+    cols, doc = read_map(str(out))
+    assert len(cols["i"]) == 6 and doc["y"]["name"] == "F" and doc["model"] == "centered"
+    assert main(["sweep", "--preset", "primary", "--x", "Omega1", "--x-from", "2", "--x-to", "3", "--y", "F",
+                 "--y-from", "0", "--y-to", "1", "--out", str(tmp_path / "m.npz")]) == 2

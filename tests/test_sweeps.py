@@ -147,3 +147,28 @@ def test_sweep_validation():
         SweepOptions(engine="fortran")
     with pytest.raises(ParameterError):
         settle(Parameters(), model="centered")  # nothing forces it: no stroboscopic map
+
+
+def test_cli_poincare_spectrum_and_1d_sweep(tmp_path, capsys):
+    from pendabsorb.cli import main
+
+    out = tmp_path / "sec.csv"
+    assert main(["poincare", "--preset", "primary", "--periods", "4", "--skip", "2", "--out", str(out)]) == 0
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert open(out).readline().strip() == "k,t,phi,dphi,u,du" and data.shape == (4, 6)
+    p = preset("primary", "centered")
+    np.testing.assert_allclose(np.diff(data[:, 1]), 2 * math.pi / p.Omega1, rtol=1e-12)
+    out = tmp_path / "sp.csv"
+    assert main(["spectrum", "--preset", "primary", "--t-end", "100", "--points", "2048", "--out", str(out)]) == 0
+    assert open(out).readline().strip() == "omega,freq,phi,u"
+    out = tmp_path / "sw.csv"
+    assert main(["sweep", "--preset", "primary", "--set", "c1_hat=20", "--set", "c2_hat=20", "--x", "Omega1",
+                 "--x-from", "2.4", "--x-to", "2.6", "--x-points", "3", "--no-progress", "--settle-tol", "1e-4",
+                 "--out", str(out)]) == 0
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert data.shape[0] == 6 and set(data[:, 0]) == {0.0, 1.0}
+    # bad input: one line on stderr, exit 2
+    assert main(["poincare", "--preset", "primary", "--phase", "1.5"]) == 2
+    assert "phase" in capsys.readouterr().err
+    assert main(["sweep", "--preset", "primary", "--x", "Omega1", "--x-from", "2", "--x-to", "2",
+                 "--x-points", "3"]) == 2
