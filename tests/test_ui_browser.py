@@ -1,0 +1,282 @@
+"""Browser tests of the dashboard: Playwright on Debian's chromium against `panel serve app/app.py`.
+
+One server per module.  Every page records console errors, page errors, failed requests and any
+request leaving 127.0.0.1 (the lab must work offline); a test fails on any of them.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+from urllib.parse import urlparse
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ui
+
+playwright = pytest.importorskip("playwright.sync_api")
+
+ROOT = Path(__file__).resolve().parents[1]
+ARTIFACTS = ROOT / "artifacts"
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+READY = ("() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].get_model_by_name('run') "
+         "&& Bokeh.documents[0].get_model_by_name('run').data.t.length > 0")
+LOCAL_SCHEMES = ("data", "blob", "about")
+# Panel renders into shadow roots, which document.body.innerText does not see: collect them too
+DEEP_TEXT = """
+window.__deepText = (root) => {
+  const out = [];
+  const walk = (n) => {
+    // hidden elements (display: none) report their textContent in innerText: skip them
+    if (n.nodeType === 1 && getComputedStyle(n).display === 'none') return;
+    if (n.shadowRoot) {
+      for (const c of n.shadowRoot.children) {
+        if (c.tagName === 'STYLE' || c.tagName === 'LINK') continue;
+        out.push(c.innerText || '');
+        walk(c);
+      }
+    }
+    for (const c of (n.children || [])) walk(c);
+  };
+  walk(root || document.body);
+  return out.join('\\n');
+};
+"""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server():
+    port = _free_port()
+    log = open(ROOT / "artifacts" / "ui_server.log", "w") if ARTIFACTS.exists() else subprocess.DEVNULL
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "panel", "serve", str(ROOT / "app" / "app.py"), "--port", str(port),
+         "--address", "127.0.0.1", f"--allow-websocket-origin=127.0.0.1:{port}"],
+        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+    url = f"http://127.0.0.1:{port}/app"
+    deadline = time.time() + 90
+    while True:
+        try:
+            with urllib.request.urlopen(url, timeout=5) as r:
+                if r.status == 200:
+                    break
+        except OSError:
+            pass
+        if proc.poll() is not None or time.time() > deadline:
+            proc.kill()
+            pytest.fail("panel serve did not start")
+        time.sleep(0.3)
+    yield url
+    proc.terminate()
+    try:
+        proc.wait(15)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(5)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    ARTIFACTS.mkdir(exist_ok=True)
+    with playwright.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield b
+        b.close()
+
+
+class _Watch:
+    def __init__(self, page):
+        self.problems = []
+        page.on("console", self._console)
+        page.on("pageerror", lambda e: self.problems.append(f"page error: {e}"))
+        page.on("requestfailed", lambda r: self.problems.append(f"failed request: {r.url} {r.failure}"))
+        page.on("request", self._request)
+
+    def _console(self, msg):
+        if msg.type == "error":
+            self.problems.append(f"console error: {msg.text}")
+
+    def _request(self, req):
+        u = urlparse(req.url)
+        if u.scheme in LOCAL_SCHEMES:
+            return
+        if u.hostname not in ("127.0.0.1", "localhost"):
+            self.problems.append(f"request outside the server: {req.url}")
+
+
+@pytest.fixture
+def open_page(browser, server):
+    contexts, watches = [], []
+
+    def _open(url=None):
+        ctx = browser.new_context(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
+        page = ctx.new_page()
+        page.add_init_script(DEEP_TEXT)
+        watches.append(_Watch(page))
+        contexts.append(ctx)
+        page.goto(url or server)
+        page.wait_for_function(READY, timeout=90_000)
+        _wait_idle(page)
+        return page
+
+    yield _open
+    problems = [p for w in watches for p in w.problems]
+    for ctx in contexts:
+        ctx.close()
+    assert not problems, problems
+
+
+def _wait_idle(page, timeout=30.0):
+    """Wait until the streamed run is complete (the status line reports the sample count)."""
+    page.wait_for_function("() => !window.__deepText().includes('computing…')", timeout=timeout * 1000)
+    time.sleep(0.3)
+
+
+def _col(page, name, source="run", n=None):
+    js = f"() => Array.from(Bokeh.documents[0].get_model_by_name('{source}').data['{name}'])"
+    arr = np.array(page.evaluate(js), dtype=float)
+    return arr if n is None else arr[:n]
+
+
+def _text(page, css):
+    return page.locator(css).first.evaluate("(e) => window.__deepText(e)")
+
+
+def _press_slider(page, name, key="ArrowRight"):
+    before = page.evaluate("() => Bokeh.documents[0].get_model_by_name('run').data.phi[1]")
+    h = page.locator(f".ctl-{name} .noUi-handle").first
+    h.focus()
+    h.press(key)
+    page.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('run').data.phi[1] != {before!r}",
+                           timeout=30_000)
+    _wait_idle(page)
+
+
+def _mst_available():
+    from pendabsorb import service
+
+    return service.perturbation_engine() is not None
+
+
+def test_page_loads_offline_and_every_view_renders(open_page):
+    page = open_page()
+    assert len(_col(page, "t")) == 5000
+    canvases = page.locator("canvas")
+    boxes = [canvases.nth(i).bounding_box() for i in range(canvases.count())]
+    big = [b for b in boxes if b and b["width"] > 150 and b["height"] > 150]
+    assert len(big) >= 8, boxes  # phi, u, difference, amplitudes, 2 phase portraits, curve, mechanism
+    assert page.locator(".katex").count() > 0  # LaTeX rendered by the locally served KaTeX
+    assert "reduced parameter" in _text(page, ".info-table")
+    assert _text(page, ".validity").strip()
+    frame = _col(page, "y", "frame")
+    assert np.all(np.isfinite(frame)) and frame[2] < frame[1] < 0  # absorber below bob below pivot
+    page.screenshot(path=str(ARTIFACTS / "dashboard_default.png"), full_page=True)
+
+
+def test_eps_slider_changes_numerical_and_mst_curves(open_page):
+    page = open_page()
+    phi, phi_m = _col(page, "phi"), _col(page, "phi_m")
+    _press_slider(page, "eps")
+    phi2, phi_m2 = _col(page, "phi"), _col(page, "phi_m")
+    assert not np.allclose(phi, phi2)
+    assert phi2[0] == pytest.approx(phi[0] * 0.105 / 0.1)  # scaled entry: phi(0) = eps gamma(0)
+    if _mst_available():
+        assert np.all(np.isfinite(phi_m2)) and not np.allclose(phi_m, phi_m2)
+    else:
+        assert np.all(np.isnan(phi_m2))
+        assert "not available" in _text(page, ".validity")
+
+
+def test_preset_and_model_switch_update_every_view(open_page):
+    page = open_page()
+
+    def snapshot():
+        return dict(phi=_col(page, "phi"), v=_col(page, "v"), frame=_col(page, "y", "frame"),
+                    op=_col(page, "x", "operating"), info=_text(page, ".info-table"),
+                    note=_text(page, ".preset-note"), model=_text(page, ".model-note"))
+
+    s0 = snapshot()
+    page.locator(".ctl-preset select").select_option("internal-2to1")
+    page.wait_for_function("() => window.__deepText().includes('autoparametric')", timeout=30_000)
+    _wait_idle(page)
+    s1 = snapshot()
+    for k in ("phi", "v", "frame"):
+        assert not np.allclose(s0[k], s1[k]), k
+    assert s1["info"] != s0["info"] and s1["note"] != s0["note"]
+    page.locator(".ctl-model select").select_option("exact")
+    page.wait_for_function("() => window.__deepText().includes('Lagrange')", timeout=30_000)
+    _wait_idle(page)
+    s2 = snapshot()
+    for k in ("phi", "v", "frame", "op"):
+        assert not np.allclose(s1[k], s2[k]), k
+    assert s2["info"] != s1["info"] and "exact ← in use" in s2["info"]
+
+
+def test_url_round_trip_restores_state(open_page):
+    page = open_page()
+    _press_slider(page, "eps")
+    page.locator(".ctl-model select").select_option("printed")
+    page.wait_for_function("() => window.__deepText().includes('as printed')", timeout=30_000)
+    _wait_idle(page)
+    url = page.url
+    assert "eps=0.105" in url and "model=printed" in url
+    phi = _col(page, "phi")
+    other = open_page(url)
+    assert other.locator(".ctl-model select").input_value() == "printed"
+    assert float(other.locator(".ctl-eps input").first.input_value()) == pytest.approx(0.105)
+    np.testing.assert_allclose(_col(other, "phi"), phi, rtol=0, atol=1e-14)
+
+
+def test_downloads_are_well_formed(open_page):
+    from PIL import Image
+
+    from pendabsorb.parameters import load_parameters
+
+    page = open_page()
+
+    def download(css):
+        with page.expect_download(timeout=30_000) as d:
+            page.locator(f"{css} button").first.click()
+        return Path(d.value.path()).read_bytes()
+
+    csv = download(".dl-csv").decode()
+    header = csv.splitlines()[0].split(",")
+    arr = np.loadtxt(io.StringIO(csv), delimiter=",", skiprows=1)
+    assert header[:5] == ["t", "phi", "dphi", "u", "du"] and arr.shape == (5000, len(header))
+    np.testing.assert_allclose(arr[:, 1], _col(page, "phi"), rtol=1e-9, atol=1e-15)
+    p, model = load_parameters(json.loads(download(".dl-json")))
+    assert model == "centered" and p.eps == 0.1
+    png = download(".dl-png")
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert Image.open(io.BytesIO(png)).size == (900, 620)
+
+
+def test_invalid_value_shows_error_and_page_stays_usable(open_page):
+    page = open_page()
+    phi = _col(page, "phi")
+    box = page.locator(".ctl-eps input").first
+    box.fill("0.9")
+    box.press("Enter")
+    page.wait_for_function("() => window.__deepText().includes('Not applied')", timeout=30_000)
+    err = _text(page, ".error-box")
+    assert "eps" in err and "0.5" in err
+    np.testing.assert_array_equal(_col(page, "phi"), phi)  # the last good plots stay
+    box.fill("0.08")
+    box.press("Enter")
+    page.wait_for_function("() => !window.__deepText().includes('Not applied')", timeout=30_000)
+    _wait_idle(page)
+    assert _col(page, "phi")[0] == pytest.approx(0.08 * 0.5)  # gamma0 = 0.5 in the default preset
