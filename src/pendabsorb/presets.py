@@ -9,10 +9,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from scipy.optimize import brentq
-
 from .errors import ParameterError
-from .parameters import Parameters, apply_overrides, _check_model
+from .parameters import Parameters, _check_model, apply_overrides
 
 
 @dataclass(frozen=True)
@@ -72,6 +70,8 @@ def _tune_k1(base: Parameters, model: str, ratio: float) -> Parameters:
         p = dataclasses.replace(base, k1=k1)
         w1, w2 = p.omega_linear(model)
         return w2 - ratio * w1
+
+    from scipy.optimize import brentq  # lazy: keeps scipy.optimize off the CLI's start-up path
 
     lo, hi = 0.05, 1e4
     return dataclasses.replace(base, k1=brentq(gap, lo, hi, xtol=1e-14, rtol=1e-14))
