@@ -90,3 +90,13 @@ def test_bad_inputs():
         continuation(s_curve, [np.nan], 0.0, 1.0)
     with pytest.raises(ParameterError):
         continuation(s_curve, [0.0], 1.0, 1.0)
+
+
+def test_chord_corrector_same_folds():
+    jac = lambda x, lam: (np.array([[3 * x[0] ** 2 - 1]]), np.array([-1.0]))
+    b1 = continuation(s_curve, [-1.3], -1.0, 1.0, ContinuationOptions(ds=0.05, corrector="chord"), jacobian=jac)
+    assert b1.status == "done" and len(b1.folds()) == 2
+    np.testing.assert_allclose(np.abs(b1.lam[b1.folds()]), 2 / (3 * math.sqrt(3)), rtol=1e-9)
+    assert np.max(np.abs(b1.x[:, 0] ** 3 - b1.x[:, 0] - b1.lam)) < 1e-9
+    with pytest.raises(ParameterError):
+        ContinuationOptions(corrector="broyden")

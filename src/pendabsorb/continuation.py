@@ -56,6 +56,9 @@ class ContinuationOptions:
         Tolerance on the lam-component of the unit tangent at a located fold.
     max_turn : float
         Largest angle (rad) between consecutive tangents before a step is retried smaller.
+    corrector : {"newton", "chord"}
+        ``chord`` keeps the previous point's Jacobian through the corrector and evaluates one
+        Jacobian per accepted point (worth it when a Jacobian costs several residuals).
     """
 
     ds: float = 0.02
@@ -71,6 +74,7 @@ class ContinuationOptions:
     locate_folds: bool = True
     fold_tol: float = 1e-9
     max_turn: float = 0.5
+    corrector: str = "newton"
 
     def __post_init__(self):
         for name in ("ds", "ds_min", "ds_max", "newton_tol", "fd_step", "lam_scale", "fold_tol", "max_turn"):
@@ -83,6 +87,8 @@ class ContinuationOptions:
             raise ParameterError("max_steps", self.max_steps, "an integer in [1, 10000000]")
         if not (isinstance(self.newton_max_iter, int) and 1 <= self.newton_max_iter <= 1000):
             raise ParameterError("newton_max_iter", self.newton_max_iter, "an integer in [1, 1000]")
+        if self.corrector not in ("newton", "chord"):
+            raise ParameterError("corrector", self.corrector, "newton or chord")
         if self.direction not in (1, -1):
             raise ParameterError("direction", self.direction, "+1 or -1")
         if self.x_scale is not None:
@@ -207,8 +213,15 @@ def _tangent(J: np.ndarray, t_prev: np.ndarray) -> np.ndarray:
     return t if t @ t_prev >= 0 else -t
 
 
-def _correct(P: _Counted, z_pred, t, z_ref, s, opts):
-    """Newton on [R(z); t.(z - z_ref) - s] from ``z_pred``; returns (z, iterations, ok, J)."""
+def _correct(P: _Counted, z_pred, t, z_ref, s, opts, J_ref=None):
+    """Newton on [R(z); t.(z - z_ref) - s] from ``z_pred``; returns (z, iterations, ok, J).
+
+    With ``opts.corrector == "chord"`` and ``J_ref`` (the Jacobian at ``z_ref``) the iteration
+    keeps ``J_ref`` and evaluates only residuals, then one Jacobian at the converged point (for
+    the tangent): for shooting, residuals are much cheaper than Jacobians.
+    """
+    if opts.corrector == "chord" and J_ref is not None:
+        return _correct_chord(P, z_pred, t, z_ref, s, opts, J_ref)
     z = z_pred.copy()
     J = None
     for it in range(1, opts.newton_max_iter + 1):
@@ -231,6 +244,39 @@ def _correct(P: _Counted, z_pred, t, z_ref, s, opts):
     r = P.R(z)
     ok = bool(np.all(np.isfinite(r)) and np.max(np.abs(r)) <= opts.newton_tol)
     return z, opts.newton_max_iter, ok, (P.J(z, r) if ok else None)
+
+
+def _correct_chord(P: _Counted, z_pred, t, z_ref, s, opts, J_ref):
+    z = z_pred.copy()
+    A = np.vstack([J_ref, t[None, :]])
+    try:
+        lu = np.linalg.inv(A)  # (n+1)^2, tiny: reused for every iteration
+    except np.linalg.LinAlgError:
+        return z, 1, False, None
+    prev = math.inf
+    for it in range(1, 3 * opts.newton_max_iter + 1):
+        r = P.R(z)
+        if not np.all(np.isfinite(r)):
+            return z, it, False, None
+        g = np.append(r, t @ (z - z_ref) - s)
+        dz = -(lu @ g)
+        z = z + dz
+        if not np.all(np.isfinite(z)):
+            return z, it, False, None
+        nd = float(np.max(np.abs(dz)))
+        # linear convergence at rate rho leaves an error of rho/(1-rho) |dz|: judge that, not |dz|
+        rho = nd / prev if prev < math.inf else 0.5
+        if rho >= 0.95 and it > 2:
+            return z, it, False, None  # not contracting: a smaller step will
+        prev = nd
+        tol = opts.newton_tol * max(1.0, np.max(np.abs(z)))
+        if nd <= tol and nd * rho / (1.0 - min(rho, 0.95)) <= tol:
+            J = P.J(z)
+            if not np.all(np.isfinite(J)):
+                return z, it, False, None
+            # report chord iterations as their Newton equivalent for the step control
+            return z, max(1, (it + 1) // 3), True, J
+    return z, 3 * opts.newton_max_iter, False, None
 
 
 def _newton_fixed(P: _Counted, X, L, opts):
@@ -359,9 +405,10 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
     lo, hi = min(L0, Lend), max(L0, Lend)
     cos_turn = math.cos(opts.max_turn)
 
+    Jz = J  # Jacobian at the current point z (the chord corrector's matrix)
     for _step in range(opts.max_steps):
         while True:
-            zc, it, ok, Jc = _correct(P, z + ds * t, t, z, ds, opts)
+            zc, it, ok, Jc = _correct(P, z + ds * t, t, z, ds, opts, Jz)
             n_newton += it
             if ok:
                 t_new = _tangent(Jc, t)
@@ -375,7 +422,7 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
                                                 "(a branch point, a sharp turn or a failing residual)")
         # fold: the lam-component of the oriented tangent changes sign
         if opts.locate_folds and t[-1] * t_new[-1] < 0:
-            zf, nn = _locate_fold(P, z, t, ds, opts)
+            zf, nn = _locate_fold(P, z, t, ds, opts, Jz)
             n_newton += nn
             if zf is not None and lo <= zf[-1] <= hi:
                 accept(zf, "fold")
@@ -396,7 +443,7 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
             accept(np.append(Xe, crossed) if ok_e else zc)
             x, lam = P.unscale(pts[-1])
             return finish("done", f"reached lam = {lam:.10g} after {len(pts) - 1} steps")
-        z, t = zc, t_new
+        z, t, Jz = zc, t_new, Jc
         accept(z)
         if it <= 3:
             ds = min(ds * 1.6, opts.ds_max)
@@ -406,13 +453,13 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
     return finish("max_steps", f"max_steps = {opts.max_steps} reached at lam = {lam:.10g}")
 
 
-def _locate_fold(P: _Counted, z, t, ds, opts):
+def _locate_fold(P: _Counted, z, t, ds, opts, Jz=None):
     """Point of zero lam-tangent on the arc from ``z`` (arclength 0) to ``ds`` (Illinois secant)."""
     n_newton = 0
 
     def g(s):
         nonlocal n_newton
-        zc, it, ok, Jc = _correct(P, z + s * t, t, z, s, opts)
+        zc, it, ok, Jc = _correct(P, z + s * t, t, z, s, opts, Jz)
         n_newton += it
         if not ok:
             return None, None

@@ -76,6 +76,9 @@ class OrbitOptions:
         ``max|mu| <= 1 + unit_tol`` counts as stable (neutral orbits of undamped runs included).
     settle_periods : int
         Periods integrated from the initial state when a first Newton solve fails.
+    state_tol_factor : float
+        Tolerances of state-only integrations (chord residuals, parameter differences) are
+        ``rtol, atol`` times this factor (the variational ones are not).
     """
 
     rtol: float = 1e-11
@@ -87,9 +90,10 @@ class OrbitOptions:
     max_denominator: int = 12
     unit_tol: float = 1e-6
     settle_periods: int = 200
+    state_tol_factor: float = 0.01
 
     def __post_init__(self):
-        for name in ("rtol", "atol", "newton_tol", "rational_tol", "unit_tol"):
+        for name in ("rtol", "atol", "newton_tol", "rational_tol", "unit_tol", "state_tol_factor"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ParameterError(name, v, f"a finite {name} > 0")
@@ -190,30 +194,31 @@ def _extrema(c: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     """Max and min of the trigonometric interpolant with rfft coefficients ``c`` of samples ``y``.
 
     Sampled extrema are off by O((pi/N)^2) relative; Newton on the interpolant's derivative
-    from the best samples makes half peak-to-peak spectrally accurate.
+    from the best samples makes half peak-to-peak spectrally accurate (quadratic convergence
+    from within half a sample: three or four iterations).
     """
     N = len(y)
-    k = np.arange(len(c))
-    w = np.full(len(c), 2.0)
-    w[0] = 1.0
+    ik = 2j * np.pi * np.arange(len(c))
+    ck = 2.0 * c
+    ck[0] = c[0]
     if N % 2 == 0:
-        w[-1] = 1.0
+        ck[-1] = c[-1]
     out = []
     for j0 in (int(np.argmax(y)), int(np.argmin(y))):
         tau = j0 / N  # fraction of the period
-        for _ in range(8):
-            e = np.exp(2j * np.pi * k * tau)
-            d1 = np.real(np.sum(w * c * (2j * np.pi * k) * e))
-            d2 = np.real(np.sum(w * c * (2j * np.pi * k) ** 2 * e))
+        for _ in range(6):
+            v1 = ck * ik * np.exp(ik * tau)
+            d1 = v1.sum().real
+            d2 = (v1 * ik).sum().real
             if d2 == 0:
                 break
             step = -d1 / d2
             if abs(step) > 1.0 / N:  # stay in the sample's neighbourhood
                 break
             tau += step
-            if abs(step) < 1e-15:
+            if abs(step) < 1e-13:
                 break
-        out.append(float(np.real(np.sum(w * c * np.exp(2j * np.pi * k * tau)))))
+        out.append(float((ck * np.exp(ik * tau)).sum().real))
     return out[0], out[1]
 
 
@@ -274,7 +279,8 @@ class _Shooting:
         self.mid = models.model_id(model)
         self.pk0 = models.pack(params, model)
         self._lam_cache: dict = {}
-        self._last = None
+        self._last = self._end = self._desc = None
+        self.cheap = False  # residuals without the variational equations (chord corrector)
         self.n_integrations = 0
         self.n_rhs = 0
         self.n_failed = 0
@@ -334,13 +340,18 @@ class _Shooting:
             te = np.linspace(0.0, T, samples + 1)
         else:
             te = np.array([0.0, T])
+        rtol, atol = self.opts.rtol, self.opts.atol
         if variational:
             y0 = np.concatenate([x, _I4])
             mid = models.VARIATIONAL + self.mid
         else:
             y0 = np.asarray(x, dtype=float)
             mid = self.mid
-        Y, n_out, status, _ns, _na, _nr, n_rhs = integrate_raw(mid, y0, pk, te, self.opts.rtol, self.opts.atol)
+            # the state alone takes larger steps than with the variational equations in the
+            # error norm; its error e becomes an orbit error (M - I)^-1 e, large for light
+            # damping (|mu| near 1): integrate it tighter
+            rtol, atol = max(rtol * self.opts.state_tol_factor, 1e-14), atol * self.opts.state_tol_factor
+        Y, n_out, status, _ns, _na, _nr, n_rhs = integrate_raw(mid, y0, pk, te, rtol, atol)
         self.n_integrations += 1
         self.n_rhs += n_rhs
         if status != 0 or n_out != len(te):
@@ -348,34 +359,63 @@ class _Shooting:
             return None, T
         return Y, T
 
+    @staticmethod
+    def _same(cache, x, lam) -> bool:
+        return cache is not None and cache[1] == lam and np.array_equal(cache[0], x)
+
     def residual(self, x, lam):
+        """``x(T) - x``; with ``cheap`` the state alone is integrated (no monodromy)."""
         x = np.asarray(x, dtype=float)
+        if self.cheap:
+            Y, _ = self.flow(x, lam, False)
+            if Y is None:
+                return np.full(4, np.nan)
+            self._end = (x.copy(), lam, Y[-1].copy())
+            return Y[-1] - x
         Y, _ = self.flow(x, lam, True)
         if Y is None:
             return np.full(4, np.nan)
         self._last = (x.copy(), lam, Y[-1, 4:].reshape(4, 4).copy())
-        self._last_end = Y[-1, :4].copy()
+        self._end = (x.copy(), lam, Y[-1, :4].copy())
         return Y[-1, :4] - x
 
+    def _full(self, x, lam):
+        """Variational integration with samples: monodromy, end state and the description."""
+        x = np.asarray(x, dtype=float)
+        N = self.opts.samples
+        Y, T = self.flow(x, lam, True, samples=N)
+        if Y is None:
+            d = {"stable": False, "multipliers": np.full(4, np.nan + 0j), "period": T,
+                 "monodromy": np.full((4, 4), np.nan)}
+            self._desc = (x.copy(), lam, d)
+            return d
+        Mo = Y[-1, 4:].reshape(4, 4).copy()
+        mu = floquet_multipliers(Mo)
+        st = orbit_stats(Y[:N, :4], T, self.params_at(lam), self.model)
+        st.update(stable=bool(np.max(np.abs(mu)) <= 1 + self.opts.unit_tol), multipliers=mu, period=T,
+                  monodromy=Mo)
+        self._last = (x.copy(), lam, Mo)
+        self._end = (x.copy(), lam, Y[-1, :4].copy())
+        self._desc = (x.copy(), lam, st)
+        return st
+
     def monodromy(self, x, lam):
-        if self._last is not None and self._last[1] == lam and np.array_equal(self._last[0], x):
+        x = np.asarray(x, dtype=float)
+        if self._same(self._last, x, lam):
             return self._last[2]
-        r = self.residual(x, lam)
-        if not np.all(np.isfinite(r)):
-            return np.full((4, 4), np.nan)
-        return self._last[2]
+        return self._full(x, lam)["monodromy"]
 
     def jacobian(self, x, lam):
         x = np.asarray(x, dtype=float)
         Jx = self.monodromy(x, lam) - np.eye(4)
         if self.vary is None:
             return Jx, np.zeros(4)
-        # forward difference against the flow just computed for the residual (cached): one
-        # integration; its O(h) error only slows the corrector's last digits, not the answer
+        # forward difference against the end state just computed (cached): one integration;
+        # its O(h) error only slows the corrector's last digits, not the answer
         h = 1e-7 * max(1.0, abs(lam))
-        base = self._last_end if self._last is not None and self._last[1] == lam and np.array_equal(
-            self._last[0], x) else None
-        if base is None:
+        if self._same(self._end, x, lam):
+            base = self._end[2]
+        else:
             Y0, _ = self.flow(x, lam, False)
             if Y0 is None:
                 return Jx, np.full(4, np.nan)
@@ -386,18 +426,11 @@ class _Shooting:
         return Jx, (Yp[-1] - base) / h
 
     def describe(self, x, lam) -> dict:
-        """Multipliers, stability and statistics of the orbit through ``x`` at ``lam``."""
-        N = self.opts.samples
-        Y, T = self.flow(np.asarray(x, float), lam, True, samples=N)
-        if Y is None:
-            return {"stable": False, "multipliers": np.full(4, np.nan + 0j), "period": T}
-        Mo = Y[-1, 4:].reshape(4, 4)
-        mu = floquet_multipliers(Mo)
-        P = self.params_at(lam)
-        st = orbit_stats(Y[:N, :4], T, P, self.model)
-        st.update(stable=bool(np.max(np.abs(mu)) <= 1 + self.opts.unit_tol), multipliers=mu, period=T,
-                  monodromy=Mo)
-        return st
+        """Multipliers, stability and statistics of the orbit through ``x`` at ``lam`` (cached)."""
+        x = np.asarray(x, dtype=float)
+        if self._same(self._desc, x, lam):
+            return self._desc[2]
+        return self._full(x, lam)
 
 
 # ---- results ----------------------------------------------------------------------------------
@@ -726,6 +759,9 @@ def _follow_impl(p0, model, vary, start, stop, x0, opts, copts, multiple, points
     x0 = np.asarray(x0, dtype=float)
     if copts is None:
         copts = _default_cont_options(S, x0, start, stop, points, opts)
+    # the chord corrector needs residuals only (state integrations, ~3x cheaper than with the
+    # variational equations); the monodromy is computed once per accepted point, with the samples
+    S.cheap = copts.corrector == "chord"
     br = continuation(S.residual, x0, start, stop, copts, jacobian=S.jacobian, monitor=S.describe)
     return _branch_result(br, S, vary, p0, model, multiple)
 
