@@ -1,0 +1,70 @@
+"""Derived cases: the committed generated modules, or (for a case not generated) a derivation
+run once in-process.  The dashboard and CLI only ever import generated code.
+"""
+
+from __future__ import annotations
+
+import importlib
+import types
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..parameters import Parameters
+from . import sets
+
+MST_MODELS = ("printed", "centered", "exact")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One model x resonance set: term tables, evaluator and display strings."""
+
+    model: str
+    resonance: str
+    module: types.ModuleType
+    source: str  # "generated" or "derived"
+
+    def __getattr__(self, name):  # tables straight from the module
+        return getattr(self.module, name)
+
+    def inputs(self, params: Parameters) -> np.ndarray:
+        s = params.scaled
+        return np.array([params.M, params.m, params.ell, params.ell0, params.g, params.k1, params.k2,
+                         params.u_s(self.model), s.c1_hat, s.c2_hat, s.f_hat, s.a_hat, s.b_hat, params.Omega,
+                         params.Omega1, params.eps])
+
+
+def check_model(model: str) -> None:
+    if model not in MST_MODELS:
+        raise ParameterError("model", model, "one of " + ", ".join(MST_MODELS) + " for the multiple-scales solution")
+
+
+@cache
+def get_case(model: str, resonance: str) -> Case:
+    """The derived case of ``model`` and the resonance set (any spelling/order of the names)."""
+    check_model(model)
+    key = sets.key(sets.parse(resonance))
+    from . import codegen
+
+    name = codegen.module_name(model, key)
+    try:
+        mod = importlib.import_module(f"{__package__}._generated.{name}")
+        if getattr(mod, "ENGINE_VERSION", None) == codegen.ENGINE_VERSION:
+            return Case(model, key, mod, "generated")
+    except ModuleNotFoundError:
+        pass
+    # not generated (or stale): derive now -- slow (seconds), never on the dashboard's path
+    from . import derive
+
+    try:
+        src = codegen.generate(model, key)
+    except derive.NotAutonomous:
+        raise ParameterError("resonance", resonance,
+                             "a set whose modulation equations can be made autonomous "
+                             "(two independent detunings act on one amplitude here)") from None
+    mod = types.ModuleType(name)
+    exec(compile(src, f"<derived {name}>", "exec"), mod.__dict__)
+    return Case(model, key, mod, "derived")

@@ -1,0 +1,133 @@
+"""Generic numba kernels over the term tables of a derived case (one compiled copy serves all).
+
+Modulation equations in the rotating frame ``A_j = B_j exp(i lam_j t)``::
+
+    dB_j/dt = sum_k modc_k B1^p1 conj(B1)^q1 B2^p2 conj(B2)^q2 - i lam_j B_j
+
+(terms of equation ``j = amp_k``), written as a real system in ``x = (Re B1, Im B1, Re B2,
+Im B2)``.  The reconstructed series sums ``serc_k mono_k(A) exp(i freq_k . w t)`` into
+gamma, dgamma/dt, xi, dxi/dt.  This module imports numpy and numba only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _pw(z, k):
+    r = 1.0 + 0.0j
+    for _ in range(k):
+        r *= z
+    return r
+
+
+@njit(cache=True)
+def _mono(z, mono, k):
+    return (_pw(z[0], mono[k, 0]) * _pw(z[1], mono[k, 1]) * _pw(z[2], mono[k, 2]) * _pw(z[3], mono[k, 3]))
+
+
+@njit(cache=True)
+def mod_rhs(x, modc, amp, mono, lam, out):
+    """out[:] = real form of dB/dt at x."""
+    z = np.empty(4, dtype=np.complex128)
+    B1 = x[0] + 1j * x[1]
+    B2 = x[2] + 1j * x[3]
+    z[0], z[1], z[2], z[3] = B1, np.conj(B1), B2, np.conj(B2)
+    F1 = -1j * lam[0] * B1
+    F2 = -1j * lam[1] * B2
+    for k in range(modc.shape[0]):
+        v = modc[k] * _mono(z, mono, k)
+        if amp[k] == 0:
+            F1 += v
+        else:
+            F2 += v
+    out[0], out[1], out[2], out[3] = F1.real, F1.imag, F2.real, F2.imag
+
+
+@njit(cache=True)
+def mod_jac(x, modc, amp, mono, lam, J):
+    """J[:, :] = d(real dB/dt)/dx at x (analytic, from the monomial exponents)."""
+    z = np.empty(4, dtype=np.complex128)
+    B1 = x[0] + 1j * x[1]
+    B2 = x[2] + 1j * x[3]
+    z[0], z[1], z[2], z[3] = B1, np.conj(B1), B2, np.conj(B2)
+    dF = np.zeros((2, 4), dtype=np.complex128)  # d F_j / d (B1, cB1, B2, cB2)
+    dF[0, 0] = -1j * lam[0]
+    dF[1, 2] = -1j * lam[1]
+    for k in range(modc.shape[0]):
+        j = amp[k]
+        for v in range(4):
+            e = mono[k, v]
+            if e == 0:
+                continue
+            d = modc[k] * e
+            for w in range(4):
+                d *= _pw(z[w], mono[k, w] - (1 if w == v else 0))
+            dF[j, v] += d
+    for j in range(2):
+        for a in range(2):
+            dz = dF[j, 2 * a] + dF[j, 2 * a + 1]  # d/dRe
+            dy = 1j * (dF[j, 2 * a] - dF[j, 2 * a + 1])  # d/dIm
+            J[2 * j, 2 * a] = dz.real
+            J[2 * j + 1, 2 * a] = dz.imag
+            J[2 * j, 2 * a + 1] = dy.real
+            J[2 * j + 1, 2 * a + 1] = dy.imag
+
+
+@njit(cache=True)
+def integrate_rk4(tgrid, x0, modc, amp, mono, lam, hmax, out):
+    """Classical RK4 from t = 0 through the (ascending) output grid, steps <= hmax; returns steps."""
+    x = x0.copy()
+    k1 = np.empty(4)
+    k2 = np.empty(4)
+    k3 = np.empty(4)
+    k4 = np.empty(4)
+    tmp = np.empty(4)
+    t = 0.0
+    steps = 0
+    for i in range(tgrid.shape[0]):
+        span = tgrid[i] - t
+        if span > 0:
+            n = int(np.ceil(span / hmax))
+            h = span / n
+            for _ in range(n):
+                mod_rhs(x, modc, amp, mono, lam, k1)
+                for q in range(4):
+                    tmp[q] = x[q] + 0.5 * h * k1[q]
+                mod_rhs(tmp, modc, amp, mono, lam, k2)
+                for q in range(4):
+                    tmp[q] = x[q] + 0.5 * h * k2[q]
+                mod_rhs(tmp, modc, amp, mono, lam, k3)
+                for q in range(4):
+                    tmp[q] = x[q] + h * k3[q]
+                mod_rhs(tmp, modc, amp, mono, lam, k4)
+                for q in range(4):
+                    x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+                steps += 1
+            t = tgrid[i]
+        for q in range(4):
+            out[i, q] = x[q]
+    return steps
+
+
+@njit(cache=True)
+def reconstruct(t, xB, lam, serc, var, mono, freq, w, out):
+    """out[v, i] = sum of the series terms of variable v at t[i] (A = B exp(i lam t))."""
+    z = np.empty(4, dtype=np.complex128)
+    nt = t.shape[0]
+    nk = serc.shape[0]
+    fw = np.empty(nk)
+    for k in range(nk):
+        fw[k] = freq[k, 0] * w[0] + freq[k, 1] * w[1] + freq[k, 2] * w[2] + freq[k, 3] * w[3]
+    for i in range(nt):
+        ti = t[i]
+        A1 = (xB[i, 0] + 1j * xB[i, 1]) * np.exp(1j * lam[0] * ti)
+        A2 = (xB[i, 2] + 1j * xB[i, 3]) * np.exp(1j * lam[1] * ti)
+        z[0], z[1], z[2], z[3] = A1, np.conj(A1), A2, np.conj(A2)
+        for v in range(4):
+            out[v, i] = 0.0
+        for k in range(nk):
+            val = serc[k] * _mono(z, mono, k) * np.exp(1j * fw[k] * ti)
+            out[var[k], i] += val.real

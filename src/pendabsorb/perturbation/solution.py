@@ -1,0 +1,236 @@
+"""Third-order multiple-scales time solution (physics.md section 5, issue 3 item 2)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..parameters import Parameters
+from . import numeric as N
+from .cases import Case, get_case
+
+SMALL_DIVISOR_TOL = 0.05
+"""A non-resonant frequency within 5 % of omega_j is a small divisor: reported, never divided by."""
+
+
+@dataclass(frozen=True)
+class Evaluated:
+    """Numeric coefficients of one case at one parameter set."""
+
+    case: Case
+    modc: np.ndarray
+    serc: np.ndarray
+    lam: np.ndarray
+    small: np.ndarray
+    divv: np.ndarray
+    omega: np.ndarray  # (omega1, omega2, Omega, Omega1)
+    eps: float
+
+
+def evaluate(case: Case, params: Parameters, tol: float = SMALL_DIVISOR_TOL) -> Evaluated:
+    inp = case.inputs(params)
+    modc, serc, lam, small, divv = case.evaluate(inp, tol)
+    w1, w2 = params.omega_linear(case.model)
+    return Evaluated(case, modc, serc, np.asarray(lam, float), np.asarray(small, bool), np.asarray(divv, float),
+                     np.array([w1, w2, params.Omega, params.Omega1]), params.eps)
+
+
+def series_at(ev: Evaluated, t: np.ndarray, xB: np.ndarray) -> np.ndarray:
+    out = np.empty((4, len(t)))
+    c = ev.case
+    N.reconstruct(np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(xB), ev.lam, ev.serc, c.SER_VAR,
+                  c.SER_MONO, c.SER_FREQ, ev.omega, out)
+    return out
+
+
+def _initial_amplitudes(ev: Evaluated, target: np.ndarray):
+    """Newton on A(0) = B(0) so that (gamma, dgamma, xi, dxi)(0) of the series meet ``target``."""
+    w1, w2 = ev.omega[0], ev.omega[1]
+    x = np.array([target[0] / 2, -target[1] / (2 * w1), target[2] / 2, -target[3] / (2 * w2)])
+    t0 = np.zeros(1)
+    scale = max(1.0, float(np.max(np.abs(target))))
+    it = 0
+    ok = False
+    for it in range(1, 31):  # noqa: B007 (it is the count reported)
+        f = series_at(ev, t0, x[None, :])[:, 0] - target
+        if np.max(np.abs(f)) < 1e-13 * scale:
+            ok = True
+            break
+        J = np.empty((4, 4))
+        for q in range(4):
+            h = 1e-7 * max(1.0, abs(x[q]))
+            xp = x.copy()
+            xp[q] += h
+            J[:, q] = (series_at(ev, t0, xp[None, :])[:, 0] - target - f) / h
+        try:
+            dx = np.linalg.solve(J, -f)
+        except np.linalg.LinAlgError:
+            break
+        x = x + dx
+        if not np.all(np.isfinite(x)):
+            break
+    return x, ok, it
+
+
+@dataclass(frozen=True)
+class MSTSolution:
+    """Third-order multiple-scales solution on a time grid.
+
+    Attributes
+    ----------
+    t : ndarray
+        Times (s).
+    phi, dphi, u, du : ndarray
+        Physical solution in the model's own coordinates: ``phi = eps gamma`` (rad),
+        ``u = u_s + eps xi`` (m), and their rates.
+    gamma, xi : ndarray
+        Scaled solution (O(1) when the expansion is valid).
+    a1, a2, theta1, theta2 : ndarray
+        Polar amplitudes and phases, ``A_j = a_j/2 exp(i theta_j)`` (a_j scaled; eps*a_j is physical).
+    status, message : str
+        ``"ok"``, ``"warning"`` (see ``validity``) or ``"failed"``.
+    validity : list of str
+        Plain-words warnings about the expansion's validity.
+    """
+
+    t: np.ndarray
+    phi: np.ndarray
+    dphi: np.ndarray
+    u: np.ndarray
+    du: np.ndarray
+    gamma: np.ndarray
+    xi: np.ndarray
+    a1: np.ndarray
+    a2: np.ndarray
+    theta1: np.ndarray
+    theta2: np.ndarray
+    status: str
+    message: str
+    validity: list
+    params: Parameters
+    model: str
+    resonance: str
+    counts: dict = field(default_factory=dict)
+
+    def columns(self) -> dict:
+        return {"phi_mst": self.phi, "dphi_mst": self.dphi, "u_mst": self.u, "du_mst": self.du,
+                "a1": self.a1, "a2": self.a2, "theta1": self.theta1, "theta2": self.theta2}
+
+    def summary(self) -> dict:
+        return {"model": self.model, "resonance": self.resonance, "status": self.status, "message": self.message,
+                "validity": list(self.validity), "eps": self.params.eps, "samples": int(len(self.t)),
+                "a1_initial": float(self.a1[0]) if len(self.t) else None,
+                "a2_initial": float(self.a2[0]) if len(self.t) else None, "counts": dict(self.counts)}
+
+
+def validity_warnings(params: Parameters, ev: Evaluated, amps=None) -> list:
+    """Plain-words warnings: hatted values far from O(1), large amplitude, large detuning, small divisors."""
+    out = []
+    s = params.scaled
+    for name in ("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat", "gamma0", "dgamma0", "xi0", "dxi0"):
+        v = getattr(s, name)
+        if abs(v) > 5:
+            out.append(f"{name} = {v:.3g} is far from O(1): that effect is stronger than the expansion assumes at "
+                       f"eps = {params.eps:g}; expect the perturbation solution to drift from the numerics.")
+    if amps is not None:
+        a1, a2 = amps
+        if params.eps * a1 > 0.5:
+            out.append(f"the pendulum amplitude eps*a1 = {params.eps * a1:.3g} rad is large: the cubic "
+                       "Taylor expansion of the equations is no longer accurate.")
+        if a1 > 5 or a2 > 5:
+            out.append(f"amplitudes a1 = {a1:.3g}, a2 = {a2:.3g} are far from O(1) at eps = {params.eps:g}.")
+    names = ev.case.DETUNING_ORDER
+    for d, o in names.items():
+        vec = ev.case.DELTAS[d]
+        delta = float(np.dot(vec, ev.omega))
+        sig = delta / params.eps**o
+        if abs(sig) > 5:
+            out.append(f"detuning {d} = {sig:.3g} is large: the resonance relation it measures "
+                       f"(gap {delta:.3g} rad/s) is not close, so the resonant terms lose their meaning.")
+    for i, flag in enumerate(ev.small):
+        if flag:
+            j, n = ev.case.DIVISORS[i]
+            nu = float(np.dot(n, ev.omega))
+            out.append(f"small divisor: a non-resonant frequency {nu:.4g} rad/s lies within "
+                       f"{100 * ev.divv[i]:.1f} % of omega{j + 1} = {ev.omega[j]:.4g}; that term was dropped, "
+                       "not divided by -- add the matching resonance to the set.")
+    return out
+
+
+def solve(params: Parameters, *, model: str = "centered", resonance: str = "primary", t=None, t_end: float = 100.0,
+          points: int = 2001, entry: str = "scaled") -> MSTSolution:
+    """Third-order multiple-scales solution of ``model`` under ``resonance``.
+
+    Parameters
+    ----------
+    params : Parameters
+        Physical parameters and initial state (``u(0) = u_s + u0``).
+    model : {"centered", "printed", "exact"}
+    resonance : str
+        A resonance set (see :data:`pendabsorb.perturbation.RESONANCES`).
+    t : array_like, optional
+        Ascending output times >= 0 (s); default ``linspace(0, t_end, points)``.
+    entry : {"scaled", "physical"}
+        Only documents how ``params`` was built: the result is the same (the reconstituted
+        solution in physical variables does not depend on eps), validity warnings differ in wording.
+
+    Returns
+    -------
+    MSTSolution
+
+    Raises
+    ------
+    ParameterError
+        Bad model, resonance set, grid or entry.
+    """
+    if not isinstance(params, Parameters):
+        raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
+    if entry not in ("scaled", "physical"):
+        raise ParameterError("entry", entry, "'scaled' or 'physical'")
+    case = get_case(model, resonance)
+    if t is None:
+        if not (isinstance(points, (int, np.integer)) and 2 <= points <= 10_000_000):
+            raise ParameterError("points", points, "an integer in [2, 10000000]")
+        if not (math.isfinite(t_end) and t_end > 0):
+            raise ParameterError("t_end", t_end, "t_end > 0 s")
+        t = np.linspace(0.0, float(t_end), int(points))
+    else:
+        t = np.ascontiguousarray(t, dtype=float)
+        if t.ndim != 1 or t.size < 1 or not np.all(np.isfinite(t)) or t[0] < 0 or np.any(np.diff(t) < 0):
+            raise ParameterError("t", "<array>", "a 1-D ascending array of finite times >= 0 s")
+    return _solve_impl(case, params, t)
+
+
+def _solve_impl(case: Case, params: Parameters, t: np.ndarray) -> MSTSolution:
+    ev = evaluate(case, params)
+    s = params.scaled
+    target = np.array([s.gamma0, s.dgamma0, s.xi0, s.dxi0])
+    x0, ok, it = _initial_amplitudes(ev, target)
+    xB = np.empty((len(t), 4))
+    J = np.empty((4, 4))
+    N.mod_jac(x0, ev.modc, case.MOD_AMP, case.MOD_MONO, ev.lam, J)
+    rate = max(float(np.sqrt(np.sum(J * J))), float(np.max(np.abs(ev.lam))), 1e-12)
+    hmax = 0.01 / rate
+    steps = N.integrate_rk4(t, x0, ev.modc, case.MOD_AMP, case.MOD_MONO, ev.lam, hmax, xB)
+    ser = series_at(ev, t, xB)
+    e = params.eps
+    A1 = (xB[:, 0] + 1j * xB[:, 1]) * np.exp(1j * ev.lam[0] * t)
+    A2 = (xB[:, 2] + 1j * xB[:, 3]) * np.exp(1j * ev.lam[1] * t)
+    a1, a2 = 2 * np.abs(A1), 2 * np.abs(A2)
+    th1, th2 = np.unwrap(np.angle(A1)), np.unwrap(np.angle(A2))
+    finite = bool(np.all(np.isfinite(ser)))
+    warn = validity_warnings(params, ev, (float(np.max(a1)), float(np.max(a2))) if finite else None)
+    if not ok:
+        warn.insert(0, "the initial amplitudes could not be solved to meet the initial state exactly")
+    status = "failed" if not finite else ("warning" if warn else "ok")
+    msg = {"ok": "third-order solution within its assumptions", "warning": f"{len(warn)} validity warning(s)",
+           "failed": "the modulation equations blew up (amplitudes not finite)"}[status]
+    us = params.u_s(case.model)
+    return MSTSolution(t=t, phi=e * ser[0], dphi=e * ser[1], u=us + e * ser[2], du=e * ser[3], gamma=ser[0],
+                       xi=ser[2], a1=a1, a2=a2, theta1=th1, theta2=th2, status=status, message=msg, validity=warn,
+                       params=params, model=case.model, resonance=case.resonance,
+                       counts={"newton_iterations": it, "rk4_steps": int(steps), "terms_modulation": int(len(ev.modc)),
+                               "terms_series": int(len(ev.serc))})
