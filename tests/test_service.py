@@ -162,11 +162,21 @@ def test_detunings_and_hat_warnings():
 
 
 def test_mst_columns_or_clear_message():
-    p = Parameters.preset("primary", "centered")
-    res = svc.SimulationService().run(svc.RunRequest(p, resonance="primary", t_end=20.0, points=401))
-    if svc.perturbation_engine() is None:
+    p = Parameters.preset("internal-2to1", "centered")
+    service = svc.SimulationService(svc.ServiceOptions(first_chunk=100, chunk=150))
+    req = svc.RunRequest(p, resonance="internal-2to1", t_end=20.0, points=401)
+    chunks = list(service.submit(req))
+    res = service.cached(req)
+    eng = svc.perturbation_engine()
+    if eng is None:
         assert res.mst is None and "not available" in res.mst_message
-    else:
-        assert res.mst is not None and res.mst["phi"].shape == (401,)
-        # the MST solution starts where the numerics start (initial conditions are met)
-        assert abs(res.mst["phi"][0] - p.phi0) < 0.1 * abs(p.phi0)
+        assert all(c.mst is None for c in chunks)
+        return
+    # streamed MST pieces (first chunk solved on its own samples) equal one solve on the full grid
+    ref = eng.solve(p, model="centered", resonance="internal-2to1", t=req.t)
+    phi = np.concatenate([c.mst["phi"] for c in chunks])
+    np.testing.assert_array_equal(phi, ref.phi)
+    np.testing.assert_array_equal(res.mst["a1"], ref.a1)
+    # the third-order solution meets the initial state (initial amplitudes are solved for it)
+    assert res.mst["phi"][0] == pytest.approx(p.phi0, rel=1e-9)
+    assert res.mst["u"][0] == pytest.approx(p.u_s("centered") + p.u0, abs=1e-12)

@@ -444,7 +444,13 @@ class SimulationService:
                     y = rows[-1].copy()
                     if not np.all(np.isfinite(y)):
                         stopped = True
-            if idx == 0:
+            if idx == 0 and len(bounds) > 2:
+                # first chunk: the MST solution on the first samples only (it starts at t = 0, so
+                # these values are those of the full grid) -- keeps the first update quick
+                mst_all, mst_msg, validity = _mst(req, t_all[:i1])
+                if mst_all is not None:
+                    mst_all = {k: np.concatenate([v, np.full(n - i1, np.nan)]) for k, v in mst_all.items()}
+            elif idx <= 1:
                 mst_all, mst_msg, validity = _mst(req, t_all)
             if req.locked:
                 if ylock is None:
@@ -527,7 +533,8 @@ def _mst(req: RunRequest, t: np.ndarray):
             out[k] = np.asarray(v, dtype=float)
     validity = list(getattr(sol, "validity", []) or [])
     msg = str(getattr(sol, "message", "") or "")
-    return out, ("" if getattr(sol, "success", True) else msg), validity
+    failed = getattr(sol, "status", "ok") == "failed"
+    return out, (f"perturbation solution failed: {msg}" if failed else ""), validity
 
 
 # ------------------------------------------------------------------------------------------
