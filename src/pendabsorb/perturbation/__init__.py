@@ -9,3 +9,9 @@ from .sets import RESONANCES
 from .solution import MSTSolution, solve
 
 __all__ = ["RESONANCES", "MSTSolution", "solve"]
+from .steady import ResonanceBranch, ResonanceCurve, SteadyState, resonance_curve, steady_states  # noqa: E402
+
+__all__ += ["ResonanceBranch", "ResonanceCurve", "SteadyState", "resonance_curve", "steady_states"]
+from .equations import ModulationEquations, modulation_equations  # noqa: E402
+
+__all__ += ["ModulationEquations", "modulation_equations"]

@@ -51,6 +51,16 @@ def get_case(model: str, resonance: str) -> Case:
 
     name = codegen.module_name(model, key)
     try:
+        from ._generated import CASES
+    except ImportError:  # pragma: no cover - before the first generation
+        CASES = None
+    if CASES is not None and (model, key) not in CASES:
+        raise ParameterError("resonance", resonance,
+                             "a set whose modulation equations can be made autonomous: with two external "
+                             "detunings acting on the pendulum (e.g. primary with pivot-pendulum) no rotating "
+                             "frame removes the explicit time; supported: "
+                             + "; ".join(sorted({k for m, k in CASES if m == model})))
+    try:
         mod = importlib.import_module(f"{__package__}._generated.{name}")
         if getattr(mod, "ENGINE_VERSION", None) == codegen.ENGINE_VERSION:
             return Case(model, key, mod, "generated")

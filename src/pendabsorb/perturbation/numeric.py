@@ -131,3 +131,112 @@ def reconstruct(t, xB, lam, serc, var, mono, freq, w, out):
         for k in range(nk):
             val = serc[k] * _mono(z, mono, k) * np.exp(1j * fw[k] * ti)
             out[var[k], i] += val.real
+
+
+@njit(cache=True)
+def newton_starts(starts, modc, amp, mono, lam, tol, maxit, out, ok):
+    """Newton from each row of ``starts`` on dB/dt = 0; converged roots in ``out``, flags in ``ok``."""
+    r = np.empty(4)
+    J = np.empty((4, 4))
+    for s in range(starts.shape[0]):
+        x = starts[s].copy()
+        ok[s] = False
+        for _ in range(maxit):
+            mod_rhs(x, modc, amp, mono, lam, r)
+            nr = 0.0
+            for q in range(4):
+                nr = max(nr, abs(r[q]))
+            if nr < tol:
+                ok[s] = True
+                break
+            mod_jac(x, modc, amp, mono, lam, J)
+            if abs(np.linalg.det(J)) < 1e-300:
+                break
+            dx = np.linalg.solve(J, -r)
+            big = 0.0
+            for q in range(4):
+                big = max(big, abs(dx[q]))
+            if big > 10.0:  # damped step far from a root
+                for q in range(4):
+                    dx[q] *= 10.0 / big
+            for q in range(4):
+                x[q] += dx[q]
+            if not np.all(np.isfinite(x)):
+                break
+        for q in range(4):
+            out[s, q] = x[q]
+
+
+@njit(cache=True)
+def charpoly(J):
+    """Characteristic polynomial coefficients c_1..c_n of J by Faddeev-LeVerrier (no eigenvalues)."""
+    n = J.shape[0]
+    c = np.zeros(n + 1)
+    c[0] = 1.0
+    Mk = np.zeros((n, n))
+    I = np.eye(n)
+    for k in range(1, n + 1):
+        Mk = J @ Mk + c[k - 1] * I
+        c[k] = -np.trace(J @ Mk) / k
+    return c
+
+
+@njit(cache=True)
+def hurwitz_determinants(c):
+    """Leading principal minors of the Hurwitz matrix of x^n + c1 x^(n-1) + ... + cn."""
+    n = c.shape[0] - 1
+    H = np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            k = 2 * j - i + 1
+            if 0 <= k <= n:
+                H[i, j] = c[k]
+    d = np.empty(n)
+    for k in range(1, n + 1):
+        d[k - 1] = np.linalg.det(H[:k, :k].copy())
+    return d
+
+
+@njit(cache=True)
+def steady_half_ptp(x, lam, serc, var, mono, freq, w, T, ns, out):
+    """Half peak-to-peak over [0, T) of each reconstructed variable at a fixed point x.
+
+    With B fixed, every term is a constant times exp(i (freq.w + (p-q).lam) t), so each term costs
+    one exp and a complex rotation per sample; the extremum is refined by a parabola.
+    """
+    z = np.empty(4, dtype=np.complex128)
+    z[0] = x[0] + 1j * x[1]
+    z[1] = np.conj(z[0])
+    z[2] = x[2] + 1j * x[3]
+    z[3] = np.conj(z[2])
+    nk = serc.shape[0]
+    sig = np.zeros((4, ns))
+    dt = T / ns
+    for k in range(nk):
+        c = serc[k] * _mono(z, mono, k)
+        if c == 0:
+            continue
+        om = (freq[k, 0] * w[0] + freq[k, 1] * w[1] + freq[k, 2] * w[2] + freq[k, 3] * w[3]
+              + (mono[k, 0] - mono[k, 1]) * lam[0] + (mono[k, 2] - mono[k, 3]) * lam[1])
+        rot = np.exp(1j * om * dt)
+        v = var[k]
+        for i in range(ns):
+            sig[v, i] += c.real
+            c *= rot
+    for v in range(4):
+        imax = 0
+        imin = 0
+        for i in range(ns):
+            if sig[v, i] > sig[v, imax]:
+                imax = i
+            if sig[v, i] < sig[v, imin]:
+                imin = i
+        ext = np.empty(2)
+        for q in range(2):
+            i0 = imax if q == 0 else imin
+            a = sig[v, (i0 - 1) % ns]
+            b = sig[v, i0]
+            c2 = sig[v, (i0 + 1) % ns]
+            den = a - 2.0 * b + c2
+            ext[q] = b - 0.125 * (c2 - a) * (c2 - a) / den if den != 0.0 else b
+        out[v] = 0.5 * (ext[0] - ext[1])
