@@ -1,0 +1,143 @@
+"""``pendabsorb resonance`` and ``pendabsorb modulation`` (registered into :mod:`pendabsorb.cli`).
+
+``resonance --method mst`` continues the steady states of the modulation equations;
+``--method orbits|sweep`` asks :func:`pendabsorb.orbits.resonance_rows` for the full equations'
+answer in the same columns (``PARAM,branch,phi_amp,u_amp,a1,a2,stable,label``).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from .errors import ParameterError
+
+LABEL_CODES = {"": 0, "fold": 1}
+
+
+def _rows_to_columns(rows, vary):
+    cols = {vary: [], "branch": [], "phi_amp": [], "u_amp": [], "a1": [], "a2": [], "stable": [], "label": []}
+    labels = []
+    for r in rows:
+        for k in cols:
+            if k == "label":
+                lab = r.get("label") or ""
+                labels.append(lab)
+                cols[k].append(LABEL_CODES.setdefault(lab, len(LABEL_CODES)))
+            elif k == "stable":
+                cols[k].append(1.0 if r.get(k) else 0.0)
+            else:
+                v = r.get(k)
+                cols[k].append(float("nan") if v is None else float(v))
+    return cols, labels
+
+
+def _write_rows(path, rows, vary, meta):
+    """CSV keeps the label as text; JSON carries the rows plus the metadata (equations, status)."""
+    from .cli import write_table
+
+    names = [vary, "branch", "phi_amp", "u_amp", "a1", "a2", "stable", "label"]
+    if path.endswith(".json"):
+        cols, labels = _rows_to_columns(rows, vary)
+        meta = dict(meta)
+        meta["labels"] = labels
+        meta["label_codes"] = dict(LABEL_CODES)
+        write_table(path, cols, meta)
+        return
+    if path != "-" and not path.endswith(".csv"):
+        write_table(path, {}, meta)  # raises the standard --out error
+    fh = sys.stdout if path == "-" else open(path, "w", encoding="utf-8", newline="")
+    try:
+        fh.write(",".join(names) + "\n")
+        for r in rows:
+            vals = []
+            for k in names:
+                v = r.get(k)
+                if k == "label":
+                    vals.append(str(v or ""))
+                elif k == "stable":
+                    vals.append("1" if v else "0")
+                elif k == "branch":
+                    vals.append(str(int(v)))
+                else:
+                    vals.append("nan" if v is None else repr(float(v)))
+            fh.write(",".join(vals) + "\n")
+    finally:
+        if fh is not sys.stdout:
+            fh.close()
+
+
+def _cmd_resonance(args) -> int:
+    from .cli import _positive_int, resolve_parameters
+
+    params, model = resolve_parameters(args)
+    _positive_int("--points", args.points, 10, 100_000)
+    if args.vary is None:
+        raise ParameterError("--vary", None, "a parameter: Omega1, Omega, F, a, b, eps or a detuning sigma1..3")
+    if args.start is None or args.stop is None:
+        raise ParameterError("--from/--to", (args.start, args.stop), "both given, finite and different")
+    meta = {"vary": args.vary, "from": args.start, "to": args.stop, "points": args.points, "model": model,
+            "method": args.method}
+    if args.method == "mst":
+        from . import perturbation as P
+
+        curve = P.resonance_curve(params, model=model, resonance=args.resonance, vary=args.vary, start=args.start,
+                                  stop=args.stop, points=args.points)
+        rows = curve.rows()
+        meta["mst"] = curve.summary()
+        meta["equations"] = P.modulation_equations(model, args.resonance).as_dict()["latex"]
+        status, message = curve.status, curve.message
+    else:
+        try:
+            from .orbits import resonance_rows
+        except ImportError as exc:
+            print(f"pendabsorb: error: --method {args.method} needs pendabsorb.orbits.resonance_rows ({exc})",
+                  file=sys.stderr)
+            return 2
+        rows = resonance_rows(params, model=model, vary=args.vary, start=args.start, stop=args.stop,
+                              points=args.points, method=args.method)
+        status, message = "ok", f"{len(rows)} rows"
+    _write_rows(args.out, rows, args.vary, meta)
+    if status != "ok":
+        print(f"pendabsorb: warning: {message}", file=sys.stderr)
+    if args.out != "-":
+        print(f"wrote {len(rows)} rows to {args.out}", file=sys.stderr)
+    return 0
+
+
+def _cmd_modulation(args) -> int:
+    from . import perturbation as P
+
+    model = args.model or "centered"
+    eq = P.modulation_equations(model, args.resonance)
+    if args.json:
+        json.dump(eq.as_dict(), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    elif args.latex:
+        print(eq.latex())
+    else:
+        print(eq.text())
+    return 0
+
+
+def register(sub) -> None:
+    from .cli import add_parameter_options
+    from .parameters import MODELS
+
+    sp = sub.add_parser("resonance", help="resonance curves: MST steady states (or full-equation orbits/sweeps)")
+    add_parameter_options(sp)
+    sp.add_argument("--resonance", default="primary", help="resonance set of the MST, e.g. primary,internal-2to1")
+    sp.add_argument("--vary", default=None, help="Omega1, Omega, F, a, b, eps, sigma1, sigma2 or sigma3")
+    sp.add_argument("--from", dest="start", type=float, default=None, help="first value of the varied parameter")
+    sp.add_argument("--to", dest="stop", type=float, default=None, help="last value of the varied parameter")
+    sp.add_argument("--points", type=int, default=400, help="about this many points per branch")
+    sp.add_argument("--method", choices=("mst", "orbits", "sweep"), default="mst")
+    sp.add_argument("--out", default="-", help="output .csv, .json (with the equations in LaTeX) or - (CSV)")
+    sp.set_defaults(func=_cmd_resonance)
+
+    sp = sub.add_parser("modulation", help="print the modulation equations and Routh-Hurwitz conditions")
+    sp.add_argument("--resonance", default="primary", help="resonance set, e.g. primary,internal-1to1")
+    sp.add_argument("--model", choices=MODELS, default=None, help="equation set (default centered)")
+    sp.add_argument("--latex", action="store_true", help="LaTeX instead of plain text")
+    sp.add_argument("--json", action="store_true", help="LaTeX blocks and text as JSON")
+    sp.set_defaults(func=_cmd_modulation)
