@@ -450,7 +450,48 @@ def serve(opts: ServeOptions) -> int:
     if opts.num_procs > 1:
         _install_parent_signals(gauge, parent_pid)
 
-    server = get_server(
+    try:
+        server = _get_server(get_server, opts, app_path, secret, gauge)
+    finally:
+        if os.getpid() == parent_pid and opts.num_procs > 1:
+            # only the parent gets here this way: Tornado's fork loop ends with sys.exit(0) once every
+            # worker has exited; cancel the straggler alarm before the interpreter winds down
+            signal.alarm(0)
+    # from here on this is a worker (or the only process)
+    from tornado.process import task_id
+
+    tid = task_id()
+    if tid is not None:
+        _set_pdeathsig()
+        if os.getppid() != parent_pid or gauge.stopping.value:
+            os._exit(0)  # the parent died or is stopping while we were being forked
+        gauge.bind(tid)
+    _install_worker_signals(server)
+    url = f"http://{'localhost' if opts.address in ('0.0.0.0', '::') else opts.address}:{server.port}/"
+    if tid in (None, 0):
+        print(f"pendabsorb serve: {url} ({opts.num_procs} process{'es' if opts.num_procs > 1 else ''}, "
+              f"at most {opts.max_sessions} sessions; health check {url}liveness)", file=sys.stderr, flush=True)
+        if opts.show:
+            server.io_loop.add_callback(lambda: server.show("/"))
+    server.start()
+    try:
+        server.io_loop.start()
+    finally:
+        try:
+            server.stop(wait=False)
+        except Exception:  # noqa: BLE001 - shutting down anyway; never turn a stop into a traceback
+            pass
+    if tid is not None:
+        # a worker leaves at once: interpreter finalisation of the whole numba/panel stack takes
+        # seconds, and the parent (and `docker stop`) should not wait for it
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+    return 0
+
+
+def _get_server(get_server, opts: ServeOptions, app_path: str, secret: str, gauge: SessionGauge):
+    return get_server(
         {"/": app_path},
         port=opts.port,
         address=opts.address,
@@ -470,31 +511,6 @@ def serve(opts: ServeOptions) -> int:
         generate_session_ids=True,
         extra_patterns=[(FULL_PATH, _make_full_handler(), dict(opts=opts, gauge=gauge))],
     )
-    # from here on this is a worker (or the only process)
-    from tornado.process import task_id
-
-    tid = task_id()
-    if tid is not None:
-        _set_pdeathsig()
-        if os.getppid() != parent_pid or gauge.stopping.value:
-            return 0  # the parent died or is stopping while we were being forked
-        gauge.bind(tid)
-    _install_worker_signals(server)
-    url = f"http://{'localhost' if opts.address in ('0.0.0.0', '::') else opts.address}:{server.port}/"
-    if tid in (None, 0):
-        print(f"pendabsorb serve: {url} ({opts.num_procs} process{'es' if opts.num_procs > 1 else ''}, "
-              f"at most {opts.max_sessions} sessions; health check {url}liveness)", file=sys.stderr, flush=True)
-        if opts.show:
-            server.io_loop.add_callback(lambda: server.show("/"))
-    server.start()
-    try:
-        server.io_loop.start()
-    finally:
-        try:
-            server.stop(wait=False)
-        except Exception:  # noqa: BLE001 - shutting down anyway; never turn a stop into a traceback
-            pass
-    return 0
 
 
 def describe(opts: ServeOptions) -> dict:

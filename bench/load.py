@@ -1,0 +1,355 @@
+"""Load test of ``pendabsorb serve``: N concurrent sessions moving a control for a fixed time.
+
+Each simulated student is a Bokeh websocket client in its own thread (lighter than a browser):
+it GETs the page through the server's session gate, joins the session with the page's token,
+then repeatedly moves one slider (by default the dashboard's epsilon) and waits for the
+server's first data change in any ColumnDataSource -- the "update latency" a student sees,
+minus the browser's drawing.  The server runs on 127.0.0.1 as a subprocess.
+
+Printed: p50/p95/max update latency (and their ratio to a one-session baseline measured in the
+same run), errors, server RSS (all processes) idle / peak / after the sessions closed and the
+idle-cleanup interval passed, RSS per session, and whether memory came back within 10 %.
+
+    python bench/load.py --sessions 20 --num-procs 2 --duration 30
+    python bench/load.py --sessions 50 --num-procs 2 --duration 30
+
+Targets (issue 6): N = 20 with 2 processes: zero errors, p95 <= 500 ms, <= 20 MB per session,
+memory back within 10 % of idle.  ``--app`` defaults to app/app.py (the dashboard).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import importlib
+import json
+import os
+import re
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+_URL_RE = re.compile(r"pendabsorb serve: (http://[0-9.]+:\d+/)")
+
+
+# ---- server process -----------------------------------------------------------------------------
+def _children(pid: int) -> list[int]:
+    out = []
+    for e in os.listdir("/proc"):
+        if e.isdigit():
+            try:
+                rest = Path(f"/proc/{e}/stat").read_text().rsplit(")", 1)[-1].split()
+            except OSError:
+                continue
+            if int(rest[1]) == pid:
+                out.append(int(e))
+    return out
+
+
+def _rss_mb(pid: int) -> float:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return 0.0
+
+
+def _get(url: str, timeout: float = 60.0):
+    try:
+        with urllib.request.urlopen(url, timeout=timeout) as r:
+            return r.status, r.read().decode("utf-8", "replace")
+    except urllib.error.HTTPError as e:
+        return e.code, e.read().decode("utf-8", "replace")
+
+
+class Server:
+    def __init__(self, app: str, num_procs: int, max_sessions: int, lifetime_ms: int, check_ms: int):
+        self.log = tempfile.NamedTemporaryFile("w+", suffix=".log", delete=False)
+        cmd = [sys.executable, "-m", "pendabsorb.cli", "serve", "--app", app, "--port", "0",
+               "--address", "127.0.0.1", "--num-procs", str(num_procs), "--max-sessions", str(max_sessions),
+               "--unused-session-lifetime", str(lifetime_ms), "--check-unused-sessions", str(check_ms)]
+        self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT)
+        end = time.monotonic() + 120
+        self.url = None
+        while time.monotonic() < end and self.url is None:
+            m = _URL_RE.search(Path(self.log.name).read_text(errors="replace"))
+            if m and _get(m.group(1) + "liveness", 5)[0] == 200:
+                self.url = m.group(1)
+            elif self.proc.poll() is not None:
+                raise RuntimeError(Path(self.log.name).read_text())
+            else:
+                time.sleep(0.2)
+        if self.url is None:
+            self.stop()
+            raise RuntimeError("server did not start")
+
+    def pids(self) -> list[int]:
+        return [self.proc.pid, *_children(self.proc.pid)]
+
+    def rss_mb(self) -> float:
+        return sum(_rss_mb(p) for p in self.pids())
+
+    def stop(self) -> int:
+        kids = _children(self.proc.pid)
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            rc = self.proc.wait(30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rc = self.proc.wait(10)
+        for k in kids:
+            try:
+                os.kill(k, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        return rc
+
+
+# ---- one simulated student ----------------------------------------------------------------------
+def _session_class():
+    import panel.models  # noqa: F401 - registers Panel's model types for deserialization
+    from bokeh.client.session import ClientSession
+    from bokeh.util.token import get_session_id
+
+    class TokenSession(ClientSession):
+        """Joins the session the served page created, with the page's signed token."""
+
+        def __init__(self, token: str, websocket_url: str):
+            self._page_token = token
+            super().__init__(session_id=get_session_id(token), websocket_url=websocket_url)
+
+        @property
+        def token(self) -> str:
+            return self._page_token
+
+    return TokenSession
+
+
+def _pull(sess) -> None:
+    from bokeh.core.serialization import DeserializationError
+
+    for _ in range(20):
+        try:
+            sess.pull()
+            return
+        except DeserializationError as exc:  # a Panel extension model (katex, ...) not imported yet
+            m = re.search(r"can't resolve type '([\w.]+)\.\w+'", str(exc))
+            if not m:
+                raise
+            importlib.import_module(m.group(1))
+    sess.pull()
+
+
+def _find_slider(doc, control: str | None):
+    sliders = []
+    for m in doc.models:
+        cc = getattr(m, "css_classes", None) or []
+        if control and f"ctl-{control}" in cc:
+            sliders = [r for r in m.references() if type(r).__name__ == "Slider"]
+            break
+    if not sliders:
+        sliders = [m for m in doc.models if type(m).__name__ == "Slider"]
+    if not sliders:
+        raise RuntimeError("no slider in the page")
+    return sliders[0]
+
+
+class Student(threading.Thread):
+    """Moves one slider back and forth for ``duration`` s, recording update latencies."""
+
+    def __init__(self, url: str, control: str | None, duration: float, think: float, timeout: float,
+                 start_at: float):
+        super().__init__(daemon=True)
+        self.url, self.control, self.duration, self.think, self.timeout = url, control, duration, think, timeout
+        self.start_at = start_at
+        self.latencies: list[float] = []
+        self.errors: list[str] = []
+        self.connected = threading.Event()
+        self.done = threading.Event()
+
+    def run(self):
+        asyncio.set_event_loop(asyncio.new_event_loop())
+        sess = None
+        try:
+            status, page = _get(self.url, timeout=120)
+            if status != 200:
+                raise RuntimeError(f"page: HTTP {status}")
+            m = re.search(r'"token":\s*"([^"]+)"', page)
+            if not m:
+                raise RuntimeError("page without a session token")
+            sess = _session_class()(m.group(1), self.url.replace("http://", "ws://") + "ws")
+            sess.connect()
+            if not sess.connected:
+                raise RuntimeError("websocket refused")
+            _pull(sess)
+            self.connected.set()
+            self._drive(sess)
+        except Exception as exc:  # noqa: BLE001 - every failure is a counted error, not a crash
+            self.errors.append(f"{type(exc).__name__}: {exc}")
+        finally:
+            self.connected.set()
+            if sess is not None:
+                try:
+                    sess.close()
+                except Exception:  # noqa: BLE001
+                    pass
+            self.done.set()
+
+    def _drive(self, sess):
+        doc = sess.document
+        slider = _find_slider(doc, self.control)
+        lo, hi = float(slider.start), float(slider.end)
+        values = [lo + f * (hi - lo) for f in (0.3, 0.45, 0.6, 0.4, 0.55, 0.35)]
+        sources = [m for m in doc.models if type(m).__name__ == "ColumnDataSource"]
+        # the client connection runs its own IOLoop (not this thread's current one); incoming
+        # messages are read only while the connection loops, so drive from inside that loop
+        loop = sess._connection.io_loop
+        state = {"sent": None, "hit": asyncio.Event()}
+
+        def on_data(attr, old, new):
+            if state["sent"] is not None:
+                self.latencies.append(time.perf_counter() - state["sent"])
+                state["sent"] = None
+                state["hit"].set()
+
+        for s in sources:
+            s.on_change("data", on_data)
+
+        async def drive():
+            try:
+                await _drive()
+            except Exception as exc:  # noqa: BLE001
+                self.errors.append(f"{type(exc).__name__}: {exc}")
+            finally:
+                sess.close()  # closing ends loop_until_closed below
+
+        async def _drive():
+            await asyncio.sleep(max(0.0, self.start_at - time.monotonic()))
+            end = time.monotonic() + self.duration
+            i = 0
+            while time.monotonic() < end:
+                state["hit"].clear()
+                state["sent"] = time.perf_counter()
+                v = values[i % len(values)]
+                i += 1
+                slider.value = v
+                # the dashboard recomputes on release (value_throttled), as a browser drag ends;
+                # the property is read-only in Python, so set it the way a client message would
+                slider.set_from_json("value_throttled", v)
+                try:
+                    await asyncio.wait_for(state["hit"].wait(), self.timeout)
+                except asyncio.TimeoutError:
+                    state["sent"] = None
+                    self.errors.append(f"no update within {self.timeout:g} s")
+                await asyncio.sleep(self.think)
+
+        loop.add_callback(drive)
+        sess._connection.loop_until_closed()
+
+
+# ---- the run ------------------------------------------------------------------------------------
+def _pct(xs, q):
+    if not xs:
+        return float("nan")
+    xs = sorted(xs)
+    k = max(0, min(len(xs) - 1, int(round(q / 100.0 * (len(xs) - 1)))))
+    return xs[k]
+
+
+def run_load(server: Server, n: int, duration: float, control: str | None, think: float, timeout: float) -> dict:
+    start_at = time.monotonic() + 5.0 + 0.3 * n  # every session joins before anyone moves
+    students = [Student(server.url, control, duration, think, timeout, start_at) for _ in range(n)]
+    peak = server.rss_mb()
+    for s in students:
+        s.start()
+        time.sleep(0.1)  # a class arriving, not one packet
+    end = time.monotonic() + duration + 120 + 0.5 * n
+    while time.monotonic() < end and not all(s.done.is_set() for s in students):
+        peak = max(peak, server.rss_mb())
+        time.sleep(0.25)
+    lat = [x for s in students for x in s.latencies]
+    errors = [e for s in students for e in s.errors]
+    errors += ["session did not finish"] * sum(not s.done.is_set() for s in students)
+    return {"sessions": n, "updates": len(lat), "p50_ms": 1e3 * _pct(lat, 50), "p95_ms": 1e3 * _pct(lat, 95),
+            "max_ms": 1e3 * max(lat) if lat else float("nan"),
+            "mean_ms": 1e3 * statistics.fmean(lat) if lat else float("nan"), "errors": len(errors),
+            "error_kinds": sorted(set(errors))[:5], "peak_rss_mb": peak}
+
+
+def _settle(server: Server, wait_s: float) -> float:
+    time.sleep(wait_s)
+    return server.rss_mb()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--app", default=str(ROOT / "app" / "app.py"))
+    ap.add_argument("--sessions", type=int, nargs="+", default=[20])
+    ap.add_argument("--num-procs", type=int, default=2)
+    ap.add_argument("--duration", type=float, default=30.0, help="seconds each session moves the control")
+    ap.add_argument("--think", type=float, default=0.5, help="pause between a reply and the next move (s)")
+    ap.add_argument("--timeout", type=float, default=15.0, help="an update later than this is an error (s)")
+    ap.add_argument("--control", default="eps", help="dashboard control to move (its ctl-NAME class)")
+    ap.add_argument("--lifetime-ms", type=int, default=5000, help="server's --unused-session-lifetime")
+    ap.add_argument("--check-ms", type=int, default=1000, help="server's --check-unused-sessions")
+    ap.add_argument("--json", action="store_true", help="print one JSON document instead of text")
+    args = ap.parse_args(argv)
+
+    server = Server(args.app, args.num_procs, max(args.sessions) + 10, args.lifetime_ms, args.check_ms)
+    cleanup_s = (args.lifetime_ms + 2 * args.check_ms) / 1000.0 + 3.0
+    out = {"app": args.app, "num_procs": args.num_procs, "duration_s": args.duration, "think_s": args.think,
+           "runs": []}
+    try:
+        out["rss_cold_mb"] = server.rss_mb()
+        # baseline: one session (also imports and compiles everything each worker needs)
+        for _ in range(max(1, args.num_procs)):
+            run_load(server, 1, 3.0, args.control, args.think, args.timeout)
+        base = run_load(server, 1, min(args.duration, 10.0), args.control, args.think, args.timeout)
+        out["baseline"] = base
+        idle = _settle(server, cleanup_s)
+        out["rss_idle_mb"] = idle
+        for n in args.sessions:
+            r = run_load(server, n, args.duration, args.control, args.think, args.timeout)
+            after = _settle(server, cleanup_s)
+            r["rss_idle_before_mb"] = idle
+            r["rss_after_mb"] = after
+            r["rss_per_session_mb"] = (r["peak_rss_mb"] - idle) / n
+            r["memory_back_within_10pct"] = after <= 1.10 * idle
+            r["p50_ratio_to_baseline"] = r["p50_ms"] / base["p50_ms"] if base["updates"] else float("nan")
+            r["p95_ratio_to_baseline"] = r["p95_ms"] / base["p95_ms"] if base["updates"] else float("nan")
+            out["runs"].append(r)
+            idle = after
+    finally:
+        out["server_exit_status"] = server.stop()
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"app {out['app']}, {args.num_procs} server processes, {args.duration:g} s per run, "
+          f"think {args.think:g} s")
+    b = out["baseline"]
+    print(f"baseline (1 session): {b['updates']} updates, p50 {b['p50_ms']:.0f} ms, p95 {b['p95_ms']:.0f} ms, "
+          f"errors {b['errors']}")
+    print(f"server RSS: cold {out['rss_cold_mb']:.0f} MB, idle after warm-up {out['rss_idle_mb']:.0f} MB")
+    for r in out["runs"]:
+        print(f"N = {r['sessions']:3d}: {r['updates']} updates, p50 {r['p50_ms']:.0f} ms "
+              f"(x{r['p50_ratio_to_baseline']:.2f}), p95 {r['p95_ms']:.0f} ms (x{r['p95_ratio_to_baseline']:.2f}), "
+              f"max {r['max_ms']:.0f} ms, errors {r['errors']} {r['error_kinds'] or ''}")
+        print(f"        RSS idle {r['rss_idle_before_mb']:.0f} MB -> peak {r['peak_rss_mb']:.0f} MB "
+              f"({r['rss_per_session_mb']:.1f} MB/session) -> after close + cleanup {r['rss_after_mb']:.0f} MB "
+              f"({'back within 10 %' if r['memory_back_within_10pct'] else 'NOT back within 10 %'} of idle)")
+    print(f"server stopped with status {out['server_exit_status']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
