@@ -248,7 +248,7 @@ class Student(threading.Thread):
                 slider.set_from_json("value_throttled", v)
                 try:
                     await asyncio.wait_for(state["hit"].wait(), self.timeout)
-                except asyncio.TimeoutError:
+                except TimeoutError:
                     state["sent"] = None
                     self.errors.append(f"no update within {self.timeout:g} s")
                 await asyncio.sleep(self.think)
