@@ -142,24 +142,30 @@ def test_downloads_are_well_formed(app):
     assert len(img.getcolors(maxcolors=100000) or []) > 2  # something was drawn
 
 
-def test_stale_chunks_are_never_applied():
-    doc = Document()  # chunks after the first go to the doc's next-tick queue, run by hand here
-    a = App(sync=False, doc=doc, t_end=100.0, points=3001)
-    first = len(a.views.run.data["t"])
-    assert first == svc.ServiceOptions().first_chunk  # first samples at once
-    queued = list(doc.callbacks.session_callbacks)
-    a.state.eps = 0.05  # supersedes the run in flight
-    for cb in queued:  # the old run's pending chunk callbacks: all dropped
-        cb.callback()
-    assert a.counts["stale_dropped"] >= 1
-    while True:
-        pending = [cb for cb in doc.callbacks.session_callbacks if cb not in queued]
-        if not pending:
-            break
+def _drain(app, doc):
+    """Run the doc's pending callbacks (as the server's event loop would) until nothing is left."""
+    done = set()
+    idle = 0
+    while idle < 2:
+        app._executor.submit(lambda: None).result(timeout=60)  # the worker has posted what it had
+        pending = [cb for cb in list(doc.callbacks.session_callbacks) if id(cb) not in done]
+        idle = idle + 1 if not pending else 0
         for cb in pending:
-            queued.append(cb)
+            done.add(id(cb))
             cb.callback()
+
+
+def test_stale_chunks_are_never_applied():
+    doc = Document()  # later chunks are computed in the session's worker thread and posted to doc
+    a = App(sync=False, doc=doc, t_end=100.0, points=3001)
+    assert len(a.views.run.data["t"]) == svc.ServiceOptions().first_chunk  # first samples at once
+    a.state.eps = 0.05  # supersedes the run in flight
+    _drain(a, doc)
+    assert a.counts["stale_dropped"] >= 1  # the old run's next chunk arrived and was dropped
     d = a.views.run.data
     assert len(d["t"]) == 3001 and a.result.request.params.eps == 0.05
     ref = svc.SimulationService().run(a.request())
     np.testing.assert_array_equal(d["phi"], ref.full["phi"])
+    if svc.perturbation_engine() is not None:
+        assert a.counts["curves"] >= 1 and len(a.views.curve_s.data["x"]) > 0
+    a._executor.shutdown(wait=True)

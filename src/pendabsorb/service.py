@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -356,6 +357,9 @@ class SimulationService:
         self.cancelled = 0
         self.chunks = 0
         self._active: Job | None = None
+        # the UI computes later chunks in a worker thread while the event loop may start a new
+        # job (a cache lookup): the cache is only touched under this lock
+        self._lock = threading.Lock()
 
     # ---- public ------------------------------------------------------------------------
     def submit(self, request: RunRequest) -> Job:
@@ -388,20 +392,24 @@ class SimulationService:
         return job.result
 
     def cached(self, request: RunRequest) -> RunResult | None:
-        return self._cache.get(request)
+        with self._lock:
+            return self._cache.get(request)
 
     # ---- implementation ----------------------------------------------------------------
     def _store(self, res: RunResult) -> None:
-        self._cache[res.request] = res
-        self._cache.move_to_end(res.request)
-        while len(self._cache) > self.options.cache_size:
-            self._cache.popitem(last=False)
+        with self._lock:
+            self._cache[res.request] = res
+            self._cache.move_to_end(res.request)
+            while len(self._cache) > self.options.cache_size:
+                self._cache.popitem(last=False)
 
     def _chunks_impl(self, job: Job):
         req = job.request
-        hit = self._cache.get(req)
+        with self._lock:
+            hit = self._cache.get(req)
+            if hit is not None:
+                self._cache.move_to_end(req)
         if hit is not None:
-            self._cache.move_to_end(req)
             self.cache_hits += 1
             job.cached = True
             job.result = hit

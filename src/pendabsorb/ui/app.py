@@ -18,6 +18,7 @@ import contextlib
 import io
 import json
 import math
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 
 import numpy as np
@@ -79,6 +80,11 @@ class App(pn.viewable.Viewer):
         self.compute_seconds: list[float] = []
         self.overlay_providers: list = []  # hook for issue 5: fn(params, model, vary, start, stop) -> (x, y)
         self._guard = False
+        self._executor = None
+        if not self.sync:
+            self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pendabsorb-session")
+            if has_session:
+                self._doc.on_session_destroyed(lambda ctx: self._executor.shutdown(wait=False, cancel_futures=True))
         self._curve_cache: dict = {}
         self._latex_cache: dict = {}
         self._build_widgets()
@@ -319,38 +325,65 @@ class App(pn.viewable.Viewer):
         self._update_static(req)
         self._pump(job)
 
-    def _schedule(self, fn):
+    def _background(self, work, apply):
+        """Run ``work()`` in the session's worker thread, then ``apply(result)`` on the event loop.
+
+        Heavy work (later chunks, resonance curves, equations) must not block the event loop, or
+        the next keypress would wait behind it.  ``doc.add_next_tick_callback`` is the one Document
+        method safe to call from another thread.  In sync mode (tests) both run inline.
+        """
+        def run():
+            try:
+                out = work()
+            except Exception as exc:  # handed to apply, shown in the page
+                out = exc
+            return out
+
         if self.sync:
-            fn()
-        else:
-            self._doc.add_next_tick_callback(fn)
+            apply(run())
+            return
+        doc = self._doc
+
+        def in_thread():
+            out = run()
+            doc.add_next_tick_callback(partial(self._in_doc, apply, out))
+
+        self._executor.submit(in_thread)
+
+    def _in_doc(self, apply, out):
+        with set_curdoc(self._doc):
+            try:
+                apply(out)
+            except Exception as exc:  # never leave the page dead: report and keep the last plots
+                self.busy.value = False
+                self._show_error(f"internal error: {type(exc).__name__}: {exc}")
 
     def _pump(self, job):
-        """Apply the next chunk of ``job`` (if it is still current) and schedule the one after."""
-        if not job.current:
+        """Compute and apply the first chunk now; later chunks one at a time in the worker thread."""
+        self._step(job, self._next_chunk(job))
+
+    @staticmethod
+    def _next_chunk(job):
+        try:
+            return next(job)
+        except StopIteration:
+            return None
+
+    def _step(self, job, chunk):
+        if isinstance(chunk, Exception):
+            if job.current:
+                self.busy.value = False
+                self._show_error(str(chunk) if isinstance(chunk, ParameterError)
+                                 else f"internal error: {type(chunk).__name__}: {chunk}")
+            return
+        if chunk is None or not job.current:
             self.counts["stale_dropped"] += 1
             return
-        try:
-            with set_curdoc(self._doc) if self._doc is not None else contextlib.nullcontext():
-                while True:
-                    try:
-                        chunk = next(job)
-                    except StopIteration:
-                        return
-                    except ParameterError as exc:
-                        self.busy.value = False
-                        self._show_error(str(exc))
-                        return
-                    self._apply_chunk(job, chunk)
-                    if chunk.done:
-                        self._finish(job)
-                        return
-                    if not self.sync:
-                        self._doc.add_next_tick_callback(partial(self._pump, job))
-                        return
-        except Exception as exc:  # never leave the page dead: report and keep the last plots
-            self.busy.value = False
-            self._show_error(f"internal error: {type(exc).__name__}: {exc}")
+        self._apply_chunk(job, chunk)
+        if chunk.done:
+            self._finish(job)
+            return
+        self._background(partial(self._next_chunk, job), partial(self._step, job))
 
     def _apply_chunk(self, job, chunk):
         if not self.service.is_current(chunk.generation):
@@ -358,7 +391,7 @@ class App(pn.viewable.Viewer):
             return
         req = job.request
         data = _run_columns(req, chunk)
-        with pn.io.hold(self._doc) if self._doc is not None else contextlib.nullcontext():
+        with pn.io.hold(self._doc):
             if chunk.index == 0:
                 self.views.run.data = data
             else:
@@ -380,8 +413,19 @@ class App(pn.viewable.Viewer):
         self.player.end = max(len(res.full["t"]) - 1, 1)
         self.player.value = min(self.player.value, self.player.end)
         self._update_frame(self.player.value)
-        self._schedule(self._update_curve)
-        self._schedule(self._update_latex)
+        if self.sync:
+            self._update_curve()
+            self._update_latex()
+        else:
+            # wait for the user to pause before the (slow) resonance curve: a newer run cancels it
+            gen = job.generation
+            self._doc.add_timeout_callback(partial(self._after_pause, gen), 300)
+
+    def _after_pause(self, generation):
+        if self.service.is_current(generation):
+            with set_curdoc(self._doc):
+                self._update_curve()
+                self._update_latex()
 
     # ------------------------------------------------------------------------------------
     # static and derived panes
@@ -429,7 +473,7 @@ class App(pn.viewable.Viewer):
         ax, ay = g("absorber_y"), -g("absorber_x")
         far = (ax, ay) if math.hypot(ax - px, ay - py) > math.hypot(bx - px, by - py) else (bx, by)
         v = self.views
-        with pn.io.hold(self._doc) if self._doc is not None else contextlib.nullcontext():
+        with pn.io.hold(self._doc):
             v.frame.data = {"x": [px, bx, ax], "y": [py, by, ay], "what": ["pivot Q", "bob M", "absorber m"],
                             "size": [8, 18, 14], "color": ["black", "#1f77b4", "#ff7f0e"]}
             v.rod.data = {"x": [px, far[0]], "y": [py, far[1]]}
@@ -475,24 +519,31 @@ class App(pn.viewable.Viewer):
                                     "amplitudes are of order ε and the detunings are moderate.")
 
     def _update_latex(self):
-        eng = svc.perturbation_engine()
-        rh = svc.routh_hurwitz_latex(4)
         key = (self.state.model, self.state.resonance)
-        if eng is None:
-            body = r"\text{Modulation equations: perturbation engine not available.}"
-        elif key in self._latex_cache:
-            body = self._latex_cache[key]
+        self._background(partial(self._latex_text, key), self._apply_latex)
+
+    def _latex_text(self, key) -> str:
+        """Modulation equations (engine's LaTeX) and the Routh-Hurwitz conditions, for KaTeX."""
+        eng = svc.perturbation_engine()
+        if key in self._latex_cache:
+            return self._latex_cache[key]
+        if eng is None or not hasattr(eng, "modulation_equations"):
+            parts = [r"$$\text{Modulation equations: perturbation engine not available.}$$"]
         else:
             try:
-                body = eng.modulation_equations(*key).latex()
+                parts = _katex_blocks(eng.modulation_equations(*key).latex())
             except Exception as exc:  # show, do not fail
-                body = r"\text{modulation equations unavailable: " + _tex_escape(str(exc)) + "}"
-            self._latex_cache[key] = body
-        text = (f"$$\\begin{{gathered}}{body}\\end{{gathered}}$$\n\n"
-                f"Stability of a steady state (Routh–Hurwitz, on the Jacobian's characteristic polynomial): "
-                f"$${rh}$$")
-        with set_curdoc(self._doc) if self._doc is not None else contextlib.nullcontext():
-            self.latex.object = text
+                parts = [r"$$\text{modulation equations unavailable: " + _tex_escape(str(exc)) + "}$$"]
+        rh = svc.routh_hurwitz_latex(4)
+        text = ("\n\n".join(parts) + "\n\nStability of a steady state (Routh–Hurwitz conditions on the "
+                f"characteristic polynomial of the Jacobian): $${rh}$$")
+        self._latex_cache[key] = text
+        return text
+
+    def _apply_latex(self, text):
+        if isinstance(text, Exception):
+            text = f"equations unavailable: {text}"
+        self.latex.object = text
 
     def _curve_range(self, p, vary):
         v0 = getattr(p, vary)
@@ -503,52 +554,63 @@ class App(pn.viewable.Viewer):
         return 0.0, (3 * v0 if v0 > 0 else 3e-3)
 
     def _update_curve(self):
-        """Resonance curve of the MST steady states (engine) + the numerical operating point."""
+        """Resonance curve of the MST steady states (engine, worker thread) + the numerical operating point."""
         p, v = self.params, self.views
         if p is None:
             return
         vary = self.state.vary
         v.fig_curve.xaxis.axis_label = _VARY_LABEL[vary]
         start, stop = self._curve_range(p, vary)
-        with set_curdoc(self._doc) if self._doc is not None else contextlib.nullcontext():
-            if self.result is not None:
-                phi = self.result.full["phi"]
-                tail = phi[int(0.75 * len(phi)):]
-                amp = float(np.nanmax(np.abs(tail))) if np.any(np.isfinite(tail)) else float("nan")
-                v.operating.data = {"x": [getattr(p, vary)], "y": [amp]}
-            eng = svc.perturbation_engine()
-            if eng is None or not hasattr(eng, "resonance_curve"):
-                self.curve_msg.object = ("**Resonance curve:** perturbation engine not available yet; the star is "
-                                         "the numerical amplitude over the last quarter of the run.")
-                for s in (v.curve_s, v.curve_u, v.curve_s2, v.curve_u2):
-                    s.data = {"x": np.zeros(0), "y": np.zeros(0)}
-                v.folds.data = {"x": np.zeros(0), "y": np.zeros(0), "label": []}
-                return
-            key = (p, self.state.model, self.state.resonance, vary, start, stop)
-            try:
-                if key not in self._curve_cache:
-                    self._curve_cache[key] = eng.resonance_curve(p, model=self.state.model,
-                                                                 resonance=self.state.resonance, vary=vary,
-                                                                 start=start, stop=stop, points=120)
-                curve = self._curve_cache[key]
-            except Exception as exc:  # ParameterError or engine failure: say so, keep the page
-                self.curve_msg.object = f"**Resonance curve not available:** {exc}"
-                return
-            self.curve = curve
-            self.counts["curves"] += 1
-            d = _curve_data(curve)
+        if self.result is not None:
+            phi = self.result.full["phi"]
+            tail = phi[int(0.75 * len(phi)):]
+            amp = float(np.nanmax(np.abs(tail))) if np.any(np.isfinite(tail)) else float("nan")
+            v.operating.data = {"x": [getattr(p, vary)], "y": [amp]}
+        eng = svc.perturbation_engine()
+        if eng is None or not hasattr(eng, "resonance_curve"):
+            self.curve_msg.object = ("**Resonance curve:** perturbation engine not available yet; the star is "
+                                     "the numerical amplitude over the last quarter of the run.")
+            self._apply_curve(None, None)
+            return
+        key = (p, self.state.model, self.state.resonance, vary, start, stop)
+        self.curve_msg.object = "Resonance curve: computing steady states…"
+        self._background(partial(self._curve_compute, eng, key), partial(self._apply_curve, key))
+
+    def _curve_compute(self, eng, key):
+        if key not in self._curve_cache:
+            p, model, resonance, vary, start, stop = key
+            self._curve_cache[key] = eng.resonance_curve(p, model=model, resonance=resonance, vary=vary,
+                                                         start=start, stop=stop, points=120)
+        return self._curve_cache[key]
+
+    def _apply_curve(self, key, curve):
+        v = self.views
+        if curve is None or isinstance(curve, Exception):
+            for s in (v.curve_s, v.curve_u, v.curve_s2, v.curve_u2):
+                s.data = {"x": np.zeros(0), "y": np.zeros(0)}
+            v.folds.data = {"x": np.zeros(0), "y": np.zeros(0), "label": []}
+            if curve is not None:
+                self.curve_msg.object = f"**Resonance curve not available:** {curve}"
+            return
+        if key[0] != self.params:  # a newer parameter set arrived meanwhile: its own curve follows
+            return
+        self.curve = curve
+        self.counts["curves"] += 1
+        d = _curve_data(curve)
+        with pn.io.hold(self._doc):
             v.curve_s.data, v.curve_u.data = d["phi_s"], d["phi_u"]
             v.curve_s2.data, v.curve_u2.data = d["u_s"], d["u_u"]
             v.folds.data = d["folds"]
-            msg = str(getattr(curve, "message", "") or "")
-            self.curve_msg.object = ("Solid: stable steady states, dashed: unstable; diamonds: folds (jumps); "
-                                     "star: numerical amplitude over the last quarter of the run. " + msg)
-            for fn in self.overlay_providers:  # issue 5 hook: full-equation points
-                try:
-                    x, y = fn(p, self.state.model, vary, start, stop)
-                    v.overlay.data = {"x": np.asarray(x, float), "y": np.asarray(y, float)}
-                except Exception as exc:
-                    self.curve_msg.object += f" (overlay failed: {exc})"
+        msg = str(getattr(curve, "message", "") or "")
+        self.curve_msg.object = ("Solid: stable steady states, dashed: unstable; diamonds: folds (jumps); "
+                                 "star: numerical amplitude over the last quarter of the run. " + msg)
+        _p, model, _r, vary, start, stop = key
+        for fn in self.overlay_providers:  # issue 5 hook: full-equation points
+            try:
+                x, y = fn(key[0], model, vary, start, stop)
+                v.overlay.data = {"x": np.asarray(x, float), "y": np.asarray(y, float)}
+            except Exception as exc:
+                self.curve_msg.object += f" (overlay failed: {exc})"
 
     # ------------------------------------------------------------------------------------
     # downloads
@@ -595,6 +657,22 @@ class App(pn.viewable.Viewer):
 # ------------------------------------------------------------------------------------------
 # pure helpers (tested without a server)
 # ------------------------------------------------------------------------------------------
+
+
+def _katex_blocks(tex: str) -> list[str]:
+    """The engine's LaTeX (``% comment`` lines, ``\\[...\\]`` displays) as ``$$...$$`` blocks for KaTeX."""
+    out = []
+    for line in tex.splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        if line.startswith("%"):
+            out.append(f"**{line.lstrip('% ').strip()}**")
+            continue
+        if line.startswith("\\[") and line.endswith("\\]"):
+            line = line[2:-2]
+        out.append(f"$${line}$$")
+    return out
 
 
 def _tex_escape(s: str) -> str:
@@ -652,10 +730,13 @@ def _curve_data(curve) -> dict:
             for k, (a, b) in ((f"{key}_s", (sx, sy)), (f"{key}_u", (ux, uy))):
                 acc[k][0].extend(list(a) + [np.nan])
                 acc[k][1].extend(list(b) + [np.nan])
-        for fold in getattr(br, "folds", []) or []:
-            fx.append(float(fold[0]) if not hasattr(fold, "value") else float(fold.value))
-            fy.append(float(fold[1]) if not hasattr(fold, "phi_amp") else float(fold.phi_amp))
-            fl.append(str(getattr(fold, "label", "fold")))
+        labels = list(getattr(br, "labels", []) or [])
+        phi_amp = np.asarray(br.phi_amp, float)
+        for i, lab in enumerate(labels):
+            if lab:
+                fx.append(float(x[i]))
+                fy.append(float(phi_amp[i]))
+                fl.append(str(lab))
     out = {k: {"x": np.array(v[0], float), "y": np.array(v[1], float)} for k, v in acc.items()}
     out["folds"] = {"x": np.array(fx, float), "y": np.array(fy, float), "label": fl}
     return out
