@@ -45,7 +45,7 @@ from .parameters import Parameters, _check_model
 __all__ = [
     "VARY", "OrbitOptions", "PeriodicOrbit", "OrbitBranch", "forcing_period", "linear_response",
     "periodic_orbit", "follow_orbits", "follow_period_doubled", "floquet_multipliers", "orbit_stats",
-    "resonance_rows", "compare_with_mst", "format_multipliers", "locate_period_doubling",
+    "resonance_rows", "compare_with_mst", "compare_resonance", "format_multipliers", "locate_period_doubling",
 ]
 
 VARY = ("Omega1", "Omega", "F", "a", "b", "eps")
@@ -667,6 +667,24 @@ def _check_vary(params, vary, start, stop):
         raise ParameterError("start" if start <= 0 else "stop", lo, f"{vary} > 0 rad/s")
 
 
+def _linear_estimate(params: Parameters, model: str) -> tuple[float, float]:
+    """(phi, u) amplitudes of ``model``'s own linearisation (its frequencies and inertia), each
+    forcing on its own coordinate: a size estimate for scaling the arclength."""
+    r = params.reduced
+    w1, w2 = params.omega_linear(model)
+    I0 = r.inertia0[model]
+    G0 = 1.0 / r.ellc + r.beta * r.u_s[model]
+    phi = u = 0.0
+    if params.F > 0 and params.Omega1 > 0:
+        W = params.Omega1
+        phi += r.f / abs(I0 * (w1 * w1 - W * W) + 1j * r.c1 * W)
+    if params.Omega > 0 and (params.a > 0 or params.b > 0):
+        W = params.Omega
+        phi += W * W * G0 * params.b / abs(I0 * (w1 * w1 - W * W) + 1j * r.c1 * W)
+        u += W * W * params.a / abs(w2 * w2 - W * W + 1j * r.c2 * W)
+    return phi, u
+
+
 def _default_cont_options(S: _Shooting, x0, start, stop, points: int | None, opts: OrbitOptions):
     """Arclength scaled by the lam range and by the orbit's size, steps sized for ``points``.
 
@@ -680,23 +698,24 @@ def _default_cont_options(S: _Shooting, x0, start, stop, points: int | None, opt
     for lam in grid:
         try:
             P = S.params if lam == S.lam_base else S.params.with_values(**{S.vary: float(lam)})
-            lin.append(linear_response(P)["x0"])
+            lin.append(_linear_estimate(P, S.model))
         except ParameterError:
             continue
-    lin = np.array(lin) if lin else np.zeros((1, 4))
+    lin = np.array(lin) if lin else np.zeros((1, 2))
     w = 2 * math.pi / S.setup(start)[1] * S.multiple
-    amp_phi = max(d.get("phi_amp", 0.0), float(np.max(np.abs(lin[:, 0]))), float(np.max(np.abs(lin[:, 1]))) / w,
-                  1e-6)
-    amp_u = max(d.get("u_amp", 0.0), float(np.max(np.abs(lin[:, 3]))) / w, 0.1 * amp_phi, 1e-7)
+    amp_phi = max(d.get("phi_amp", 0.0), float(np.max(lin[:, 0])), 1e-6)
+    amp_u = max(d.get("u_amp", 0.0), float(np.max(lin[:, 1])), 0.1 * amp_phi, 1e-7)
     xs = np.array([amp_phi, amp_phi * w, amp_u, amp_u * w])
     n = 200 if points is None else max(points, 2)
     if len(lin) == len(grid):
-        Z = np.column_stack([lin / xs[None, :], (grid - start) / abs(stop - start)])
+        # arclength of the amplitude curve (phi and dphi move together: count phi twice)
+        Z = np.column_stack([lin[:, :1] / amp_phi, lin[:, :1] / amp_phi, lin[:, 1:] / amp_u,
+                             (grid - start) / abs(stop - start)])
         arc = float(np.sum(np.linalg.norm(np.diff(Z, axis=0), axis=1)))
     else:
         arc = 1.0
     ds = max(arc, 1.0) / (n - 1)
-    return ContinuationOptions(ds=ds, ds_min=1e-9 * ds, ds_max=2 * ds, max_steps=20 * n, newton_tol=opts.newton_tol,
+    return ContinuationOptions(ds=ds, ds_min=1e-9 * ds, ds_max=2 * ds, max_steps=50 * n, newton_tol=opts.newton_tol,
                                newton_max_iter=12, lam_scale=abs(stop - start), x_scale=tuple(xs), max_turn=0.6)
 
 
@@ -1002,47 +1021,113 @@ def resonance_rows(params: Parameters, *, model: str = "centered", vary: str = "
 
 
 # ---- comparison with the multiple-scales engine -----------------------------------------------
-def compare_with_mst(full: OrbitBranch, mst_lam, mst_amp, mst_stable, *, mst_folds=(), quantity: str = "phi_amp"):
-    """Discrepancy between a multiple-scales branch and a full-equation branch.
+def compare_with_mst(full, mst_lam, mst_amp, mst_stable, *, mst_folds=(), quantity: str = "phi_amp",
+                     fold_margin: float = 0.002, refine: bool = True) -> dict:
+    """Discrepancy between a multiple-scales branch and full-equation branch(es).
 
     Parameters
     ----------
-    full : OrbitBranch
+    full : OrbitBranch or sequence of OrbitBranch
     mst_lam, mst_amp, mst_stable : array_like
         The MST branch (e.g. from ``pendabsorb.perturbation.resonance_curve``): parameter
         values, amplitudes comparable with ``full.<quantity>`` (half peak-to-peak), stability.
     mst_folds : sequence of float
         Parameter values of the MST folds.
+    fold_margin : float
+        Fraction of the parameter range around each fold (widened to cover the MST/full fold
+        gap) where a stable point has no counterpart on the same branch of the other solution:
+        those points are left out of the amplitude gap (the fold gap measures them instead).
+    refine : bool
+        Shoot for the full-equation orbit at each compared MST parameter value (from the
+        interpolated branch state), so the gap carries no interpolation error of the branch.
 
     Returns
     -------
     dict
-        ``max_rel_gap`` (max over stable MST points of ``|A_mst - A_full| / A_full`` with
-        ``A_full`` the nearest stable full-equation amplitude at that lam, interpolated along
-        stable segments), ``n_compared``, ``full_folds``, ``mst_folds``, ``fold_gaps`` (each MST
-        fold minus the nearest full fold).
+        ``max_rel_gap``: max over the compared stable MST points of ``|A_mst - A_full|/A_full``,
+        ``A_full`` the nearest stable full-equation amplitude at that lam (interpolated along
+        stable segments); ``n_compared``, ``n_excluded``; ``full_folds``, ``mst_folds`` and
+        ``fold_gaps`` (each MST fold minus the nearest full fold).
     """
-    lam_f = np.asarray(full.lam)
-    amp_f = np.asarray(getattr(full, quantity))
-    st_f = np.asarray(full.stable)
+    branches = [full] if isinstance(full, OrbitBranch) else list(full)
     mst_lam = np.asarray(mst_lam, float)
     mst_amp = np.asarray(mst_amp, float)
     mst_stable = np.asarray(mst_stable, bool)
-    gaps = []
+    ffolds = sorted(float(B.lam[i]) for B in branches for i in B.indices("fold"))
+    mfolds = [float(m) for m in mst_folds]
+    fold_gaps = [float(m - min(ffolds, key=lambda f: abs(f - m))) for m in mfolds] if ffolds else []
+    lo = min(float(np.min(B.lam)) for B in branches)
+    hi = max(float(np.max(B.lam)) for B in branches)
+    margin = fold_margin * (hi - lo)
+    zones = []
+    for m, g in zip(mfolds, fold_gaps or [0.0] * len(mfolds)):
+        zones.append((min(m, m - g) - margin, max(m, m - g) + margin))
+    for f in ffolds:
+        zones.append((f - margin, f + margin))
+    gaps, excluded = [], 0
     for lam, A in zip(mst_lam[mst_stable], mst_amp[mst_stable]):
+        if any(a <= lam <= b for a, b in zones):
+            excluded += 1
+            continue
         cands = []
-        for i in range(len(lam_f) - 1):
-            if not (st_f[i] and st_f[i + 1]):
-                continue
-            l0, l1 = lam_f[i], lam_f[i + 1]
-            if min(l0, l1) <= lam <= max(l0, l1) and l1 != l0:
-                w = (lam - l0) / (l1 - l0)
-                cands.append(amp_f[i] + w * (amp_f[i + 1] - amp_f[i]))
+        for B in branches:
+            lam_f, amp_f, st_f = np.asarray(B.lam), np.asarray(getattr(B, quantity)), np.asarray(B.stable)
+            for i in range(len(lam_f) - 1):
+                if not (st_f[i] and st_f[i + 1]):
+                    continue
+                l0, l1 = lam_f[i], lam_f[i + 1]
+                if min(l0, l1) <= lam <= max(l0, l1) and l1 != l0:
+                    w = (lam - l0) / (l1 - l0)
+                    cands.append((amp_f[i] + w * (amp_f[i + 1] - amp_f[i]), B, i, w))
         if cands:
-            Af = min(cands, key=lambda a: abs(a - A))
+            Af, B, i, w = min(cands, key=lambda c: abs(c[0] - A))
+            if refine:
+                Af = _refined_amplitude(B, i, w, float(lam), quantity, Af)
             if Af > 0:
                 gaps.append(abs(A - Af) / Af)
-    ffolds = [float(lam_f[i]) for i in full.indices("fold")]
-    fold_gaps = [float(m - min(ffolds, key=lambda f: abs(f - m))) for m in mst_folds] if ffolds else []
     return {"max_rel_gap": float(max(gaps)) if gaps else float("nan"), "n_compared": len(gaps),
-            "full_folds": ffolds, "mst_folds": [float(m) for m in mst_folds], "fold_gaps": fold_gaps}
+            "n_excluded": excluded, "full_folds": ffolds, "mst_folds": mfolds, "fold_gaps": fold_gaps}
+
+
+def _refined_amplitude(B: OrbitBranch, i: int, w: float, lam: float, quantity: str, fallback: float) -> float:
+    """``quantity`` of the orbit shot at ``lam`` from the interpolated state of segment ``i``."""
+    S = _Shooting(B.params, B.model, B.vary, B.period_multiple, OrbitOptions())
+    x, ok, _ = newton(S.residual, B.x0[i] + w * (B.x0[i + 1] - B.x0[i]), lam,
+                      ContinuationOptions(newton_tol=1e-10, newton_max_iter=15), jacobian=S.jacobian)
+    if not ok:
+        return fallback
+    d = S.describe(x, lam)
+    return float(d.get(quantity, fallback)) if d.get("stable") else fallback
+
+
+def compare_resonance(params: Parameters, *, model: str = "centered", resonance: str = "primary",
+                      vary: str = "Omega1", start: float, stop: float, points: int = 200,
+                      options: OrbitOptions | None = None) -> dict:
+    """MST resonance curve and full-equation periodic orbits over the same range, compared.
+
+    The perturbation engine (``pendabsorb.perturbation.resonance_curve``) is imported here, so
+    this works only where it is installed; each MST branch is compared with the orbit branch by
+    :func:`compare_with_mst`.
+
+    Returns
+    -------
+    dict
+        ``{"mst": ResonanceCurve, "full": OrbitBranch, "branches": [comparison per MST branch],
+        "max_rel_gap": worst over branches}``.
+    """
+    try:
+        from .perturbation import resonance_curve
+    except ImportError:  # pragma: no cover - engine absent
+        try:
+            from .perturbation.steady import resonance_curve
+        except ImportError as exc:
+            raise ParameterError("resonance", resonance, "an installed perturbation engine",
+                                 "pendabsorb.perturbation.resonance_curve is not available") from exc
+    mc = resonance_curve(params, model=model, resonance=resonance, vary=vary, start=start, stop=stop, points=points)
+    br = follow_orbits(params, model=model, vary=vary, start=start, stop=stop, points=points, options=options)
+    comps = []
+    for b in mc.branches:
+        folds = [float(b.values[i]) for i, lab in enumerate(b.labels) if lab == "fold"]
+        comps.append(compare_with_mst(br, b.values, b.phi_amp, b.stable, mst_folds=folds))
+    worst = [c["max_rel_gap"] for c in comps if c["n_compared"]]
+    return {"mst": mc, "full": br, "branches": comps, "max_rel_gap": max(worst) if worst else float("nan")}
