@@ -230,3 +230,32 @@ def test_period_doubling_detected_located_and_followed():
     # saturation: on the coupled branch the absorber keeps the amplitude it had at threshold
     u_thr = np.interp(pd["lam"], br.lam, br.u_amp)
     np.testing.assert_allclose(b2.u_amp, u_thr, rtol=0.02)
+
+
+def _mst_available():
+    try:
+        from pendabsorb.perturbation import resonance_curve  # noqa: F401
+    except ImportError:
+        try:
+            from pendabsorb.perturbation.steady import resonance_curve  # noqa: F401
+        except ImportError:
+            return False
+    return True
+
+
+@pytest.mark.skipif(not _mst_available(), reason="perturbation engine not installed")
+@pytest.mark.parametrize("name,resonance", [("primary", "primary"), ("internal-1to1", "primary,internal-1to1"),
+                                            ("internal-2to1", "primary,internal-2to1")])
+def test_full_equations_agree_with_multiple_scales_at_eps_005(name, resonance):
+    from pendabsorb.orbits import compare_resonance
+
+    p = preset(name, "centered", eps=0.05)
+    w1 = p.Omega1
+    c = compare_resonance(p, model="centered", resonance=resonance, vary="Omega1", start=0.995 * w1,
+                          stop=1.005 * w1, points=60)
+    assert c["full"].status == "done"
+    assert all(b["n_compared"] >= 20 for b in c["branches"])
+    assert c["max_rel_gap"] <= 0.03
+    for b in c["branches"]:  # folds where the full equations fold, to a small fraction of the window
+        assert all(abs(g) < 1e-3 * w1 for g in b["fold_gaps"])
+        assert len(b["mst_folds"]) == len(b["full_folds"])

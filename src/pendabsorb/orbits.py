@@ -335,7 +335,14 @@ class _Shooting:
         return forcing_period(self.params, vary=self.vary, options=self.opts)
 
     def flow(self, x, lam, variational: bool, samples: int = 0):
-        pk, T = self.setup(lam)
+        try:
+            pk, T = self.setup(lam)
+        except ParameterError:  # a predictor step left the parameter's domain (eps <= 0, ...)
+            self.n_failed += 1
+            return None, math.nan
+        if not (math.isfinite(T) and T > 0) or not np.all(np.isfinite(x)):
+            self.n_failed += 1  # e.g. a frequency stepped through zero: reject the step
+            return None, T
         if samples:
             te = np.linspace(0.0, T, samples + 1)
         else:
@@ -715,7 +722,7 @@ def _default_cont_options(S: _Shooting, x0, start, stop, points: int | None, opt
     else:
         arc = 1.0
     ds = max(arc, 1.0) / (n - 1)
-    return ContinuationOptions(ds=ds, ds_min=1e-9 * ds, ds_max=2 * ds, max_steps=50 * n, newton_tol=opts.newton_tol,
+    return ContinuationOptions(ds=ds, ds_min=1e-9 * ds, ds_max=5 * ds, max_steps=50 * n, newton_tol=opts.newton_tol,
                                newton_max_iter=12, lam_scale=abs(stop - start), x_scale=tuple(xs), max_turn=0.6)
 
 
