@@ -401,10 +401,12 @@ def _curve_impl(case, params, vary, start, stop, points):
             if on_traced(x, lam_s):
                 continue
             parts = []
+            xs_ = max(1.0, float(np.max(np.abs(x))))  # large responses: arclength in units of the seed
+            o = dataclasses.replace(opts, x_scale=(xs_,) * 4)
             for end in (stop, start):
                 if end == lam_s:
                     continue
-                b = C.continuation(residual, x, lam_s, end, opts, jacobian=jacobian)
+                b = C.continuation(residual, x, lam_s, end, o, jacobian=jacobian)
                 parts.append(b)
             if not parts:
                 continue
