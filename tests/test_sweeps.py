@@ -172,3 +172,19 @@ def test_cli_poincare_spectrum_and_1d_sweep(tmp_path, capsys):
     assert "phase" in capsys.readouterr().err
     assert main(["sweep", "--preset", "primary", "--x", "Omega1", "--x-from", "2", "--x-to", "2",
                  "--x-points", "3"]) == 2
+
+
+def test_resonance_rows_sweep_method():
+    from pendabsorb.orbits import resonance_rows
+
+    p = preset("primary", "centered", eps=0.1).with_values(c1_hat=20.0, c2_hat=20.0)
+    rows = resonance_rows(p, model="centered", vary="Omega1", start=0.98 * p.Omega1, stop=1.02 * p.Omega1, points=3,
+                          method="sweep")
+    assert len(rows) == 6 and [r["branch"] for r in rows] == [0, 0, 0, 1, 1, 1]
+    assert set(rows[0]) == {"Omega1", "branch", "phi_amp", "u_amp", "a1", "a2", "stable", "label", "multipliers"}
+    assert all(r["stable"] for r in rows)  # settled
+    # heavily damped: no hysteresis, up and down agree
+    up = {round(r["Omega1"], 12): r["phi_amp"] for r in rows if r["branch"] == 0}
+    down = {round(r["Omega1"], 12): r["phi_amp"] for r in rows if r["branch"] == 1}
+    for k in up:
+        assert up[k] == pytest.approx(down[k], rel=1e-3)

@@ -73,7 +73,7 @@ class SweepOptions:
     settle_tol: float = 1e-5
     min_periods: int = 20
     max_periods: int = 20_000
-    chunk_periods: int = 20
+    chunk_periods: int = 50
     samples_per_period: int = 64
     record_unsettled: int = 20
     amp_floor: tuple = (1e-5, 1e-6)
