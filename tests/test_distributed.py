@@ -28,7 +28,7 @@ YV = np.array([0.002, 0.004, 0.006])
 def cluster():
     from distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                       silence_logs=40) as cl, Client(cl) as client:
         yield cl, client
 

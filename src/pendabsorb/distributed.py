@@ -232,8 +232,9 @@ def _run_map_impl(params, model, x, xv, y, yv, out, opts, scheduler, client, n_w
             if scheduler is not None:
                 client = Client(scheduler)
             else:
+                # dashboard on a random free port: None does not disable it (dask/distributed#8136)
                 cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=40)
+                                       dashboard_address=":0", silence_logs=40)
                 client = Client(cluster)
             own_client = True
         futures = [client.submit(_compute_chunk, block, model, x, y, pts, od, retries=retries, pure=False)
