@@ -259,3 +259,14 @@ def test_full_equations_agree_with_multiple_scales_at_eps_005(name, resonance):
     for b in c["branches"]:  # folds where the full equations fold, to a small fraction of the window
         assert all(abs(g) < 1e-3 * w1 for g in b["fold_gaps"])
         assert len(b["mst_folds"]) == len(b["full_folds"])
+    br = c["full"]
+    if name == "internal-2to1":
+        # between the folds the 2:1 response is amplitude-modulated: a complex pair of multipliers
+        # leaves the unit circle (Neimark-Sacker) and comes back
+        ns = br.indices("neimark-sacker")
+        assert len(ns) == 2
+        for i in ns:
+            mu = br.multipliers[i]
+            k = np.argmin(np.abs(np.abs(mu) - 1))
+            assert abs(abs(mu[k]) - 1) < 2e-2 and abs(mu[k].imag) > 1e-3
+        assert not br.stable[ns[0] + 1:ns[1]].any()
