@@ -12,13 +12,14 @@ Run: ``python bench/sweep.py [points]`` (default 25 values, up and down = 50 set
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
 import numpy as np
 
 from pendabsorb.presets import preset
-from pendabsorb.sweeps import SweepOptions, sweep
+from pendabsorb.sweeps import SweepOptions, settle, sweep
 
 
 def main(n_values: int = 25, n_scipy: int = 2):
@@ -39,22 +40,34 @@ def main(n_values: int = 25, n_scipy: int = 2):
           f"max {np.max(per)}; eps = {p.eps}, c1 = {p.reduced.c1:.3g} 1/s")
     gap = np.nanmax(np.abs(res.up.phi_amp - res.down.phi_amp[::-1]))
     print(f"  up/down max |gap| = {gap:.4g} rad; largest up step {np.max(np.abs(np.diff(res.up.phi_amp))):.4g} rad")
-    # same work on both engines: the first n_scipy points of the up sweep
-    sub = vals[:n_scipy]
-    t = time.perf_counter()
-    rc = sweep(p, model="centered", vary="Omega1", values=sub, direction="up", options=opts)
-    el_c = time.perf_counter() - t
-    t = time.perf_counter()
-    rs = sweep(p, model="centered", vary="Omega1", values=sub, direction="up",
-               options=SweepOptions(engine="scipy"))
-    el_s = time.perf_counter() - t
-    same = np.max(np.abs(rc.up.phi_amp / rs.up.phi_amp - 1))
-    print(f"same {n_scipy} points: compiled {el_c:.2f} s, scipy solve_ivp loop {el_s:.1f} s "
-          f"(periods {rc.up.periods.tolist()} vs {rs.up.periods.tolist()}, amplitudes agree to {same:.1e})")
-    print(f"  speed-up on identical work: {el_s / el_c:.0f}x (target >= 100x)")
-    print(f"  extrapolated scipy up+down sweep: {el_s / n_scipy * n / 60:.1f} min vs compiled {el:.1f} s "
-          f"(per-point extrapolation)")
-
+    # same work on both engines: the first n_scipy points of the up sweep, each settled from the
+    # state the up sweep had there; compiled runs before and after each scipy run (shared machine:
+    # the ratio uses the median of the compiled runs around it)
+    ratios, el_s_tot = [], 0.0
+    states = [None] + [res.up.states[k] for k in range(n_scipy - 1)]
+    for k in range(n_scipy):
+        P = p.with_values(Omega1=float(vals[k]))
+        tc = []
+        for _ in range(3):
+            t = time.perf_counter()
+            a = settle(P, model="centered", y0=states[k], options=opts)
+            tc.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        b = settle(P, model="centered", y0=states[k], options=SweepOptions(engine="scipy"))
+        el_s = time.perf_counter() - t
+        for _ in range(2):
+            t = time.perf_counter()
+            settle(P, model="centered", y0=states[k], options=opts)
+            tc.append(time.perf_counter() - t)
+        el_s_tot += el_s
+        ratios.append(el_s / float(np.median(tc)))
+        print(f"point {k}: {a['periods']} periods (scipy {b['periods']}), amplitudes agree to "
+              f"{abs(a['phi_amp'] / b['phi_amp'] - 1):.1e}; compiled median {np.median(tc):.3f} s "
+              f"(runs {', '.join(f'{v:.3f}' for v in tc)}), scipy {el_s:.1f} s: {ratios[-1]:.0f}x "
+              f"(load average {os.getloadavg()[0]:.1f})")
+    print(f"  speed-up on identical work: {np.median(ratios):.0f}x median per point (target >= 100x)")
+    print(f"  extrapolated scipy up+down sweep: {el_s_tot / n_scipy * n / 60:.1f} min vs compiled {el:.1f} s "
+          f"(per-point extrapolation: {el_s_tot / n_scipy * n / el:.0f}x)")
 
 if __name__ == "__main__":
     main(int(sys.argv[1]) if len(sys.argv) > 1 else 25)
