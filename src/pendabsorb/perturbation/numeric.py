@@ -29,16 +29,21 @@ def _mono(z, mono, k):
 
 
 @njit(cache=True)
+def _m4(z0, z1, z2, z3, mono, k):
+    return _pw(z0, mono[k, 0]) * _pw(z1, mono[k, 1]) * _pw(z2, mono[k, 2]) * _pw(z3, mono[k, 3])
+
+
+@njit(cache=True)
 def mod_rhs(x, modc, amp, mono, lam, out):
-    """out[:] = real form of dB/dt at x."""
-    z = np.empty(4, dtype=np.complex128)
+    """out[:] = real form of dB/dt at x (scalars only: this is the inner loop of RK4 and Newton)."""
     B1 = x[0] + 1j * x[1]
     B2 = x[2] + 1j * x[3]
-    z[0], z[1], z[2], z[3] = B1, np.conj(B1), B2, np.conj(B2)
+    c1 = B1.conjugate()
+    c2 = B2.conjugate()
     F1 = -1j * lam[0] * B1
     F2 = -1j * lam[1] * B2
     for k in range(modc.shape[0]):
-        v = modc[k] * _mono(z, mono, k)
+        v = modc[k] * _m4(B1, c1, B2, c2, mono, k)
         if amp[k] == 0:
             F1 += v
         else:
@@ -77,59 +82,115 @@ def mod_jac(x, modc, amp, mono, lam, J):
 
 
 @njit(cache=True)
+def _rk4_step(x, h, modc, amp, mono, lam, k1, k2, k3, k4, tmp):
+    mod_rhs(x, modc, amp, mono, lam, k1)
+    for q in range(4):
+        tmp[q] = x[q] + 0.5 * h * k1[q]
+    mod_rhs(tmp, modc, amp, mono, lam, k2)
+    for q in range(4):
+        tmp[q] = x[q] + 0.5 * h * k2[q]
+    mod_rhs(tmp, modc, amp, mono, lam, k3)
+    for q in range(4):
+        tmp[q] = x[q] + h * k3[q]
+    mod_rhs(tmp, modc, amp, mono, lam, k4)
+    for q in range(4):
+        x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+
+
+@njit(cache=True)
 def integrate_rk4(tgrid, x0, modc, amp, mono, lam, hmax, out):
-    """Classical RK4 from t = 0 through the (ascending) output grid, steps <= hmax; returns steps."""
+    """Classical RK4 on [0, tgrid[-1]] in equal steps <= hmax, cubic Hermite onto the output grid.
+
+    The slow flow is smooth on the step scale (h * rate <= 0.01), so the Hermite interpolant
+    (values and slopes at both step ends) is as accurate as the steps; returns the step count.
+    """
+    T = tgrid[tgrid.shape[0] - 1]
+    n = max(1, int(np.ceil(T / hmax))) if T > 0 else 1
+    h = T / n if T > 0 else 0.0
+    xs = np.empty((n + 1, 4))
+    fs = np.empty((n + 1, 4))
     x = x0.copy()
     k1 = np.empty(4)
     k2 = np.empty(4)
     k3 = np.empty(4)
     k4 = np.empty(4)
     tmp = np.empty(4)
-    t = 0.0
-    steps = 0
-    for i in range(tgrid.shape[0]):
-        span = tgrid[i] - t
-        if span > 0:
-            n = int(np.ceil(span / hmax))
-            h = span / n
-            for _ in range(n):
-                mod_rhs(x, modc, amp, mono, lam, k1)
-                for q in range(4):
-                    tmp[q] = x[q] + 0.5 * h * k1[q]
-                mod_rhs(tmp, modc, amp, mono, lam, k2)
-                for q in range(4):
-                    tmp[q] = x[q] + 0.5 * h * k2[q]
-                mod_rhs(tmp, modc, amp, mono, lam, k3)
-                for q in range(4):
-                    tmp[q] = x[q] + h * k3[q]
-                mod_rhs(tmp, modc, amp, mono, lam, k4)
-                for q in range(4):
-                    x[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-                steps += 1
-            t = tgrid[i]
+    for q in range(4):
+        xs[0, q] = x[q]
+    mod_rhs(x, modc, amp, mono, lam, k1)
+    for q in range(4):
+        fs[0, q] = k1[q]
+    for i in range(n):
+        _rk4_step(x, h, modc, amp, mono, lam, k1, k2, k3, k4, tmp)
+        mod_rhs(x, modc, amp, mono, lam, k1)
         for q in range(4):
-            out[i, q] = x[q]
-    return steps
+            xs[i + 1, q] = x[q]
+            fs[i + 1, q] = k1[q]
+    for j in range(tgrid.shape[0]):
+        tj = tgrid[j]
+        if h == 0.0:
+            for q in range(4):
+                out[j, q] = xs[0, q]
+            continue
+        i = int(tj / h)
+        if i >= n:
+            i = n - 1
+        s = (tj - i * h) / h
+        h00 = (1 + 2 * s) * (1 - s) * (1 - s)
+        h10 = s * (1 - s) * (1 - s)
+        h01 = s * s * (3 - 2 * s)
+        h11 = s * s * (s - 1)
+        for q in range(4):
+            out[j, q] = h00 * xs[i, q] + h10 * h * fs[i, q] + h01 * xs[i + 1, q] + h11 * h * fs[i + 1, q]
+    return n
+
+
+@njit(cache=True)
+def _powers(z, out, row):
+    out[row, 0] = 1.0
+    for e in range(1, out.shape[1]):
+        out[row, e] = out[row, e - 1] * z
 
 
 @njit(cache=True)
 def reconstruct(t, xB, lam, serc, var, mono, freq, w, out):
-    """out[v, i] = sum of the series terms of variable v at t[i] (A = B exp(i lam t))."""
-    z = np.empty(4, dtype=np.complex128)
+    """out[v, i] = sum of the series terms of variable v at t[i] (A = B exp(i lam t)).
+
+    Per time: power tables of A1, conj A1, A2, conj A2 and of exp(+-i w_b t) for the four base
+    frequencies; each term is then a product of eight table entries (no exp per term).
+    """
     nt = t.shape[0]
     nk = serc.shape[0]
-    fw = np.empty(nk)
+    pmax = 1
+    fmax = 1
     for k in range(nk):
-        fw[k] = freq[k, 0] * w[0] + freq[k, 1] * w[1] + freq[k, 2] * w[2] + freq[k, 3] * w[3]
+        for q in range(4):
+            pmax = max(pmax, mono[k, q])
+            fmax = max(fmax, abs(freq[k, q]))
+    P = np.empty((4, pmax + 1), dtype=np.complex128)
+    E = np.empty((8, fmax + 1), dtype=np.complex128)
     for i in range(nt):
         ti = t[i]
         A1 = (xB[i, 0] + 1j * xB[i, 1]) * np.exp(1j * lam[0] * ti)
         A2 = (xB[i, 2] + 1j * xB[i, 3]) * np.exp(1j * lam[1] * ti)
-        z[0], z[1], z[2], z[3] = A1, np.conj(A1), A2, np.conj(A2)
+        _powers(A1, P, 0)
+        _powers(A1.conjugate(), P, 1)
+        _powers(A2, P, 2)
+        _powers(A2.conjugate(), P, 3)
+        for b in range(4):
+            eb = np.exp(1j * w[b] * ti)
+            _powers(eb, E, 2 * b)
+            _powers(eb.conjugate(), E, 2 * b + 1)
         for v in range(4):
             out[v, i] = 0.0
         for k in range(nk):
-            val = serc[k] * _mono(z, mono, k) * np.exp(1j * fw[k] * ti)
+            val = serc[k] * P[0, mono[k, 0]] * P[1, mono[k, 1]] * P[2, mono[k, 2]] * P[3, mono[k, 3]]
+            for b in range(4):
+                f = freq[k, b]
+                if f > 0:
+                    val *= E[2 * b, f]
+                elif f < 0:
+                    val *= E[2 * b + 1, -f]
             out[var[k], i] += val.real
 
 

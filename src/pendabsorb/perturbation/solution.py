@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 
@@ -38,11 +39,34 @@ def evaluate(case: Case, params: Parameters, tol: float = SMALL_DIVISOR_TOL) -> 
                      np.array([w1, w2, params.Omega, params.Omega1]), params.eps)
 
 
+@cache
+def _half_series(case: Case):
+    """Indices and weights of one term per conjugate pair (the series is real: sum = 2 Re of half)."""
+    keys = {}
+    for k in range(len(case.SER_VAR)):
+        f, m = tuple(case.SER_FREQ[k]), tuple(case.SER_MONO[k])
+        keys[(int(case.SER_VAR[k]), int(case.SER_GRADE[k]), f, m)] = k
+    keep, fac = [], []
+    for (v, g, f, m), k in keys.items():
+        ck = (v, g, tuple(-x for x in f), (m[1], m[0], m[3], m[2]))
+        j = keys.get(ck)
+        if j is None or j == k:
+            keep.append(k)
+            fac.append(1.0)
+        elif k < j:
+            keep.append(k)
+            fac.append(2.0)
+    keep = np.array(keep, dtype=np.int64)
+    return (keep, np.array(fac), np.ascontiguousarray(case.SER_VAR[keep]), np.ascontiguousarray(case.SER_MONO[keep]),
+            np.ascontiguousarray(case.SER_FREQ[keep]))
+
+
 def series_at(ev: Evaluated, t: np.ndarray, xB: np.ndarray) -> np.ndarray:
+    """gamma, dgamma/dt, xi, dxi/dt (rows) at times t with rotating-frame amplitudes xB (rows of t)."""
     out = np.empty((4, len(t)))
-    c = ev.case
-    N.reconstruct(np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(xB), ev.lam, ev.serc, c.SER_VAR,
-                  c.SER_MONO, c.SER_FREQ, ev.omega, out)
+    keep, fac, var, mono, freq = _half_series(ev.case)
+    N.reconstruct(np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(xB), ev.lam, ev.serc[keep] * fac, var,
+                  mono, freq, ev.omega, out)
     return out
 
 
@@ -213,6 +237,7 @@ def _solve_impl(case: Case, params: Parameters, t: np.ndarray) -> MSTSolution:
     J = np.empty((4, 4))
     N.mod_jac(x0, ev.modc, case.MOD_AMP, case.MOD_MONO, ev.lam, J)
     rate = max(float(np.sqrt(np.sum(J * J))), float(np.max(np.abs(ev.lam))), 1e-12)
+    # h * rate <= 0.01 keeps RK4 (and the Hermite output) near 1e-9 relative over O(1) slow times
     hmax = 0.01 / rate
     steps = N.integrate_rk4(t, x0, ev.modc, case.MOD_AMP, case.MOD_MONO, ev.lam, hmax, xB)
     ser = series_at(ev, t, xB)
