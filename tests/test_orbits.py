@@ -270,3 +270,17 @@ def test_full_equations_agree_with_multiple_scales_at_eps_005(name, resonance):
             k = np.argmin(np.abs(np.abs(mu) - 1))
             assert abs(abs(mu[k]) - 1) < 2e-2 and abs(mu[k].imag) > 1e-3
         assert not br.stable[ns[0] + 1:ns[1]].any()
+
+
+def test_eps_branch_holds_the_hatted_values():
+    # linear model at exact resonance: |phi| = f/(c1 w) = eps f_hat'/(c1_hat' w), so with the
+    # hatted values held (scaled entry) the amplitude is exactly proportional to eps
+    from pendabsorb.orbits import params_with
+
+    p = preset("primary", "linear", eps=0.05)
+    br = follow_orbits(p, model="linear", vary="eps", start=0.05, stop=0.15, points=20)
+    assert br.status == "done" and br.lam[-1] == pytest.approx(0.15)
+    ratio = br.phi_amp / br.lam
+    np.testing.assert_allclose(ratio, ratio[0], rtol=1e-8)
+    q = params_with(p, "eps", 0.1)
+    assert q.scaled.f_hat == pytest.approx(p.scaled.f_hat) and q.scaled.c1_hat == pytest.approx(p.scaled.c1_hat)

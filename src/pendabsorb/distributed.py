@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .errors import ParameterError
-from .orbits import VARY
+from .orbits import VARY, params_with
 from .parameters import Parameters, _check_model, export_dict, load_parameters
 from .sweeps import SweepOptions, settle
 
@@ -53,7 +53,7 @@ def _compute_chunk(params_block: dict, model: str, xname: str, yname: str, pts: 
     rows = []
     for i, j, xv, yv in pts:
         try:
-            P = base.with_values(**{xname: xv, yname: yv})
+            P = params_with(base, xname, xv, {yname: yv})
             r = settle(P, model=model, options=so)
             stats = [float(r.get(k, math.nan)) for k in STAT_COLUMNS]
         except ParameterError:
@@ -184,7 +184,7 @@ def run_map(params: Parameters, *, model: str = "centered", x: str, x_values, y:
     # validate every point up front: a bad corner of the grid is a usage error, not NaN rows
     for xx in (xv.min(), xv.max()):
         for yy in (yv.min(), yv.max()):
-            params.with_values(**{x: float(xx), y: float(yy)})
+            params_with(params, x, float(xx), {y: float(yy)})
     return _run_map_impl(params, model, x, xv, y, yv, out, opts, scheduler, client, n_workers, chunk, retries,
                          progress, on_rows)
 

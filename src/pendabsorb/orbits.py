@@ -40,10 +40,10 @@ from . import models
 from .continuation import Branch, ContinuationOptions, continuation, newton
 from .errors import ParameterError
 from .integrate import integrate_raw
-from .parameters import Parameters, _check_model
+from .parameters import SCALED_TWIN, Parameters, _check_model
 
 __all__ = [
-    "VARY", "OrbitOptions", "PeriodicOrbit", "OrbitBranch", "forcing_period", "linear_response",
+    "VARY", "params_with", "OrbitOptions", "PeriodicOrbit", "OrbitBranch", "forcing_period", "linear_response",
     "periodic_orbit", "follow_orbits", "follow_period_doubled", "floquet_multipliers", "orbit_stats",
     "resonance_rows", "compare_with_mst", "compare_resonance", "format_multipliers", "locate_period_doubling",
 ]
@@ -102,6 +102,26 @@ class OrbitOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not (lo <= v <= hi):
                 raise ParameterError(name, v, f"an integer in [{lo}, {hi}]")
+
+
+_HATS = ("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat")
+
+
+def params_with(params: Parameters, vary: str, value: float, other: dict | None = None) -> Parameters:
+    """``params`` with ``vary = value`` (and the ``other`` name: value pairs).
+
+    ``eps`` is varied as the scaled entry does (physics.md section 4): the hatted damping,
+    forcing and pivot values are held, so every small effect moves with ``eps`` (the
+    perturbation engine's convention too); every other name is a physical value.
+    """
+    vals = dict(other or {})
+    vals[vary] = value
+    if "eps" in vals:
+        sc = params.scaled
+        for h in _HATS:
+            if SCALED_TWIN[h][0] not in vals:  # a physical value named explicitly wins
+                vals[h] = getattr(sc, h)
+    return params.with_values(**vals)
 
 
 # ---- periods --------------------------------------------------------------------------------
@@ -289,7 +309,7 @@ class _Shooting:
     def params_at(self, lam) -> Parameters:
         if self.vary is None or lam == self.lam_base:
             return self.params
-        return self.params.with_values(**{self.vary: float(lam)})
+        return params_with(self.params, self.vary, float(lam))
 
     def setup(self, lam):
         """(packed parameters, period) at ``lam``; frequencies and amplitudes patch the vector."""
@@ -704,7 +724,7 @@ def _default_cont_options(S: _Shooting, x0, start, stop, points: int | None, opt
     lin = []
     for lam in grid:
         try:
-            P = S.params if lam == S.lam_base else S.params.with_values(**{S.vary: float(lam)})
+            P = S.params if lam == S.lam_base else params_with(S.params, S.vary, float(lam))
             lin.append(_linear_estimate(P, S.model))
         except ParameterError:
             continue
@@ -768,7 +788,7 @@ def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "O
     if points is not None and (isinstance(points, bool) or not isinstance(points, (int, np.integer))
                                or not 2 <= points <= 1_000_000):
         raise ParameterError("points", points, "an integer in [2, 1000000]")
-    p0 = params.with_values(**{vary: float(start)})
+    p0 = params_with(params, vary, float(start))
     forcing_period(p0, vary=vary, options=opts)
     return _follow_impl(p0, model, vary, float(start), float(stop), x0, opts, continuation_options,
                         period_multiple, points)
@@ -930,7 +950,7 @@ def follow_period_doubled(branch: OrbitBranch, index: int | None = None, *, stop
         lam_try = lam_pd + side * f * offset * span
         if not lo <= lam_try <= hi and stop is None:
             continue
-        P_try = branch.params.with_values(**{vary: lam_try})
+        P_try = params_with(branch.params, vary, lam_try)
         S2 = _Shooting(P_try, branch.model, None, mult, opts)
         guesses = [x_pd + sgn * amp * v for amp in (0.01, 0.05, 0.2) for sgn in (1, -1)]
         rest = models.initial_state(P_try, branch.model)

@@ -30,7 +30,7 @@ import numpy as np
 from . import models
 from .errors import ParameterError
 from .integrate import integrate_raw
-from .orbits import VARY, _check_vary, linear_response, orbit_stats
+from .orbits import VARY, _check_vary, linear_response, orbit_stats, params_with
 from .parameters import Parameters, _check_model
 
 __all__ = ["SweepOptions", "SweepBranch", "SweepResult", "sweep", "settle", "strobe_period", "poincare",
@@ -413,7 +413,7 @@ def _sweep_impl(params, model, vary, vals, direction, y0, opts, progress) -> Swe
         cols = {k: [] for k in ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2")}
         settled, resp, periods, states = [], [], [], []
         for lam in order:
-            P = params.with_values(**{vary: float(lam)})
+            P = params_with(params, vary, float(lam))
             if x is None:
                 x = models.initial_state(P, model)
             T, _ = strobe_period(P)
