@@ -242,3 +242,21 @@ def test_cli_resonance_and_modulation(tmp_path, capsys):
     assert main(["modulation", "--resonance", "primary,internal-1to1", "--latex"]) == 0
     assert r"\dot A_{2}" in capsys.readouterr().out
     assert main(["modulation", "--resonance", "primary,pivot-pendulum"]) == 2
+
+
+def test_compiled_continuation_matches_shared_continuation():
+    """The numba predictor-corrector and pendabsorb.continuation trace the same branch and folds."""
+    p = scaled_preset("primary", 0.05, f_hat=2.0)
+    kw = dict(model="centered", resonance="primary", vary="sigma1", start=-5, stop=5, points=200)
+    a = resonance_curve(p, engine="compiled", **kw)
+    b = resonance_curve(p, engine="shared", **kw)
+    assert len(a.branches) == len(b.branches) == 1
+    fa = [a.branches[0].values[i] for i, lab in enumerate(a.branches[0].labels) if lab]
+    fb = [b.branches[0].values[i] for i, lab in enumerate(b.branches[0].labels) if lab]
+    assert len(fa) == len(fb) == 2
+    span = 10.0 / 200
+    assert np.allclose(sorted(fa), sorted(fb), atol=span)  # compiled flags the nearest point, shared locates
+    # the same curve: amplitude at common parameter values on the stable lower/upper parts
+    for br_a, br_b in zip(a.branches, b.branches):
+        assert br_a.a1.max() == pytest.approx(br_b.a1.max(), rel=1e-3)
+        assert np.array_equal(br_a.stable, br_a.stable_rh) and np.array_equal(br_b.stable, br_b.stable_rh)

@@ -301,3 +301,235 @@ def steady_half_ptp(x, lam, serc, var, mono, freq, w, T, ns, out):
             den = a - 2.0 * b + c2
             ext[q] = b - 0.125 * (c2 - a) * (c2 - a) / den if den != 0.0 else b
         out[v] = 0.5 * (ext[0] - ext[1])
+
+
+# ------------------------------------------------------------------------------------------
+# compiled pseudo-arclength continuation over tabulated coefficients (resonance curves)
+@njit(cache=True)
+def _interp(tm, tl, lo, h, lam, modc, la, dm, dl):
+    ng = tm.shape[0]
+    u = (lam - lo) / h
+    i = int(np.floor(u))
+    if i < 0:
+        i = 0
+    if i > ng - 2:
+        i = ng - 2
+    w = u - i
+    for k in range(tm.shape[1]):
+        modc[k] = (1.0 - w) * tm[i, k] + w * tm[i + 1, k]
+        dm[k] = (tm[i + 1, k] - tm[i, k]) / h
+    for k in range(2):
+        la[k] = (1.0 - w) * tl[i, k] + w * tl[i + 1, k]
+        dl[k] = (tl[i + 1, k] - tl[i, k]) / h
+
+
+@njit(cache=True)
+def _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2):
+    for q in range(4):
+        x[q] = z[q] * xs
+    lam = z[4] * ls
+    _interp(tm, tl, lo, h, lam, modc, la, dm, dl)
+    mod_rhs(x, modc, amp, mono, la, R)
+    mod_jac(x, modc, amp, mono, la, Jx)
+    mod_rhs(x, dm, amp, mono, dl, r2)  # the equations are linear in the coefficients
+    for i in range(4):
+        for q in range(4):
+            Jz[i, q] = Jx[i, q] * xs
+        Jz[i, 4] = r2[i] * ls
+
+
+@njit(cache=True)
+def arclength(x0, lam0, lam_end, tm, tl, lo, h, amp, mono, xs, ls, ds, ds_max, ds_min, max_steps, out_x, out_l,
+              out_fold):
+    """Keller pseudo-arclength continuation of dB/dt = 0 in (x/xs, lam/ls); returns (points, status).
+
+    status 0: reached lam_end (or folded back to lam0), 1: max_steps, 2: step too small, 3: start failed.
+    Folds: sign change of the lam-component of the unit tangent, flagged at the point nearer the turn.
+    """
+    nm = tm.shape[1]
+    modc = np.empty(nm, dtype=np.complex128)
+    dm = np.empty(nm, dtype=np.complex128)
+    la = np.empty(2)
+    dl = np.empty(2)
+    x = np.empty(4)
+    Jx = np.empty((4, 4))
+    r2 = np.empty(4)
+    R = np.empty(4)
+    Jz = np.empty((4, 5))
+    A = np.zeros((5, 5))
+    b = np.zeros(5)
+    z = np.empty(5)
+    for q in range(4):
+        z[q] = x0[q] / xs
+    z[4] = lam0 / ls
+    # corrector at fixed lam0
+    ok = False
+    for _ in range(30):
+        _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
+        dx = np.linalg.solve(Jz[:, :4].copy(), -R)
+        for q in range(4):
+            z[q] += dx[q]
+        if np.max(np.abs(dx)) < 1e-12:
+            ok = True
+            break
+    if not ok:
+        return 0, 3
+    sgn = 1.0 if lam_end > lam0 else -1.0
+    # initial tangent: [Jz; e5] t = [0; 1]
+    _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
+    A[:4, :] = Jz
+    A[4, :] = 0.0
+    A[4, 4] = 1.0
+    b[:] = 0.0
+    b[4] = 1.0
+    t = np.linalg.solve(A, b)
+    t /= np.sqrt(np.sum(t * t))
+    if t[4] * sgn < 0:
+        t = -t
+    n = 0
+    for q in range(4):
+        out_x[n, q] = z[q] * xs
+    out_l[n] = z[4] * ls
+    out_fold[n] = False
+    n += 1
+    status = 1
+    zk = z.copy()
+    zn = np.empty(5)
+    Lend, L0 = lam_end / ls, lam0 / ls
+    for _step in range(max_steps):
+        conv = False
+        its = 0
+        while True:
+            for q in range(5):
+                zn[q] = zk[q] + ds * t[q]
+            conv = False
+            for its in range(1, 9):  # noqa: B007 (its steers the step size)
+                _resjac(zn, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
+                A[:4, :] = Jz
+                A[4, :] = t
+                for q in range(4):
+                    b[q] = -R[q]
+                s = 0.0
+                for q in range(5):
+                    s += t[q] * (zn[q] - zk[q])
+                b[4] = -(s - ds)
+                dz = np.linalg.solve(A, b)
+                for q in range(5):
+                    zn[q] += dz[q]
+                if np.max(np.abs(dz)) < 1e-11:
+                    conv = True
+                    break
+            if conv:
+                break
+            ds *= 0.5
+            if ds < ds_min:
+                return n, 2
+        # new tangent, same orientation
+        _resjac(zn, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
+        A[:4, :] = Jz
+        A[4, :] = t
+        b[:] = 0.0
+        b[4] = 1.0
+        tn = np.linalg.solve(A, b)
+        tn /= np.sqrt(np.sum(tn * tn))
+        fold = tn[4] * t[4] < 0
+        crossed_end = (zn[4] - Lend) * (zk[4] - Lend) <= 0.0 and zn[4] != zk[4]
+        crossed_start = n > 2 and (zn[4] - L0) * (zk[4] - L0) < 0.0
+        if crossed_end or crossed_start:
+            Lt = Lend if crossed_end else L0
+            w = (Lt - zk[4]) / (zn[4] - zk[4])
+            for q in range(4):
+                z[q] = zk[q] + w * (zn[q] - zk[q])
+            z[4] = Lt
+            for _ in range(30):
+                _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
+                dx = np.linalg.solve(Jz[:, :4].copy(), -R)
+                for q in range(4):
+                    z[q] += dx[q]
+                if np.max(np.abs(dx)) < 1e-12:
+                    break
+            for q in range(4):
+                out_x[n, q] = z[q] * xs
+            out_l[n] = z[4] * ls
+            out_fold[n] = False
+            n += 1
+            status = 0
+            break
+        for q in range(4):
+            out_x[n, q] = zn[q] * xs
+        out_l[n] = zn[4] * ls
+        out_fold[n] = False
+        if fold:
+            # flag whichever of the two points has the smaller |t_lam|
+            if abs(tn[4]) < abs(t[4]):
+                out_fold[n] = True
+            else:
+                out_fold[n - 1] = True
+        n += 1
+        zk[:] = zn
+        t[:] = tn
+        if its <= 3:
+            ds = min(ds * 1.3, ds_max)
+        if n >= out_x.shape[0] - 1:
+            break
+    return n, status
+
+
+@njit(cache=True)
+def branch_properties(xs_, ls_, n, tm, tl, ts, tw, lo, h, amp, mono, svar, smono, sfreq, eps_tab, ns,
+                      stable, stable_rh, phi_amp, u_amp):
+    """Eigen-stability, Routh-Hurwitz verdict and half peak-to-peak amplitudes at each branch point."""
+    nm = tm.shape[1]
+    nsr = ts.shape[1]
+    modc = np.empty(nm, dtype=np.complex128)
+    dm = np.empty(nm, dtype=np.complex128)
+    la = np.empty(2)
+    dl = np.empty(2)
+    J = np.empty((4, 4))
+    serc = np.empty(nsr, dtype=np.complex128)
+    w = np.empty(4)
+    amps = np.empty(4)
+    ng = tm.shape[0]
+    for p in range(n):
+        lam = ls_[p]
+        x = xs_[p]
+        _interp(tm, tl, lo, h, lam, modc, la, dm, dl)
+        mod_jac(x, modc, amp, mono, la, J)
+        ev = np.linalg.eigvals(J.astype(np.complex128))
+        mx = -1e300
+        for q in range(4):
+            mx = max(mx, ev[q].real)
+        stable[p] = mx < 0.0
+        s = np.max(np.abs(J))
+        if s == 0.0:
+            s = 1.0
+        c = charpoly(J / s)
+        d = hurwitz_determinants(c)
+        rh = c[4] > 1e-13
+        for q in range(4):
+            rh = rh and d[q] > 1e-13
+        stable_rh[p] = rh
+        u = (lam - lo) / h
+        i = int(np.floor(u))
+        if i < 0:
+            i = 0
+        if i > ng - 2:
+            i = ng - 2
+        wt = u - i
+        for k in range(nsr):
+            serc[k] = (1.0 - wt) * ts[i, k] + wt * ts[i + 1, k]
+        for q in range(4):
+            w[q] = (1.0 - wt) * tw[i, q] + wt * tw[i + 1, q]
+        e = (1.0 - wt) * eps_tab[i] + wt * eps_tab[i + 1]
+        f1 = abs(w[0] + la[0]) if np.hypot(x[0], x[1]) > 1e-7 else 0.0
+        f2 = abs(w[1] + la[1]) if np.hypot(x[2], x[3]) > 1e-7 else 0.0
+        fmin = 1e300
+        if f1 > 1e-9:
+            fmin = f1
+        if f2 > 1e-9 and f2 < fmin:
+            fmin = f2
+        if fmin == 1e300:
+            fmin = w[0]
+        steady_half_ptp(x, la, serc, svar, smono, sfreq, w, 2 * np.pi / fmin, ns, amps)
+        phi_amp[p] = e * amps[0]
+        u_amp[p] = e * amps[2]

@@ -344,18 +344,112 @@ class _Table:
 
 
 def resonance_curve(params: Parameters, *, model: str = "centered", resonance: str = "primary", vary: str = "Omega1",
-                    start: float, stop: float, points: int = 400) -> ResonanceCurve:
+                    start: float, stop: float, points: int = 400, engine: str = "compiled") -> ResonanceCurve:
     """Steady-state branches of the modulation equations along ``vary`` in [start, stop].
 
-    Branches are seeded with every fixed point at a few parameter values and followed by the
-    shared pseudo-arclength continuation (:func:`pendabsorb.continuation.continuation`), folds
-    located.  Each point carries eigenvalue stability and the Routh-Hurwitz verdict.
+    Branches are seeded with every fixed point at a few parameter values and followed by
+    pseudo-arclength continuation, folds flagged.  Each point carries eigenvalue stability and
+    the Routh-Hurwitz verdict.
+
+    Parameters
+    ----------
+    engine : {"compiled", "shared"}
+        ``compiled`` (default): the same Keller predictor-corrector as
+        :mod:`pendabsorb.continuation`, compiled with numba over the tabulated coefficients
+        (a 400-point curve in milliseconds); ``shared``: the shared Python continuation itself
+        (folds located by its secant iteration) -- slower, used to cross-check.
     """
     if not isinstance(params, Parameters):
         raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
+    if engine not in ("compiled", "shared"):
+        raise ParameterError("engine", engine, "'compiled' or 'shared'")
     case = get_case(model, resonance)
     _check_vary(case, vary, start, stop, points)
+    if engine == "compiled":
+        return _curve_compiled(case, params, vary, float(start), float(stop), int(points))
     return _curve_impl(case, params, vary, float(start), float(stop), int(points))
+
+
+_STATUS = {0: "done", 1: "max_steps", 2: "step_too_small", 3: "start_failed"}
+
+
+def _curve_compiled(case, params, vary, start, stop, points):
+    from .solution import _half_series
+
+    lo, hi = min(start, stop), max(start, stop)
+    span = hi - lo
+    tab = _Table(case, params, vary, lo - 0.02 * span, hi + 0.02 * span, max(2 * points, 200))
+    keep, fac, svar, smono, sfreq = _half_series(case)
+    ts = np.ascontiguousarray(tab.serc[:, keep] * fac)
+    amp, mono = case.MOD_AMP, case.MOD_MONO
+    ds = 1.0 / points
+    max_steps = 8 * points
+    seeds_lam = [start, stop] + list(np.linspace(start, stop, 5)[1:-1])
+    traced, branches = [], []
+    n_steps = 0
+
+    def on_traced(x, lam):
+        a1, a2 = 2 * math.hypot(x[0], x[1]), 2 * math.hypot(x[2], x[3])
+        for vals, A1, A2 in traced:
+            k = np.abs(vals - lam) <= 6 * span * ds
+            if np.any(k) and np.min(np.abs(A1[k] - a1) + np.abs(A2[k] - a2)) < 0.02 * max(1.0, a1 + a2):
+                return True
+        return False
+
+    for lam_s in seeds_lam:
+        ev = tab.evaluated(case, lam_s)
+        for x in _find_fixed_points(case, ev, _STARTS_FEW):
+            if on_traced(x, lam_s):
+                continue
+            xs_ = max(1.0, float(np.max(np.abs(x))))
+            parts = []
+            for end in (stop, start):
+                if end == lam_s:
+                    parts.append(None)
+                    continue
+                ox = np.empty((max_steps + 3, 4))
+                ol = np.empty(max_steps + 3)
+                of = np.zeros(max_steps + 3, dtype=np.bool_)
+                n, st = N.arclength(np.ascontiguousarray(x), lam_s, end, tab.modc, tab.lam, tab.lo, tab.h, amp, mono,
+                                    xs_, span, ds, 1.5 * ds, 1e-6 * ds, max_steps, ox, ol, of)
+                n_steps += n
+                parts.append((ol[:n], ox[:n], of[:n], _STATUS[st]))
+            fw, bw = parts
+            pieces = []
+            if bw is not None and len(bw[0]):
+                pieces.append((bw[0][::-1], bw[1][::-1], bw[2][::-1]))
+            if fw is not None and len(fw[0]):
+                sl = slice(1, None) if pieces else slice(None)
+                pieces.append((fw[0][sl], fw[1][sl], fw[2][sl]))
+            if not pieces:
+                continue
+            lamv = np.concatenate([p_[0] for p_ in pieces])
+            xsb = np.ascontiguousarray(np.vstack([p_[1] for p_ in pieces]))
+            folds = np.concatenate([p_[2] for p_ in pieces])
+            sts = [p_[3] for p_ in (fw, bw) if p_ is not None]
+            status = "done" if all(v == "done" for v in sts) else "/".join(sts)
+            nb = len(lamv)
+            st, st_rh = np.empty(nb, np.bool_), np.empty(nb, np.bool_)
+            pa, ua = np.empty(nb), np.empty(nb)
+            N.branch_properties(xsb, lamv, nb, tab.modc, tab.lam, ts, np.ascontiguousarray(tab.omega), tab.lo, tab.h,
+                                amp, mono, svar, smono, sfreq, np.ascontiguousarray(tab.eps, dtype=float), 96, st,
+                                st_rh, pa, ua)
+            a1 = 2 * np.hypot(xsb[:, 0], xsb[:, 1])
+            a2 = 2 * np.hypot(xsb[:, 2], xsb[:, 3])
+            br = ResonanceBranch(values=lamv, phi_amp=pa, u_amp=ua, a1=a1, a2=a2, stable=st, stable_rh=st_rh,
+                                 labels=["fold" if f else "" for f in folds],
+                                 kind=[_kind(u, v) for u, v in zip(a1, a2)], status=status,
+                                 message="reached both ends" if status == "done" else f"stopped: {status}")
+            branches.append(br)
+            traced.append((br.values, br.a1, br.a2))
+    ev0 = evaluate(case, params)
+    warn = validity_warnings(params, ev0)
+    ok = all(b.status == "done" for b in branches)
+    counts = {"branches": len(branches), "points": int(sum(len(b.values) for b in branches)), "steps": int(n_steps)}
+    return ResonanceCurve(vary=vary, start=start, stop=stop, branches=branches,
+                          status="ok" if ok and branches else ("warning" if branches else "failed"),
+                          message=f"{len(branches)} branch(es)" + ("" if ok else "; some branches stopped early"),
+                          params=params, model=case.model, resonance=case.resonance, validity=warn, counts=counts)
 
 
 def _curve_impl(case, params, vary, start, stop, points):
