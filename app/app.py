@@ -5,9 +5,16 @@ bundles every JavaScript/CSS resource (Bokeh, Panel, KaTeX) into the page so it 
 outside its own server: the lab works on a classroom network without internet.
 """
 
+import sys
+
 import panel as pn
 
 from pendabsorb.ui import App
+
+# Background work (later chunks, resonance curves) runs in worker threads; with the default 5 ms
+# GIL switch interval every socket read/write of the event loop waits up to 5 ms behind them
+# (convoy effect), turning a 60 ms update into seconds.  0.5 ms keeps the event loop responsive.
+sys.setswitchinterval(0.0005)
 
 pn.extension("katex", inline=True, sizing_mode="stretch_width", notifications=False)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -148,6 +149,9 @@ def _drain(app, doc):
     idle = 0
     while idle < 2:
         app._executor.submit(lambda: None).result(timeout=60)  # the worker has posted what it had
+        if app._curve_future is not None and not app._curve_future.cancelled():
+            app._curve_future.result(timeout=120)  # the helper process's curve
+            time.sleep(0.1)  # its done-callback posts to the doc from the executor's thread
         pending = [cb for cb in list(doc.callbacks.session_callbacks) if id(cb) not in done]
         idle = idle + 1 if not pending else 0
         for cb in pending:
@@ -168,4 +172,4 @@ def test_stale_chunks_are_never_applied():
     np.testing.assert_array_equal(d["phi"], ref.full["phi"])
     if svc.perturbation_engine() is not None:
         assert a.counts["curves"] >= 1 and len(a.views.curve_s.data["x"]) > 0
-    a._executor.shutdown(wait=True)
+    a._shutdown()

@@ -18,7 +18,12 @@ import contextlib
 import io
 import json
 import math
-from concurrent.futures import ThreadPoolExecutor
+import multiprocessing as mp
+import os
+import sys
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from functools import partial
 
 import numpy as np
@@ -36,6 +41,16 @@ from .views import RUN_COLUMNS, Views
 
 URL_KEYS = ("preset", "entry", "model", "resonance", "locked", "vary") + NUMERIC + RUN
 _RECOMPUTE_KEYS = NUMERIC + RUN + ("entry", "model", "resonance", "locked")
+_TRACE = bool(os.environ.get("PENDABSORB_UI_TRACE"))
+
+
+def _trace(msg):
+    """Timestamped trace on stderr when PENDABSORB_UI_TRACE is set (bench/latency.py diagnostics)."""
+    if _TRACE:
+        print(f"[pendabsorb-ui {time.perf_counter():.4f} {threading.current_thread().name}] {msg}", file=sys.stderr,
+              flush=True)
+
+
 _VARY_LABEL = {"Omega1": "Ω₁ (rad/s)", "Omega": "Ω (rad/s)", "F": "F* (N m)", "a": "a (m)", "b": "b (m)"}
 _SPEEDS = {"×1": 1, "×2": 2, "×5": 5, "×10": 10, "×25": 25}
 
@@ -81,10 +96,12 @@ class App(pn.viewable.Viewer):
         self.overlay_providers: list = []  # hook for issue 5: fn(params, model, vary, start, stop) -> (x, y)
         self._guard = False
         self._executor = None
+        self._procs = None
+        self._curve_future = None
         if not self.sync:
             self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pendabsorb-session")
             if has_session:
-                self._doc.on_session_destroyed(lambda ctx: self._executor.shutdown(wait=False, cancel_futures=True))
+                self._doc.on_session_destroyed(self._shutdown)
         self._curve_cache: dict = {}
         self._latex_cache: dict = {}
         self._build_widgets()
@@ -259,6 +276,7 @@ class App(pn.viewable.Viewer):
     def _on_change(self, *events):
         if self._guard:
             return
+        _trace(f"change {[e.name for e in events]}")
         names = {e.name for e in events}
         st = self.state
         if "entry" in names and self.params is not None:
@@ -350,6 +368,44 @@ class App(pn.viewable.Viewer):
 
         self._executor.submit(in_thread)
 
+    def _in_helper(self, fn, arg, apply):
+        """Run ``fn(arg)`` in the session's helper *process*, then ``apply(result)`` on the event loop.
+
+        Resonance curves (continuation, seconds of pure Python) would hold the GIL against the event
+        loop if run in a thread -- every keypress would then wait behind them.  A separate process
+        has its own interpreter; a request not yet started is cancelled when a newer one comes.
+        """
+        if self.sync:
+            try:
+                out = fn(arg)
+            except Exception as exc:
+                out = exc
+            apply(out)
+            return None
+        if self._procs is None:
+            self._procs = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+        doc = self._doc
+        fut = self._procs.submit(fn, arg)
+
+        def done(f):
+            if f.cancelled():
+                return
+            try:
+                out = f.result()
+            except Exception as exc:
+                out = exc
+            doc.add_next_tick_callback(partial(self._in_doc, apply, out))
+
+        fut.add_done_callback(done)
+        return fut
+
+    def _shutdown(self, *_):
+        """Stop the session's worker thread and helper process (session closed)."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, cancel_futures=True)
+        if self._procs is not None:
+            self._procs.shutdown(wait=False, cancel_futures=True)
+
     def _in_doc(self, apply, out):
         with set_curdoc(self._doc):
             try:
@@ -380,6 +436,7 @@ class App(pn.viewable.Viewer):
             self.counts["stale_dropped"] += 1
             return
         self._apply_chunk(job, chunk)
+        _trace(f"applied chunk {chunk.index} gen {chunk.generation} compute {1000 * chunk.compute_seconds:.1f} ms")
         if chunk.done:
             self._finish(job)
             return
@@ -520,30 +577,20 @@ class App(pn.viewable.Viewer):
 
     def _update_latex(self):
         key = (self.state.model, self.state.resonance)
-        self._background(partial(self._latex_text, key), self._apply_latex)
-
-    def _latex_text(self, key) -> str:
-        """Modulation equations (engine's LaTeX) and the Routh-Hurwitz conditions, for KaTeX."""
-        eng = svc.perturbation_engine()
         if key in self._latex_cache:
-            return self._latex_cache[key]
-        if eng is None or not hasattr(eng, "modulation_equations"):
-            parts = [r"$$\text{Modulation equations: perturbation engine not available.}$$"]
+            self._apply_latex(key, self._latex_cache[key])
         else:
-            try:
-                parts = _katex_blocks(eng.modulation_equations(*key).latex())
-            except Exception as exc:  # show, do not fail
-                parts = [r"$$\text{modulation equations unavailable: " + _tex_escape(str(exc)) + "}$$"]
-        rh = svc.routh_hurwitz_latex(4)
-        text = ("\n\n".join(parts) + "\n\nStability of a steady state (Routh–Hurwitz conditions on the "
-                f"characteristic polynomial of the Jacobian): $${rh}$$")
-        self._latex_cache[key] = text
-        return text
+            self._in_helper(_latex_job, key, partial(self._apply_latex, key))
 
-    def _apply_latex(self, text):
-        if isinstance(text, Exception):
-            text = f"equations unavailable: {text}"
-        self.latex.object = text
+    def _apply_latex(self, key, parts):
+        if isinstance(parts, Exception):
+            parts = [f"equations unavailable: {parts}"]
+        self._latex_cache[key] = parts
+        if key != (self.state.model, self.state.resonance):
+            return
+        rh = svc.routh_hurwitz_latex(4)
+        self.latex.object = ("\n\n".join(parts) + "\n\nStability of a steady state (Routh–Hurwitz conditions "
+                             f"on the characteristic polynomial of the Jacobian): $${rh}$$")
 
     def _curve_range(self, p, vary):
         v0 = getattr(p, vary)
@@ -573,17 +620,16 @@ class App(pn.viewable.Viewer):
             self._apply_curve(None, None)
             return
         key = (p, self.state.model, self.state.resonance, vary, start, stop)
+        if key in self._curve_cache:
+            self._apply_curve(key, self._curve_cache[key])
+            return
         self.curve_msg.object = "Resonance curve: computing steady states…"
-        self._background(partial(self._curve_compute, eng, key), partial(self._apply_curve, key))
-
-    def _curve_compute(self, eng, key):
-        if key not in self._curve_cache:
-            p, model, resonance, vary, start, stop = key
-            self._curve_cache[key] = eng.resonance_curve(p, model=model, resonance=resonance, vary=vary,
-                                                         start=start, stop=stop, points=120)
-        return self._curve_cache[key]
+        if self._curve_future is not None:
+            self._curve_future.cancel()  # not started yet: drop it, this one supersedes it
+        self._curve_future = self._in_helper(_curve_job, key, partial(self._apply_curve, key))
 
     def _apply_curve(self, key, curve):
+        _trace("curve ready")
         v = self.views
         if curve is None or isinstance(curve, Exception):
             for s in (v.curve_s, v.curve_u, v.curve_s2, v.curve_u2):
@@ -592,6 +638,7 @@ class App(pn.viewable.Viewer):
             if curve is not None:
                 self.curve_msg.object = f"**Resonance curve not available:** {curve}"
             return
+        self._curve_cache[key] = curve
         if key[0] != self.params:  # a newer parameter set arrived meanwhile: its own curve follows
             return
         self.curve = curve
@@ -652,6 +699,31 @@ class App(pn.viewable.Viewer):
 
     def _png(self):
         return io.BytesIO(self.png_bytes())
+
+
+# ------------------------------------------------------------------------------------------
+# work done in the session's helper process (module-level: picklable)
+# ------------------------------------------------------------------------------------------
+
+
+def _curve_job(key):
+    """Resonance curve of ``key = (params, model, resonance, vary, start, stop)`` (helper process)."""
+    from .. import perturbation
+
+    p, model, resonance, vary, start, stop = key
+    return perturbation.resonance_curve(p, model=model, resonance=resonance, vary=vary, start=start, stop=stop,
+                                        points=120)
+
+
+def _latex_job(key):
+    """KaTeX blocks of the modulation equations of ``key = (model, resonance)`` (helper process)."""
+    eng = svc.perturbation_engine()
+    if eng is None or not hasattr(eng, "modulation_equations"):
+        return [r"$$\text{Modulation equations: perturbation engine not available.}$$"]
+    try:
+        return _katex_blocks(eng.modulation_equations(*key).latex())
+    except Exception as exc:  # show, do not fail
+        return [r"$$\text{modulation equations unavailable: " + _tex_escape(str(exc)) + "}$$"]
 
 
 # ------------------------------------------------------------------------------------------
