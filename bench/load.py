@@ -173,6 +173,8 @@ class Student(threading.Thread):
         self.url, self.control, self.duration, self.think, self.timeout = url, control, duration, think, timeout
         self.start_at = start_at
         self.latencies: list[float] = []
+        self.first_reply: list[float] = []
+        self.open_s: float | None = None
         self.errors: list[str] = []
         self.connected = threading.Event()
         self.done = threading.Event()
@@ -180,6 +182,7 @@ class Student(threading.Thread):
     def run(self):
         asyncio.set_event_loop(asyncio.new_event_loop())
         sess = None
+        t_open = time.perf_counter()
         try:
             status, page = _get(self.url, timeout=120)
             if status != 200:
@@ -192,6 +195,7 @@ class Student(threading.Thread):
             if not sess.connected:
                 raise RuntimeError("websocket refused")
             _pull(sess)
+            self.open_s = time.perf_counter() - t_open
             self.connected.set()
             self._drive(sess)
         except Exception as exc:  # noqa: BLE001 - every failure is a counted error, not a crash
@@ -214,7 +218,14 @@ class Student(threading.Thread):
         # the client connection runs its own IOLoop (not this thread's current one); incoming
         # messages are read only while the connection loops, so drive from inside that loop
         loop = sess._connection.io_loop
-        state = {"sent": None, "hit": asyncio.Event()}
+        state = {"sent": None, "hit": asyncio.Event(), "any": None}
+
+        def on_any(event):  # the server's first reaction of any kind (status text, busy flag, ...)
+            if state["any"] is not None:
+                self.first_reply.append(time.perf_counter() - state["any"])
+                state["any"] = None
+
+        doc.on_change(on_any)
 
         def on_data(attr, old, new):
             if state["sent"] is not None:
@@ -246,6 +257,7 @@ class Student(threading.Thread):
                 # the dashboard recomputes on release (value_throttled), as a browser drag ends;
                 # the property is read-only in Python, so set it the way a client message would
                 slider.set_from_json("value_throttled", v)
+                state["any"] = state["sent"]  # armed after our own local change events fired
                 try:
                     await asyncio.wait_for(state["hit"].wait(), self.timeout)
                 except TimeoutError:
@@ -266,24 +278,30 @@ def _pct(xs, q):
     return xs[k]
 
 
-def run_load(server: Server, n: int, duration: float, control: str | None, think: float, timeout: float) -> dict:
-    start_at = time.monotonic() + 5.0 + 0.3 * n  # every session joins before anyone moves
+def run_load(server: Server, n: int, duration: float, control: str | None, think: float, timeout: float,
+             arrival: float = 0.5) -> dict:
+    # every session joins before anyone moves: students arrive `arrival` s apart, then all work
+    start_at = time.monotonic() + 10.0 + (arrival + 1.0) * n
     students = [Student(server.url, control, duration, think, timeout, start_at) for _ in range(n)]
     peak = server.rss_mb()
     for s in students:
         s.start()
-        time.sleep(0.1)  # a class arriving, not one packet
+        time.sleep(arrival)  # a class arriving, not one packet
     end = time.monotonic() + duration + 120 + 0.5 * n
     while time.monotonic() < end and not all(s.done.is_set() for s in students):
         peak = max(peak, server.rss_mb())
         time.sleep(0.25)
     lat = [x for s in students for x in s.latencies]
+    first = [x for s in students for x in s.first_reply]
+    opens = [s.open_s for s in students if s.open_s is not None]
     errors = [e for s in students for e in s.errors]
     errors += ["session did not finish"] * sum(not s.done.is_set() for s in students)
     return {"sessions": n, "updates": len(lat), "p50_ms": 1e3 * _pct(lat, 50), "p95_ms": 1e3 * _pct(lat, 95),
             "max_ms": 1e3 * max(lat) if lat else float("nan"),
             "mean_ms": 1e3 * statistics.fmean(lat) if lat else float("nan"), "errors": len(errors),
-            "error_kinds": sorted(set(errors))[:5], "peak_rss_mb": peak}
+            "error_kinds": sorted(set(errors))[:5], "peak_rss_mb": peak,
+            "first_reply_p50_ms": 1e3 * _pct(first, 50), "first_reply_p95_ms": 1e3 * _pct(first, 95),
+            "open_p50_s": _pct(opens, 50), "open_p95_s": _pct(opens, 95)}
 
 
 def _settle(server: Server, wait_s: float) -> float:
@@ -299,6 +317,7 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=30.0, help="seconds each session moves the control")
     ap.add_argument("--think", type=float, default=0.5, help="pause between a reply and the next move (s)")
     ap.add_argument("--timeout", type=float, default=15.0, help="an update later than this is an error (s)")
+    ap.add_argument("--arrival", type=float, default=0.5, help="seconds between students opening the page")
     ap.add_argument("--control", default="eps", help="dashboard control to move (its ctl-NAME class)")
     ap.add_argument("--lifetime-ms", type=int, default=5000, help="server's --unused-session-lifetime")
     ap.add_argument("--check-ms", type=int, default=1000, help="server's --check-unused-sessions")
@@ -307,7 +326,8 @@ def main(argv=None) -> int:
 
     server = Server(args.app, args.num_procs, max(args.sessions) + 10, args.lifetime_ms, args.check_ms)
     cleanup_s = (args.lifetime_ms + 2 * args.check_ms) / 1000.0 + 3.0
-    out = {"app": args.app, "num_procs": args.num_procs, "duration_s": args.duration, "think_s": args.think,
+    out = {"load_average_start": os.getloadavg(), "app": args.app,
+           "num_procs": args.num_procs, "duration_s": args.duration, "think_s": args.think,
            "runs": []}
     try:
         out["rss_cold_mb"] = server.rss_mb()
@@ -319,7 +339,7 @@ def main(argv=None) -> int:
         idle = _settle(server, cleanup_s)
         out["rss_idle_mb"] = idle
         for n in args.sessions:
-            r = run_load(server, n, args.duration, args.control, args.think, args.timeout)
+            r = run_load(server, n, args.duration, args.control, args.think, args.timeout, args.arrival)
             after = _settle(server, cleanup_s)
             r["rss_idle_before_mb"] = idle
             r["rss_after_mb"] = after
@@ -331,23 +351,34 @@ def main(argv=None) -> int:
             idle = after
     finally:
         out["server_exit_status"] = server.stop()
+        out["load_average_end"] = os.getloadavg()
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
     print(f"app {out['app']}, {args.num_procs} server processes, {args.duration:g} s per run, "
-          f"think {args.think:g} s")
+          f"think {args.think:g} s, students {args.arrival:g} s apart")
+    la0, la1 = out["load_average_start"][0], out["load_average_end"][0]
+    print(f"machine: {os.cpu_count()} cores, 1-min load average {la0:.1f} at start, {la1:.1f} at end "
+          "(other work on the machine inflates every latency below)")
     b = out["baseline"]
     print(f"baseline (1 session): {b['updates']} updates, p50 {b['p50_ms']:.0f} ms, p95 {b['p95_ms']:.0f} ms, "
+          f"first server reaction p50 {b['first_reply_p50_ms']:.0f} ms, session ready in {b['open_p50_s']:.1f} s, "
           f"errors {b['errors']}")
     print(f"server RSS: cold {out['rss_cold_mb']:.0f} MB, idle after warm-up {out['rss_idle_mb']:.0f} MB")
     for r in out["runs"]:
         print(f"N = {r['sessions']:3d}: {r['updates']} updates, p50 {r['p50_ms']:.0f} ms "
               f"(x{r['p50_ratio_to_baseline']:.2f}), p95 {r['p95_ms']:.0f} ms (x{r['p95_ratio_to_baseline']:.2f}), "
               f"max {r['max_ms']:.0f} ms, errors {r['errors']} {r['error_kinds'] or ''}")
+        print(f"        first server reaction p50 {r['first_reply_p50_ms']:.0f} ms, "
+              f"p95 {r['first_reply_p95_ms']:.0f} ms; "
+              f"page open -> session ready p50 {r['open_p50_s']:.1f} s, p95 {r['open_p95_s']:.1f} s")
         print(f"        RSS idle {r['rss_idle_before_mb']:.0f} MB -> peak {r['peak_rss_mb']:.0f} MB "
               f"({r['rss_per_session_mb']:.1f} MB/session) -> after close + cleanup {r['rss_after_mb']:.0f} MB "
               f"({'back within 10 %' if r['memory_back_within_10pct'] else 'NOT back within 10 %'} of idle)")
     print(f"server stopped with status {out['server_exit_status']}")
+    if any(r["errors"] for r in out["runs"]) or out["baseline"]["errors"]:
+        log = Path(server.log.name).read_text(errors="replace").splitlines()
+        print("last server log lines:\n  " + "\n  ".join(log[-15:]))
     return 0
 
 

@@ -332,6 +332,39 @@ def _make_full_handler():
     return FullHandler
 
 
+_trim_pending = [False]
+
+
+def _trim_soon(delay_s: float = 2.0) -> None:
+    """After sessions close, collect garbage and hand freed heap back to the OS (glibc).
+
+    CPython frees a closed session's objects into malloc's arenas, which glibc keeps; without
+    ``malloc_trim`` the server's RSS stays at its peak after a class leaves.  Debounced: one trim
+    per ``delay_s`` however many sessions close together.
+    """
+    if _trim_pending[0]:
+        return
+    try:
+        from tornado.ioloop import IOLoop
+
+        loop = IOLoop.current()
+    except RuntimeError:
+        return
+    _trim_pending[0] = True
+
+    def trim():
+        import gc
+
+        _trim_pending[0] = False
+        gc.collect()
+        try:
+            ctypes.CDLL("libc.so.6").malloc_trim(0)
+        except (OSError, AttributeError):
+            pass
+
+    loop.call_later(delay_s, trim)
+
+
 def _install_session_gate(opts: ServeOptions, gauge: SessionGauge) -> None:
     """Count sessions and refuse new page loads beyond ``max_sessions`` (before any is built)."""
     import panel as pn
@@ -341,6 +374,7 @@ def _install_session_gate(opts: ServeOptions, gauge: SessionGauge) -> None:
 
     def destroyed(session_context):
         gauge.add(-1)
+        _trim_soon()
 
     pn.state.on_session_created(created)
     pn.state.on_session_destroyed(destroyed)
