@@ -365,8 +365,8 @@ def _check_tolerances(rtol, atol, max_steps) -> tuple[float, float, int]:
     atol = _finite("atol", atol)
     if not (1e-14 <= rtol <= 1e-2):
         raise ParameterError("rtol", rtol, "1e-14 <= rtol <= 1e-2")
-    if not (0.0 < atol <= 1.0):
-        raise ParameterError("atol", atol, "0 < atol <= 1")
+    if not (1e-30 <= atol <= 1.0):  # a subnormal atol underflows the error norm's scale
+        raise ParameterError("atol", atol, "1e-30 <= atol <= 1")
     if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)):
         raise ParameterError("max_steps", max_steps, "an integer in [1, 1e9]")
     if not (1 <= int(max_steps) <= 1_000_000_000):
@@ -500,7 +500,7 @@ class SimulationOptions:
     points : int
         Uniform output samples on ``[t_start, t_end]``, in [2, 10_000_000].
     rtol, atol : float
-        Local error tolerances, ``1e-14 <= rtol <= 1e-2``, ``0 < atol <= 1``.
+        Local error tolerances, ``1e-14 <= rtol <= 1e-2``, ``1e-30 <= atol <= 1``.
     max_steps : int
         Cap on step attempts, in [1, 1e9].
     t_start : float
