@@ -82,6 +82,7 @@ def test_worker_killed_mid_run_loses_no_point(tmp_path, cluster):
     res = run_map(P, model="centered", x="Omega1", x_values=xv, y="F", y_values=YV, out=out, options=OPTS,
                   client=client, chunk=2, progress=False, on_rows=kill_once)
     assert killed.is_set()
+    assert victim not in client.run(os.getpid).values()  # the worker really died (its nanny restarts one)
     assert res.success and res.n_failed_tasks == 0
     cols, _ = read_map(out)
     pts = list(zip(cols["i"].astype(int), cols["j"].astype(int)))
