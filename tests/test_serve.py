@@ -150,3 +150,17 @@ def test_single_process_stops_on_sigterm_with_status_0():
     s = serving.Server()
     with s:
         assert s.stop() == 0
+
+
+def test_oauth_needs_a_cookie_secret_and_then_guards_the_page():
+    import os
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PANEL_")}
+    r = _cli("serve", "--app", str(serving.FIXTURE_APP), "--port", "0", "--oauth-provider", "github", env=env)
+    assert r.returncode == 2 and "PANEL_COOKIE_SECRET" in r.stderr and "Traceback" not in r.stderr
+    oauth_env = {"PANEL_OAUTH_KEY": "test-key", "PANEL_OAUTH_SECRET": "test-secret",
+                 "PANEL_COOKIE_SECRET": "x" * 40, "PANEL_OAUTH_ENCRYPTION": "", "PENDABSORB_OAUTH_PROVIDER": "github"}
+    with serving.Server(env=oauth_env) as s:
+        st, headers, _ = serving.get(s.url, follow=False)
+        assert st == 302 and "/login" in headers["Location"]  # no page, no session, before login
+        assert serving.get(s.url + "liveness")[0] == 200  # the health check needs no login

@@ -22,7 +22,7 @@ def _cmd_serve(args) -> int:
         check_unused_sessions_ms=args.check_unused_sessions,
         session_token_expiration_s=args.session_token_expiration,
         websocket_max_message_size=args.websocket_max_message_size, show=args.show,
-        use_xheaders=args.use_xheaders, dask_scheduler=args.dask_scheduler)
+        use_xheaders=args.use_xheaders, dask_scheduler=args.dask_scheduler, oauth_provider=args.oauth_provider)
     if args.dry_run:
         doc = srv.describe(opts)
         doc["app"] = srv.find_app(opts.app)
@@ -60,6 +60,9 @@ def register(subparsers) -> None:
                     help="trust X-Forwarded-* headers (only behind your own reverse proxy)")
     sp.add_argument("--dask-scheduler", default=None, metavar="tcp://HOST:PORT",
                     help="Dask scheduler for sweeps (env PENDABSORB_DASK_SCHEDULER)")
+    sp.add_argument("--oauth-provider", default=None, metavar="NAME",
+                    help="log students in through Panel's OAuth (github, google, azure, ...); key, secret and "
+                         "cookie secret from PANEL_OAUTH_KEY / PANEL_OAUTH_SECRET / PANEL_COOKIE_SECRET")
     sp.add_argument("--show", action=argparse.BooleanOptionalAction, default=False,
                     help="open a browser tab on start (default --no-show)")
     sp.add_argument("--dry-run", action="store_true", help="print the effective configuration as JSON and exit")

@@ -101,6 +101,10 @@ class ServeOptions:
         Trust ``X-Forwarded-*`` headers (only behind a reverse proxy you run).
     dask_scheduler : str or None
         ``tcp://host:port`` of a Dask scheduler for sweeps, exported as ``PENDABSORB_DASK_SCHEDULER``.
+    oauth_provider : str or None
+        Panel OAuth provider (``github``, ``google``, ``azure``, ``gitlab``, ``okta``, ``generic``, ...);
+        its key, secret and cookie secret come from Panel's ``PANEL_OAUTH_*`` / ``PANEL_COOKIE_SECRET``
+        variables only, never from the command line (where ``ps`` would show them).
     """
 
     app: str | None = None
@@ -116,6 +120,7 @@ class ServeOptions:
     show: bool = False
     use_xheaders: bool = False
     dask_scheduler: str | None = None
+    oauth_provider: str | None = None
     title: str = field(default="pendabsorb lab")
 
     def __post_init__(self):
@@ -152,6 +157,12 @@ class ServeOptions:
             elif not _SCHED_RE.match(s):
                 raise ParameterError("--dask-scheduler", self.dask_scheduler, "an address like tcp://scheduler:8786")
             set_("dask_scheduler", s)
+        if self.oauth_provider is not None:
+            prov = str(self.oauth_provider).strip()
+            if prov and not re.fullmatch(r"[a-z_]{2,32}", prov):
+                raise ParameterError("--oauth-provider", self.oauth_provider,
+                                     "a Panel OAuth provider name, e.g. github")
+            set_("oauth_provider", prov or None)
         if self.app is not None:
             p = Path(self.app)
             if p.suffix != ".py" or not p.is_file():
@@ -195,6 +206,7 @@ _ENV = {
     "PENDABSORB_WEBSOCKET_MAX_MESSAGE_SIZE": "websocket_max_message_size",
     "PENDABSORB_USE_XHEADERS": "use_xheaders",
     "PENDABSORB_DASK_SCHEDULER": "dask_scheduler",
+    "PENDABSORB_OAUTH_PROVIDER": "oauth_provider",
 }
 _TRUE = ("1", "true", "yes", "on")
 _FALSE = ("0", "false", "no", "off", "")
@@ -524,6 +536,25 @@ def serve(opts: ServeOptions) -> int:
     return 0
 
 
+def _auth_kwargs(opts: ServeOptions) -> dict:
+    """Panel's OAuth / basic-auth settings: provider from the option or PANEL_OAUTH_PROVIDER,
+    secrets from Panel's own environment variables (read by ``panel.config``)."""
+    from panel.auth import AUTH_PROVIDERS
+    from panel.config import config
+
+    provider = opts.oauth_provider or config.oauth_provider
+    if provider:
+        if provider not in AUTH_PROVIDERS:
+            raise ParameterError("--oauth-provider", provider, "one of " + ", ".join(sorted(AUTH_PROVIDERS)))
+        if not config.cookie_secret:
+            raise ParameterError("PANEL_COOKIE_SECRET", None, "a long random string when OAuth is on",
+                                 "Panel signs its login cookies with it")
+        return {"oauth_provider": provider}
+    if config.basic_auth:
+        return {"basic_auth": config.basic_auth}
+    return {}
+
+
 def _get_server(get_server, opts: ServeOptions, app_path: str, secret: str, gauge: SessionGauge):
     return get_server(
         {"/": app_path},
@@ -544,6 +575,7 @@ def _get_server(get_server, opts: ServeOptions, app_path: str, secret: str, gaug
         sign_sessions=True,
         generate_session_ids=True,
         extra_patterns=[(FULL_PATH, _make_full_handler(), dict(opts=opts, gauge=gauge))],
+        **_auth_kwargs(opts),
     )
 
 
