@@ -186,10 +186,9 @@ def _settle_impl(I: _Integrator, x, T: float, scale: np.ndarray, opts: SweepOpti
         # per-period and per-two-period differences of the stroboscopic map, less the
         # integration's own noise over a period (~steps x local tolerance), scaled
         noise = opts.noise_factor * (opts.atol + opts.rtol * np.abs(Y[-1]))
-        d1 = np.max(np.maximum(np.abs(np.diff(Y, axis=0)) - noise[None, :], 0.0) / scale[None, :], axis=1)
-        d2 = np.max(np.maximum(np.abs(Y[2:] - Y[:-2]) - noise[None, :], 0.0) / scale[None, :], axis=1)
-        est1 = _distance(d1)
-        est2 = _distance(d2)
+        est1 = _distance(_scaled_diffs(Y, 1, noise, scale))
+        # the period-2 test only when period 1 has not settled (saves a pass per chunk)
+        est2 = _distance(_scaled_diffs(Y, 2, noise, scale)) if est1 > opts.settle_tol else math.inf
         est = min(est1, est2)
         if periods >= opts.min_periods and est <= opts.settle_tol:
             resp = 1 if est1 <= opts.settle_tol else 2
@@ -210,21 +209,28 @@ def _settle_impl(I: _Integrator, x, T: float, scale: np.ndarray, opts: SweepOpti
                   distance=est, diverged=False)
 
 
+def _scaled_diffs(Y: np.ndarray, lag: int, noise: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """max_i (|Y[k+lag, i] - Y[k, i]| - noise_i)^+ / scale_i for each k (in place, few temporaries)."""
+    A = np.subtract(Y[lag:], Y[:-lag])
+    np.abs(A, out=A)
+    A -= noise
+    np.maximum(A, 0.0, out=A)
+    A /= scale
+    return A.max(axis=1)
+
+
 def _distance(d: np.ndarray) -> float:
     """Estimated distance to the fixed point from the last difference and the decay rate."""
-    d = d[np.isfinite(d)]
-    if len(d) < 3:
+    if len(d) < 3 or not np.all(np.isfinite(d)):
         return math.inf
-    last = d[-1]
-    if np.max(d[len(d) // 2:]) == 0.0:
-        return 0.0
     half = len(d) // 2
-    a, b = np.max(d[:half]), np.max(d[half:])  # maxima over halves: robust to oscillating decay
+    a, b = float(d[:half].max()), float(d[half:].max())  # maxima over halves: robust to oscillating decay
+    if b == 0.0:
+        return 0.0
     if a <= 0:
-        return last
-    rho = (b / a) ** (1.0 / max(len(d) - half, 1)) if b > 0 else 0.0
-    rho = min(rho, 0.9999)
-    return float(np.max(d[half:]) / (1.0 - rho))
+        return float(d[-1])
+    rho = min((b / a) ** (1.0 / max(len(d) - half, 1)), 0.9999)
+    return b / (1.0 - rho)
 
 
 def _window_stats(Y, window, params, model) -> dict:
