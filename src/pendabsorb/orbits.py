@@ -731,7 +731,11 @@ def _default_cont_options(S: _Shooting, x0, start, stop, points: int | None, opt
     lin = np.array(lin) if lin else np.zeros((1, 2))
     w = 2 * math.pi / S.setup(start)[1] * S.multiple
     amp_phi = max(d.get("phi_amp", 0.0), float(np.max(lin[:, 0])), 1e-6)
-    amp_u = max(d.get("u_amp", 0.0), float(np.max(lin[:, 1])), 0.1 * amp_phi, 1e-7)
+    # the u-equation holds only even powers of phi: a u response the torque drives through phi
+    # grows like phi^2, so scale the first orbit's u by (amp_phi/phi_amp0)^2
+    phi0, u0 = d.get("phi_amp", 0.0), d.get("u_amp", 0.0)
+    u_quad = u0 * (amp_phi / phi0) ** 2 if phi0 > 0 else 0.0
+    amp_u = max(u0, u_quad, float(np.max(lin[:, 1])), 0.1 * amp_phi, 1e-7)
     xs = np.array([amp_phi, amp_phi * w, amp_u, amp_u * w])
     n = 200 if points is None else max(points, 2)
     if len(lin) == len(grid):
@@ -742,7 +746,7 @@ def _default_cont_options(S: _Shooting, x0, start, stop, points: int | None, opt
     else:
         arc = 1.0
     ds = max(arc, 1.0) / (n - 1)
-    return ContinuationOptions(ds=ds, ds_min=1e-9 * ds, ds_max=5 * ds, max_steps=50 * n, newton_tol=opts.newton_tol,
+    return ContinuationOptions(ds=ds, ds_min=1e-9 * ds, ds_max=2 * ds, max_steps=50 * n, newton_tol=opts.newton_tol,
                                newton_max_iter=12, lam_scale=abs(stop - start), x_scale=tuple(xs), max_turn=0.6)
 
 
