@@ -43,29 +43,34 @@ def main(n_values: int = 25, n_scipy: int = 2):
     # same work on both engines: the first n_scipy points of the up sweep, each settled from the
     # state the up sweep had there; compiled runs before and after each scipy run (shared machine:
     # the ratio uses the median of the compiled runs around it)
-    ratios, el_s_tot = [], 0.0
+    ratios, cpu_ratios, el_s_tot = [], [], 0.0
     states = [None] + [res.up.states[k] for k in range(n_scipy - 1)]
     for k in range(n_scipy):
         P = p.with_values(Omega1=float(vals[k]))
-        tc = []
+        tc, cc = [], []
         for _ in range(3):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             a = settle(P, model="centered", y0=states[k], options=opts)
             tc.append(time.perf_counter() - t)
-        t = time.perf_counter()
+            cc.append(time.process_time() - c)
+        t, c = time.perf_counter(), time.process_time()
         b = settle(P, model="centered", y0=states[k], options=SweepOptions(engine="scipy"))
-        el_s = time.perf_counter() - t
+        el_s, cpu_s = time.perf_counter() - t, time.process_time() - c
         for _ in range(2):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             settle(P, model="centered", y0=states[k], options=opts)
             tc.append(time.perf_counter() - t)
+            cc.append(time.process_time() - c)
         el_s_tot += el_s
         ratios.append(el_s / float(np.median(tc)))
+        cpu_ratios.append(cpu_s / float(np.median(cc)))
         print(f"point {k}: {a['periods']} periods (scipy {b['periods']}), amplitudes agree to "
-              f"{abs(a['phi_amp'] / b['phi_amp'] - 1):.1e}; compiled median {np.median(tc):.3f} s "
-              f"(runs {', '.join(f'{v:.3f}' for v in tc)}), scipy {el_s:.1f} s: {ratios[-1]:.0f}x "
+              f"{abs(a['phi_amp'] / b['phi_amp'] - 1):.1e}; compiled median {np.median(tc):.3f} s wall "
+              f"(runs {', '.join(f'{v:.3f}' for v in tc)}), {np.median(cc):.3f} s CPU; scipy {el_s:.1f} s wall, "
+              f"{cpu_s:.1f} s CPU: {ratios[-1]:.0f}x wall, {cpu_ratios[-1]:.0f}x CPU "
               f"(load average {os.getloadavg()[0]:.1f})")
-    print(f"  speed-up on identical work: {np.median(ratios):.0f}x median per point (target >= 100x)")
+    print(f"  speed-up on identical work: {np.median(ratios):.0f}x wall-clock, {np.median(cpu_ratios):.0f}x process "
+          f"CPU time (median per point; target >= 100x; CPU time is the robust one on a shared machine)")
     print(f"  extrapolated scipy up+down sweep: {el_s_tot / n_scipy * n / 60:.1f} min vs compiled {el:.1f} s "
           f"(per-point extrapolation: {el_s_tot / n_scipy * n / el:.0f}x)")
 
