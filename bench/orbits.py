@@ -47,14 +47,15 @@ def main():
     kw = dict(model="centered", vary="Omega1", start=0.98 * w1, stop=1.03 * w1, options=opts)
     br = follow_orbits(p, points=200, **kw)  # warm-up (JIT cache load) and step calibration
     pts = max(20, int(round(200 * 200 / len(br))))
-    runs = []
+    runs, cpus = [], []
     for _ in range(3):  # the machine is shared: the least-disturbed of three runs
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         br = follow_orbits(p, points=pts, **kw)
         runs.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
     el = min(runs)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; runs "
-          f"{', '.join(f'{r:.3f}' for r in runs)} s")
+          f"{', '.join(f'{r:.3f}' for r in runs)} s wall, {', '.join(f'{r:.3f}' for r in cpus)} s CPU")
     print(f"continuation: {len(br)} orbits (status {br.status}), {len(br.indices('fold'))} folds, "
           f"{br.n_integrations} integrations, {br.n_rhs} RHS evaluations")
     print(f"  time {el:.3f} s = {1e3 * el / len(br):.2f} ms per orbit (target: 200 orbits with Floquet <= 1 s)")
