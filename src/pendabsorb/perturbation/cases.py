@@ -30,11 +30,13 @@ class Case:
     def __getattr__(self, name):  # tables straight from the module
         return getattr(self.module, name)
 
-    def inputs(self, params: Parameters) -> np.ndarray:
-        s = params.scaled
+    def inputs(self, params: Parameters, reduced=None) -> np.ndarray:
+        # one Reduced per call: each property access re-solves the static sag
+        r = reduced if reduced is not None else params.reduced
+        e = params.eps
         return np.array([params.M, params.m, params.ell, params.ell0, params.g, params.k1, params.k2,
-                         params.u_s(self.model), s.c1_hat, s.c2_hat, s.f_hat, s.a_hat, s.b_hat, params.Omega,
-                         params.Omega1, params.eps])
+                         r.u_s[self.model], r.c1 / e**2, r.c2 / e**2, r.f / e**3, params.a / e**3, params.b / e**3,
+                         params.Omega, params.Omega1, e])
 
 
 def check_model(model: str) -> None:

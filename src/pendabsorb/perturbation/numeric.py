@@ -156,8 +156,8 @@ def _powers(z, out, row):
 def reconstruct(t, xB, lam, serc, var, mono, freq, w, out):
     """out[v, i] = sum of the series terms of variable v at t[i] (A = B exp(i lam t)).
 
-    Per time: power tables of A1, conj A1, A2, conj A2 and of exp(+-i w_b t) for the four base
-    frequencies; each term is then a product of eight table entries (no exp per term).
+    Per time: power tables of A1, conj A1, A2, conj A2 and of exp(i k w_b t), k = -f..f, for the
+    four base frequencies; each term is then a branch-free product of eight table entries.
     """
     nt = t.shape[0]
     nk = serc.shape[0]
@@ -168,7 +168,8 @@ def reconstruct(t, xB, lam, serc, var, mono, freq, w, out):
             pmax = max(pmax, mono[k, q])
             fmax = max(fmax, abs(freq[k, q]))
     P = np.empty((4, pmax + 1), dtype=np.complex128)
-    E = np.empty((8, fmax + 1), dtype=np.complex128)
+    E = np.empty((4, 2 * fmax + 1), dtype=np.complex128)
+    fi = freq + fmax  # column of exp(i f w_b t) in E
     for i in range(nt):
         ti = t[i]
         A1 = (xB[i, 0] + 1j * xB[i, 1]) * np.exp(1j * lam[0] * ti)
@@ -179,19 +180,30 @@ def reconstruct(t, xB, lam, serc, var, mono, freq, w, out):
         _powers(A2.conjugate(), P, 3)
         for b in range(4):
             eb = np.exp(1j * w[b] * ti)
-            _powers(eb, E, 2 * b)
-            _powers(eb.conjugate(), E, 2 * b + 1)
-        for v in range(4):
-            out[v, i] = 0.0
+            E[b, fmax] = 1.0
+            for e in range(1, fmax + 1):
+                E[b, fmax + e] = E[b, fmax + e - 1] * eb
+                E[b, fmax - e] = E[b, fmax + e].conjugate()
+        o0 = 0.0
+        o1 = 0.0
+        o2 = 0.0
+        o3 = 0.0
         for k in range(nk):
-            val = serc[k] * P[0, mono[k, 0]] * P[1, mono[k, 1]] * P[2, mono[k, 2]] * P[3, mono[k, 3]]
-            for b in range(4):
-                f = freq[k, b]
-                if f > 0:
-                    val *= E[2 * b, f]
-                elif f < 0:
-                    val *= E[2 * b + 1, -f]
-            out[var[k], i] += val.real
+            val = (serc[k] * (P[0, mono[k, 0]] * P[1, mono[k, 1]]) * (P[2, mono[k, 2]] * P[3, mono[k, 3]])
+                   * (E[0, fi[k, 0]] * E[1, fi[k, 1]]) * (E[2, fi[k, 2]] * E[3, fi[k, 3]]))
+            v = var[k]
+            if v == 0:
+                o0 += val.real
+            elif v == 1:
+                o1 += val.real
+            elif v == 2:
+                o2 += val.real
+            else:
+                o3 += val.real
+        out[0, i] = o0
+        out[1, i] = o1
+        out[2, i] = o2
+        out[3, i] = o3
 
 
 @njit(cache=True)

@@ -29,14 +29,16 @@ class Evaluated:
     divv: np.ndarray
     omega: np.ndarray  # (omega1, omega2, Omega, Omega1)
     eps: float
+    inputs: np.ndarray | None = None  # derive.INPUT_NAMES values (u_s at [7], hatted at [8:13])
 
 
 def evaluate(case: Case, params: Parameters, tol: float = SMALL_DIVISOR_TOL) -> Evaluated:
-    inp = case.inputs(params)
+    r = params.reduced
+    inp = case.inputs(params, r)
     modc, serc, lam, small, divv = case.evaluate(inp, tol)
-    w1, w2 = params.omega_linear(case.model)
+    w1, w2 = r.omega1_lin[case.model], r.omega2_lin[case.model]
     return Evaluated(case, modc, serc, np.asarray(lam, float), np.asarray(small, bool), np.asarray(divv, float),
-                     np.array([w1, w2, params.Omega, params.Omega1]), params.eps)
+                     np.array([w1, w2, params.Omega, params.Omega1]), params.eps, inp)
 
 
 @cache
@@ -153,9 +155,11 @@ class MSTSolution:
 def validity_warnings(params: Parameters, ev: Evaluated, amps=None) -> list:
     """Plain-words warnings: hatted values far from O(1), large amplitude, large detuning, small divisors."""
     out = []
-    s = params.scaled
-    for name in ("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat", "gamma0", "dgamma0", "xi0", "dxi0"):
-        v = getattr(s, name)
+    e = params.eps
+    inp = ev.inputs if ev.inputs is not None else ev.case.inputs(params)
+    hatted = dict(zip(("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat"), inp[8:13]))
+    hatted.update(gamma0=params.phi0 / e, dgamma0=params.dphi0 / e, xi0=params.u0 / e, dxi0=params.du0 / e)
+    for name, v in hatted.items():
         if abs(v) > 5:
             out.append(f"{name} = {v:.3g} is far from O(1): that effect is stronger than the expansion assumes at "
                        f"eps = {params.eps:g}; expect the perturbation solution to drift from the numerics.")
@@ -230,8 +234,8 @@ def solve(params: Parameters, *, model: str = "centered", resonance: str = "prim
 
 def _solve_impl(case: Case, params: Parameters, t: np.ndarray) -> MSTSolution:
     ev = evaluate(case, params)
-    s = params.scaled
-    target = np.array([s.gamma0, s.dgamma0, s.xi0, s.dxi0])
+    e = params.eps
+    target = np.array([params.phi0 / e, params.dphi0 / e, params.u0 / e, params.du0 / e])
     x0, ok, it = _initial_amplitudes(ev, target)
     xB = np.empty((len(t), 4))
     J = np.empty((4, 4))
@@ -253,7 +257,7 @@ def _solve_impl(case: Case, params: Parameters, t: np.ndarray) -> MSTSolution:
     status = "failed" if not finite else ("warning" if warn else "ok")
     msg = {"ok": "third-order solution within its assumptions", "warning": f"{len(warn)} validity warning(s)",
            "failed": "the modulation equations blew up (amplitudes not finite)"}[status]
-    us = params.u_s(case.model)
+    us = float(ev.inputs[7])
     return MSTSolution(t=t, phi=e * ser[0], dphi=e * ser[1], u=us + e * ser[2], du=e * ser[3], gamma=ser[0],
                        xi=ser[2], a1=a1, a2=a2, theta1=th1, theta2=th2, status=status, message=msg, validity=warn,
                        params=params, model=case.model, resonance=case.resonance,
