@@ -19,14 +19,18 @@ import time
 from pendabsorb import Parameters, simulate
 from pendabsorb.perturbation import resonance_curve, solve
 
+BEST = {}
 
-def median_time(fn, repeats=7):
+
+def median_time(fn, repeats=9):
+    """Median of repeats after one warm-up call; the best time is kept in BEST (shared machine)."""
     fn()
     ts = []
     for _ in range(repeats):
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
+    BEST[fn] = min(ts)
     return statistics.median(ts)
 
 
@@ -35,19 +39,21 @@ def main(argv):
     s = base.scaled
     p = base.with_values(eps=0.05, **{k: getattr(s, k) for k in ("c1_hat", "c2_hat", "f_hat", "gamma0", "xi0")})
 
-    t_mst = median_time(lambda: solve(p, model="centered", resonance="primary", t_end=100.0, points=5000))
-    t_num = median_time(lambda: simulate(p, model="centered", t_end=100.0, points=5000, rtol=1e-9, atol=1e-11), 5)
-    print(f"time solution, 5000 points on [0, 100] s: MST {1e3 * t_mst:.2f} ms (target <= 10 ms); "
-          f"full equations {1e3 * t_num:.2f} ms; ratio full/MST = {t_num / t_mst:.1f}")
+    f_mst = lambda: solve(p, model="centered", resonance="primary", t_end=100.0, points=5000)  # noqa: E731
+    f_num = lambda: simulate(p, model="centered", t_end=100.0, points=5000, rtol=1e-9, atol=1e-11)  # noqa: E731
+    t_mst, t_num = median_time(f_mst), median_time(f_num)
+    print(f"time solution, 5000 points on [0, 100] s: MST median {1e3 * t_mst:.2f} ms, best {1e3 * BEST[f_mst]:.2f} ms "
+          f"(target <= 10 ms); full equations median {1e3 * t_num:.2f} ms; ratio full/MST = {t_num / t_mst:.2f}")
 
     def curve():
         return resonance_curve(p, model="centered", resonance="primary", vary="sigma1", start=-4, stop=4, points=400)
 
     c = curve()
     n_pts = sum(len(b.values) for b in c.branches)
-    t_curve = median_time(curve, 5)
+    t_curve = median_time(curve)
     print(f"resonance curve, 400 requested points ({n_pts} on {len(c.branches)} branch(es), stability + "
-          f"Routh-Hurwitz at each): MST {1e3 * t_curve:.1f} ms (target <= 50 ms)")
+          f"Routh-Hurwitz at each): MST median {1e3 * t_curve:.1f} ms, best {1e3 * BEST[curve]:.1f} ms "
+          f"(target <= 50 ms)")
     try:
         from pendabsorb.orbits import resonance_rows
 
