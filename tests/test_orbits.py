@@ -284,3 +284,17 @@ def test_eps_branch_holds_the_hatted_values():
     np.testing.assert_allclose(ratio, ratio[0], rtol=1e-8)
     q = params_with(p, "eps", 0.1)
     assert q.scaled.f_hat == pytest.approx(p.scaled.f_hat) and q.scaled.c1_hat == pytest.approx(p.scaled.c1_hat)
+
+
+def test_points_stream_and_cancel():
+    p = preset("primary", "linear", eps=0.1)
+    w1 = p.Omega1
+    seen = []
+
+    def on_point(lam, d):
+        seen.append((lam, d["phi_amp"], d["stable"]))
+        return len(seen) < 5  # cancel after the fifth orbit
+
+    br = follow_orbits(p, model="linear", vary="Omega1", start=0.9 * w1, stop=1.1 * w1, points=60, on_point=on_point)
+    assert br.status == "cancelled" and len(br) == 5 == len(seen)
+    np.testing.assert_allclose([s[1] for s in seen], br.phi_amp, rtol=1e-14)

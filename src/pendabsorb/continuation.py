@@ -115,8 +115,8 @@ class Branch:
     info : tuple of dict
         Monitor output per point (empty dicts without a monitor).
     status : str
-        ``"done"`` (reached ``lam_end`` or a bound), ``"max_steps"``, ``"step_too_small"`` or
-        ``"start_failed"``.
+        ``"done"`` (reached ``lam_end`` or a bound), ``"max_steps"``, ``"step_too_small"``,
+        ``"cancelled"`` (the monitor said stop) or ``"start_failed"``.
     message : str
         Human-readable status.
     n_steps, n_rejected, n_newton, n_residual, n_jacobian : int
@@ -332,7 +332,8 @@ def continuation(residual: Callable, x0, lam0: float, lam_end: float, options: C
         ``jacobian(x, lam) -> (J_x (n, n), J_lam (n,))``; forward differences otherwise.
     monitor : callable, optional
         ``monitor(x, lam) -> dict`` called at every accepted point; a ``"stable"`` key fills
-        :attr:`Branch.stable`, a ``"label"`` key (str or None) adds a label.
+        :attr:`Branch.stable`, a ``"label"`` key (str or None) adds a label, a true ``"stop"``
+        key ends the branch there (status ``"cancelled"``: progress/cancel for a UI).
 
     Returns
     -------
@@ -367,6 +368,8 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
     infos: list[dict] = []
     labels: list[tuple[int, str]] = []
 
+    stop_flag: list = []  # set when the monitor asks to stop (a cancelled request)
+
     def accept(z, label=None):
         pts.append(z.copy())
         x, lam = P.unscale(z)
@@ -376,6 +379,8 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
             labels.append((len(pts) - 1, label))
         if d.get("label"):
             labels.append((len(pts) - 1, str(d["label"])))
+        if d.get("stop"):
+            stop_flag.append(True)
 
     def finish(status, message):
         Z = np.array(pts)
@@ -445,6 +450,9 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
             return finish("done", f"reached lam = {lam:.10g} after {len(pts) - 1} steps")
         z, t, Jz = zc, t_new, Jc
         accept(z)
+        if stop_flag:
+            x, lam = P.unscale(z)
+            return finish("cancelled", f"stopped by the monitor at lam = {lam:.10g} after {len(pts) - 1} steps")
         if it <= 3:
             ds = min(ds * 1.6, opts.ds_max)
         elif it >= 6:

@@ -753,7 +753,7 @@ def _default_cont_options(S: _Shooting, x0, start, stop, points: int | None, opt
 def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "Omega1", start: float,
                   stop: float, x0=None, options: OrbitOptions | None = None,
                   continuation_options: ContinuationOptions | None = None, period_multiple: int = 1,
-                  points: int | None = None) -> OrbitBranch:
+                  points: int | None = None, on_point=None) -> OrbitBranch:
     """Continue the periodic orbit at ``vary = start`` to ``vary = stop`` (pseudo-arclength).
 
     Parameters
@@ -775,6 +775,10 @@ def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "O
         Follow orbits of ``period_multiple`` forcing periods.
     points : int, optional
         Target number of points (sets the default step).
+    on_point : callable, optional
+        ``on_point(lam, description)`` after each accepted orbit (points stream to a UI as they
+        are computed); returning ``False`` cancels: the branch so far comes back with status
+        ``"cancelled"``.
 
     Returns
     -------
@@ -795,10 +799,10 @@ def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "O
     p0 = params_with(params, vary, float(start))
     forcing_period(p0, vary=vary, options=opts)
     return _follow_impl(p0, model, vary, float(start), float(stop), x0, opts, continuation_options,
-                        period_multiple, points)
+                        period_multiple, points, on_point)
 
 
-def _follow_impl(p0, model, vary, start, stop, x0, opts, copts, multiple, points) -> OrbitBranch:
+def _follow_impl(p0, model, vary, start, stop, x0, opts, copts, multiple, points, on_point=None) -> OrbitBranch:
     S = _Shooting(p0, model, vary, multiple, opts)
     if x0 is None:
         orb = _periodic_orbit_impl(p0, model, None, opts, multiple)
@@ -812,7 +816,15 @@ def _follow_impl(p0, model, vary, start, stop, x0, opts, copts, multiple, points
     # the chord corrector needs residuals only (state integrations, ~3x cheaper than with the
     # variational equations); the monodromy is computed once per accepted point, with the samples
     S.cheap = copts.corrector == "chord"
-    br = continuation(S.residual, x0, start, stop, copts, jacobian=S.jacobian, monitor=S.describe)
+    monitor = S.describe
+    if on_point is not None:
+        def monitor(x, lam):
+            d = S.describe(x, lam)
+            if on_point(float(lam), d) is False:
+                d = dict(d, stop=True)
+            return d
+
+    br = continuation(S.residual, x0, start, stop, copts, jacobian=S.jacobian, monitor=monitor)
     return _branch_result(br, S, vary, p0, model, multiple)
 
 

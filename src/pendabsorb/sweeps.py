@@ -375,7 +375,8 @@ def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", 
         Start state (default: the parameters' initial state at the first value).
     options : SweepOptions
     progress : callable, optional
-        ``progress(done, total)`` after each point.
+        ``progress(done, total)`` after each point; returning ``False`` cancels (status
+        ``"cancelled"``, the points so far are kept).
 
     Returns
     -------
@@ -414,6 +415,7 @@ def _sweep_impl(params, model, vary, vals, direction, y0, opts, progress) -> Swe
     stats_prev = None
     out = {}
     any_div = False
+    cancelled = False
     for d in dirs:
         order = vals if d == "up" else vals[::-1]
         cols = {k: [] for k in ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2")}
@@ -439,17 +441,22 @@ def _sweep_impl(params, model, vary, vals, direction, y0, opts, progress) -> Swe
             else:
                 x, stats_prev = pt.x_end, pt.stats
             done += 1
-            if progress is not None:
-                progress(done, total)
-        out[d] = SweepBranch(direction=d, values=np.array(order), settled=np.array(settled, dtype=bool),
+            if progress is not None and progress(done, total) is False:
+                cancelled = True
+                break
+        out[d] = SweepBranch(direction=d, values=np.array(order[:len(settled)]), settled=np.array(settled, dtype=bool),
                              response_periods=np.array(resp, dtype=int), periods=np.array(periods, dtype=int),
-                             states=np.array(states), **{k: np.array(v, dtype=float) for k, v in cols.items()})
+                             states=np.array(states).reshape(-1, 4),
+                             **{k: np.array(v, dtype=float) for k, v in cols.items()})
+        if cancelled:
+            break
     n_unsettled = sum(int(np.sum(~b.settled)) for b in out.values())
-    status = "diverged" if any_div else "done"
-    msg = (f"{total} points swept ({', '.join(dirs)}); {total - n_unsettled} settled, {n_unsettled} hit "
-           f"max_periods = {opts.max_periods}" + ("; some points diverged (NaN)" if any_div else ""))
+    status = "cancelled" if cancelled else ("diverged" if any_div else "done")
+    msg = (f"{done} of {total} points swept ({', '.join(out)}); {done - n_unsettled} settled, {n_unsettled} hit "
+           f"max_periods = {opts.max_periods}" + ("; some points diverged (NaN)" if any_div else "")
+           + ("; cancelled by the caller" if cancelled else ""))
     return SweepResult(vary=vary, up=out.get("up"), down=out.get("down"), status=status, message=msg,
-                       n_points=total, n_rhs=n_rhs, n_calls=n_calls, params=params, model=model, options=opts)
+                       n_points=done, n_rhs=n_rhs, n_calls=n_calls, params=params, model=model, options=opts)
 
 
 # ---- Poincare sections ------------------------------------------------------------------------
