@@ -84,3 +84,54 @@ def test_session_dropped_mid_computation_leaves_no_running_work(tmp_path):
         while time.monotonic() < end and jobfile.read_text() != "0":
             time.sleep(0.1)
         assert jobfile.read_text() == "0", s.output()
+
+
+DASHBOARD = Path(__file__).resolve().parents[1] / "app" / "app.py"
+
+
+def _helpers(root: int) -> list[int]:
+    """Processes below ``root`` that do work: multiprocessing's per-process resource tracker is
+    an idle singleton that lives as long as its worker, so it is not counted."""
+    out = []
+    for pid in serving.descendants(root):
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if "resource_tracker" not in cmd:
+            out.append(pid)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not DASHBOARD.exists(), reason="the dashboard (app/app.py) is not there")
+def test_dashboard_sessions_leave_no_work_or_process_behind():
+    """The dashboard runs long work in per-session helper threads/processes.  (1) A student closes
+    the tab mid-run: once the session is destroyed (idle cleanup) its helper processes are gone.
+    (2) The server is stopped with a session open: every process below it is gone, helpers and
+    multiprocessing resource trackers included."""
+    import bkclient
+
+    with serving.Server("--num-procs", "2", "--unused-session-lifetime", "500", "--check-unused-sessions", "200",
+                        app=DASHBOARD) as s:
+        workers = s.workers()
+        page = serving.get(s.url + "?t_end=1000&points=20000", timeout=120)[2]
+        sess = bkclient.open_session(s.url, serving.session_token(page), timeout=120)
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not [h for w in workers for h in _helpers(w)]:
+            time.sleep(0.2)
+        helpers = [h for w in workers for h in _helpers(w)]
+        sess.close()  # mid-computation
+        assert _wait_gone(helpers, timeout=30) == [], s.output()
+
+        page = serving.get(s.url, timeout=120)[2]
+        sess = bkclient.open_session(s.url, serving.session_token(page), timeout=120)
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not [h for w in workers for h in _helpers(w)]:
+            time.sleep(0.2)
+        tree = serving.descendants(s.proc.pid)
+        try:
+            assert s.stop() == 0, s.output()
+        finally:
+            sess.close()
+        assert _wait_gone(tree) == [], s.output()

@@ -425,6 +425,92 @@ def _children_of(pid: int) -> list[int]:
     return out
 
 
+def _descendants_of(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        kids = _children_of(todo.pop())
+        out += kids
+        todo += kids
+    return out
+
+
+def _terminate_tree(pid: int, grace_s: float = 3.0) -> None:
+    """SIGTERM every process below ``pid`` (the app's helper processes, their resource trackers),
+    then SIGKILL whatever is still there after ``grace_s``."""
+    import time
+
+    tree = _descendants_of(pid)
+    for p in tree:
+        try:
+            os.kill(p, signal.SIGTERM)
+        except (ProcessLookupError, PermissionError):
+            pass
+    end = time.monotonic() + grace_s
+    while time.monotonic() < end:
+        for p in tree:  # reap our own children so they do not linger as zombies
+            try:
+                os.waitpid(p, os.WNOHANG)
+            except ChildProcessError:
+                pass
+        tree = [p for p in tree if os.path.exists(f"/proc/{p}") and not _zombie(p)]
+        if not tree:
+            return
+        time.sleep(0.05)
+    for p in tree:
+        try:
+            os.kill(p, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().decode("ascii", "replace").rsplit(")", 1)[-1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+def _destroy_sessions(server, timeout_s: float = 5.0) -> None:
+    """Run every live session's on-destroyed callbacks before the process leaves.
+
+    The dashboard cancels work and shuts its helper thread/process down in
+    ``pn.state.on_session_destroyed``; sessions still open at shutdown must get that call too.
+    """
+    import asyncio
+
+    try:
+        contexts = list(server._tornado._applications.values())
+    except AttributeError:
+        return
+
+    async def destroy_all():
+        for ctx in contexts:
+            for session in list(ctx.sessions):
+                sc = ctx._session_contexts.get(session.id)
+                if sc is None:
+                    continue
+                try:
+                    r = ctx._application.on_session_destroyed(sc)
+                    if asyncio.iscoroutine(r):
+                        await r
+                except Exception as exc:  # noqa: BLE001 - one bad session must not block the others
+                    log.warning("session %s: destroy callback failed: %s", session.id, exc)
+
+    try:
+        server.io_loop.run_sync(destroy_all, timeout=timeout_s)
+    except Exception as exc:  # noqa: BLE001 - shutting down regardless
+        log.warning("destroying sessions at shutdown: %s", exc)
+
+
+def _set_subreaper() -> None:
+    """Adopt orphaned descendants (a dead worker's helper processes), so the parent can stop them."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(36, 1)  # PR_SET_CHILD_SUBREAPER
+    except (OSError, AttributeError):
+        pass
+
+
 def _set_pdeathsig() -> None:
     """Ask Linux to SIGTERM this worker when its parent dies (no-op elsewhere)."""
     try:
@@ -450,7 +536,7 @@ def _install_parent_signals(gauge: SessionGauge, parent_pid: int, grace_s: float
         signal.alarm(max(1, int(grace_s)))
 
     def straggle(signum, frame):
-        for pid in _children_of(parent_pid):
+        for pid in _descendants_of(parent_pid):
             try:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
@@ -494,6 +580,7 @@ def serve(opts: ServeOptions) -> int:
     _install_session_gate(opts, gauge)
     parent_pid = os.getpid()
     if opts.num_procs > 1:
+        _set_subreaper()
         _install_parent_signals(gauge, parent_pid)
 
     try:
@@ -501,8 +588,9 @@ def serve(opts: ServeOptions) -> int:
     finally:
         if os.getpid() == parent_pid and opts.num_procs > 1:
             # only the parent gets here this way: Tornado's fork loop ends with sys.exit(0) once every
-            # worker has exited; cancel the straggler alarm before the interpreter winds down
+            # worker has exited; cancel the straggler alarm, then stop any orphan it adopted
             signal.alarm(0)
+            _terminate_tree(parent_pid, 2.0)
     # from here on this is a worker (or the only process)
     from tornado.process import task_id
 
@@ -523,10 +611,12 @@ def serve(opts: ServeOptions) -> int:
     try:
         server.io_loop.start()
     finally:
+        _destroy_sessions(server)
         try:
             server.stop(wait=False)
         except Exception:  # noqa: BLE001 - shutting down anyway; never turn a stop into a traceback
             pass
+        _terminate_tree(os.getpid())
     if tid is not None:
         # a worker leaves at once: interpreter finalisation of the whole numba/panel stack takes
         # seconds, and the parent (and `docker stop`) should not wait for it
