@@ -94,19 +94,26 @@ class Server:
             raise RuntimeError("server did not start")
 
     def pids(self) -> list[int]:
-        return [self.proc.pid, *_children(self.proc.pid)]
+        """The server and every process below it (workers and any helper process the app starts)."""
+        out, todo = [self.proc.pid], [self.proc.pid]
+        while todo:
+            kids = _children(todo.pop())
+            out += kids
+            todo += kids
+        return out
 
     def rss_mb(self) -> float:
         return sum(_rss_mb(p) for p in self.pids())
 
     def stop(self) -> int:
-        kids = _children(self.proc.pid)
+        kids = self.pids()[1:]
         self.proc.send_signal(signal.SIGTERM)
         try:
             rc = self.proc.wait(30)
         except subprocess.TimeoutExpired:
             self.proc.kill()
             rc = self.proc.wait(10)
+        self.leftover = [k for k in kids if Path(f"/proc/{k}").exists()]
         for k in kids:
             try:
                 os.kill(k, signal.SIGKILL)
@@ -375,7 +382,8 @@ def main(argv=None) -> int:
         print(f"        RSS idle {r['rss_idle_before_mb']:.0f} MB -> peak {r['peak_rss_mb']:.0f} MB "
               f"({r['rss_per_session_mb']:.1f} MB/session) -> after close + cleanup {r['rss_after_mb']:.0f} MB "
               f"({'back within 10 %' if r['memory_back_within_10pct'] else 'NOT back within 10 %'} of idle)")
-    print(f"server stopped with status {out['server_exit_status']}")
+    print(f"server stopped with status {out['server_exit_status']}, "
+          f"{len(server.leftover)} processes left behind")
     if any(r["errors"] for r in out["runs"]) or out["baseline"]["errors"]:
         log = Path(server.log.name).read_text(errors="replace").splitlines()
         print("last server log lines:\n  " + "\n  ".join(log[-15:]))
