@@ -173,10 +173,11 @@ def test_mst_columns_or_clear_message():
         assert all(c.mst is None for c in chunks)
         return
     # streamed MST pieces (first chunk solved on its own samples) equal one solve on the full grid
+    # (to round-off: the engine's kernels may vectorise differently over grids of other lengths)
     ref = eng.solve(p, model="centered", resonance="internal-2to1", t=req.t)
     phi = np.concatenate([c.mst["phi"] for c in chunks])
-    np.testing.assert_array_equal(phi, ref.phi)
-    np.testing.assert_array_equal(res.mst["a1"], ref.a1)
+    np.testing.assert_allclose(phi, ref.phi, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(res.mst["a1"], ref.a1, rtol=1e-12)
     # the third-order solution meets the initial state (initial amplitudes are solved for it)
     assert res.mst["phi"][0] == pytest.approx(p.phi0, rel=1e-9)
     assert res.mst["u"][0] == pytest.approx(p.u_s("centered") + p.u0, abs=1e-12)

@@ -143,9 +143,14 @@ def test_downloads_are_well_formed(app):
     assert len(img.getcolors(maxcolors=100000) or []) > 2  # something was drawn
 
 
-def _drain(app, doc):
+def _run_pending(doc, done):
+    for cb in [cb for cb in list(doc.callbacks.session_callbacks) if id(cb) not in done]:
+        done.add(id(cb))
+        cb.callback()
+
+
+def _drain(app, doc, done):
     """Run the doc's pending callbacks (as the server's event loop would) until nothing is left."""
-    done = set()
     idle = 0
     while idle < 2:
         app._executor.submit(lambda: None).result(timeout=60)  # the worker has posted what it had
@@ -162,9 +167,11 @@ def _drain(app, doc):
 def test_stale_chunks_are_never_applied():
     doc = Document()  # later chunks are computed in the session's worker thread and posted to doc
     a = App(sync=False, doc=doc, t_end=100.0, points=3001)
+    done = set()
+    _run_pending(doc, done)  # the next tick: the first chunk, then the panes
     assert len(a.views.run.data["t"]) == svc.ServiceOptions().first_chunk  # first samples at once
     a.state.eps = 0.05  # supersedes the run in flight
-    _drain(a, doc)
+    _drain(a, doc, done)
     assert a.counts["stale_dropped"] >= 1  # the old run's next chunk arrived and was dropped
     d = a.views.run.data
     assert len(d["t"]) == 3001 and a.result.request.params.eps == 0.05

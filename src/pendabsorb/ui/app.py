@@ -167,7 +167,7 @@ class App(pn.viewable.Viewer):
         self.error = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["error-box"],
                                    sizing_mode="stretch_width")
         self.busy = pn.indicators.LoadingSpinner(value=False, size=22, css_classes=["busy"])
-        self.status = pn.pane.Markdown("", css_classes=["status-line"], margin=(0, 10))
+        self.status = pn.pane.HTML("", css_classes=["status-line"], margin=(10, 10))
         self.model_note = pn.pane.Markdown("", css_classes=["model-note"], styles={"font-size": "12px"})
         self.preset_note = pn.pane.Markdown("", css_classes=["preset-note"], styles={"font-size": "12px"})
         self.other_form = pn.pane.Markdown("", css_classes=["other-form"], styles={"font-size": "12px"})
@@ -331,17 +331,35 @@ class App(pn.viewable.Viewer):
             self.busy.value = False
             self._show_error(str(exc))
             return
-        self.error.visible = False
+        if self.error.visible:
+            self.error.visible = False
         self.params = req.params
-        with self._guarded():  # keep the inactive entry form consistent (URL, other-form display)
-            inactive = PHYSICAL if self.state.entry == "scaled" else SCALED
-            vals = LabState.values_from(req.params)
-            self.state.param.update(**{k: vals[k] for k in inactive if getattr(self.state, k) != vals[k]})
         job = self.service.submit(req)
-        self.busy.value = True
-        self.status.object = "computing…"
-        self._update_static(req)
-        self._pump(job)
+        if self.sync:
+            self._update_static(req)
+            self._sync_inactive_form(req.params)
+            self._pump(job)
+        else:
+            # The data goes first: the first chunk is computed and applied in a next-tick callback
+            # (Bokeh writes a callback's messages as it returns; changes made inside Panel's
+            # widget-event handler waited for the next locked callback), and the panes that do not
+            # carry data (info tables, notes, hidden controls) follow on the tick after.
+            self._doc.add_next_tick_callback(partial(self._pump_in_doc, job))
+            self._doc.add_next_tick_callback(partial(self._static_in_doc, job))
+
+    def _static_in_doc(self, job):
+        if not job.current:
+            return
+        with set_curdoc(self._doc):
+            self._update_static(job.request)
+            self._sync_inactive_form(job.request.params)
+
+    def _sync_inactive_form(self, p):
+        """Keep the hidden entry form equal to what the plots show (URL, switching forms)."""
+        with self._guarded():
+            inactive = PHYSICAL if self.state.entry == "scaled" else SCALED
+            vals = LabState.values_from(p)
+            self.state.param.update(**{k: vals[k] for k in inactive if getattr(self.state, k) != vals[k]})
 
     def _background(self, work, apply):
         """Run ``work()`` in the session's worker thread, then ``apply(result)`` on the event loop.
@@ -414,9 +432,16 @@ class App(pn.viewable.Viewer):
                 self.busy.value = False
                 self._show_error(f"internal error: {type(exc).__name__}: {exc}")
 
+    def _pump_in_doc(self, job):
+        with set_curdoc(self._doc):
+            self._pump(job)
+
     def _pump(self, job):
         """Compute and apply the first chunk now; later chunks one at a time in the worker thread."""
-        self._step(job, self._next_chunk(job))
+        chunk = self._next_chunk(job)
+        self._step(job, chunk)
+        if chunk is not None and not isinstance(chunk, Exception) and not chunk.done:
+            self.busy.value = True
 
     @staticmethod
     def _next_chunk(job):
@@ -456,7 +481,8 @@ class App(pn.viewable.Viewer):
         self.compute_seconds.append(chunk.compute_seconds)
         self.counts["chunks_applied"] += 1
         n = int(req.points)
-        self.status.object = f"computing… {chunk.stop}/{n} samples" if not chunk.done else ""
+        if not chunk.done:
+            _set(self.status, f"computing… {chunk.stop}/{n} samples")
 
     def _finish(self, job):
         self.result = job.result
@@ -490,19 +516,19 @@ class App(pn.viewable.Viewer):
     def _update_static(self, req):
         p, model = req.params, req.model
         st = self.state
-        self.model_note.object = f"*{MODEL_NOTES[model]}*"
-        self.preset_note.object = st.preset_note()
+        _set(self.model_note, f"*{MODEL_NOTES[model]}*")
+        _set(self.preset_note, st.preset_note())
         self._scaled_col.visible = st.entry == "scaled"
         self._physical_col.visible = st.entry == "physical"
         s = p.scaled
         if st.entry == "scaled":
-            self.other_form.object = (
+            other = (
                 "**Physical values (follow from ε and the hatted values):** "
                 f"C₁ = {p.C1:.4g} N m s, C₂ = {p.C2:.4g} N s/m, F* = {p.F:.4g} N m, a = {p.a:.4g} m, b = {p.b:.4g} m, "
                 f"φ(0) = {p.phi0:.4g} rad, φ′(0) = {p.dphi0:.4g} rad/s, u(0) − u_s = {p.u0:.4g} m, "
                 f"u′(0) = {p.du0:.4g} m/s")
         else:
-            self.other_form.object = (
+            other = (
                 "**Scaled values (at this ε):** "
                 f"ĉ₁ = {s.c1_hat:.4g}, ĉ₂ = {s.c2_hat:.4g}, f̂ = {s.f_hat:.4g}, â = {s.a_hat:.4g}, b̂ = {s.b_hat:.4g}, "
                 f"γ(0) = {s.gamma0:.4g}, γ′(0) = {s.dgamma0:.4g}, ξ(0) = {s.xi0:.4g}, ξ′(0) = {s.dxi0:.4g}")
@@ -515,7 +541,8 @@ class App(pn.viewable.Viewer):
         fa = self.views.fig_anim
         fa.x_range.start, fa.x_range.end = -L, L
         fa.y_range.start, fa.y_range.end = -L - 0.1, 0.25 * L
-        self.info.object = _info_markdown(p, model)
+        _set(self.other_form, other)
+        _set(self.info, _info_markdown(p, model))
 
     def _update_frame(self, i):
         res = self.result
@@ -568,12 +595,14 @@ class App(pn.viewable.Viewer):
                 words.append(f"Numerical and perturbation solutions differ by {100 * err / amp:.0f}% of the "
                              "amplitude in this window.")
         if words:
-            self.validity.alert_type = "warning"
-            self.validity.object = "\n".join(f"- {w}" for w in words)
+            if self.validity.alert_type != "warning":
+                self.validity.alert_type = "warning"
+            _set(self.validity, "\n".join(f"- {w}" for w in words))
         else:
-            self.validity.alert_type = "success"
-            self.validity.object = ("The perturbation solution should be reliable here: hatted values are O(1), "
-                                    "amplitudes are of order ε and the detunings are moderate.")
+            if self.validity.alert_type != "success":
+                self.validity.alert_type = "success"
+            _set(self.validity, ("The perturbation solution should be reliable here: hatted values are O(1), "
+                                    "amplitudes are of order ε and the detunings are moderate."))
 
     def _update_latex(self):
         key = (self.state.model, self.state.resonance)
@@ -589,7 +618,7 @@ class App(pn.viewable.Viewer):
         if key != (self.state.model, self.state.resonance):
             return
         rh = svc.routh_hurwitz_latex(4)
-        self.latex.object = ("\n\n".join(parts) + "\n\nStability of a steady state (Routh–Hurwitz conditions "
+        _set(self.latex, "\n\n".join(parts) + "\n\nStability of a steady state (Routh–Hurwitz conditions "
                              f"on the characteristic polynomial of the Jacobian): $${rh}$$")
 
     def _curve_range(self, p, vary):
@@ -729,6 +758,12 @@ def _latex_job(key):
 # ------------------------------------------------------------------------------------------
 # pure helpers (tested without a server)
 # ------------------------------------------------------------------------------------------
+
+
+def _set(pane, obj):
+    """Update a pane only when its content changes (each update re-renders it server and client side)."""
+    if pane.object != obj:
+        pane.object = obj
 
 
 def _katex_blocks(tex: str) -> list[str]:
