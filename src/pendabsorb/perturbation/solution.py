@@ -43,31 +43,38 @@ def evaluate(case: Case, params: Parameters, tol: float = SMALL_DIVISOR_TOL) -> 
 
 @cache
 def _half_series(case: Case):
-    """Indices and weights of one term per conjugate pair (the series is real: sum = 2 Re of half)."""
-    keys = {}
+    """Weights folding the series onto one row per conjugate pair (the series is real: 2 Re of half).
+
+    Rows with the same (variable, grade, frequency, monomial) -- distinct (n, m) pairs can share
+    n + m -- are summed first.  Returns (W, var, mono, freq) with ``half_coefficients = W @ serc``.
+    """
+    groups = {}
     for k in range(len(case.SER_VAR)):
-        f, m = tuple(case.SER_FREQ[k]), tuple(case.SER_MONO[k])
-        keys[(int(case.SER_VAR[k]), int(case.SER_GRADE[k]), f, m)] = k
-    keep, fac = [], []
-    for (v, g, f, m), k in keys.items():
+        key = (int(case.SER_VAR[k]), int(case.SER_GRADE[k]), tuple(int(v) for v in case.SER_FREQ[k]),
+               tuple(int(v) for v in case.SER_MONO[k]))
+        groups.setdefault(key, []).append(k)
+    reps = []
+    for key in groups:
+        v, g, f, m = key
         ck = (v, g, tuple(-x for x in f), (m[1], m[0], m[3], m[2]))
-        j = keys.get(ck)
-        if j is None or j == k:
-            keep.append(k)
-            fac.append(1.0)
-        elif k < j:
-            keep.append(k)
-            fac.append(2.0)
-    keep = np.array(keep, dtype=np.int64)
-    return (keep, np.array(fac), np.ascontiguousarray(case.SER_VAR[keep]), np.ascontiguousarray(case.SER_MONO[keep]),
-            np.ascontiguousarray(case.SER_FREQ[keep]))
+        if ck == key or ck not in groups:
+            reps.append((key, 1.0))
+        elif key < ck:
+            reps.append((key, 2.0))
+    W = np.zeros((len(reps), len(case.SER_VAR)))
+    for i, (key, fac) in enumerate(reps):
+        W[i, groups[key]] = fac
+    var = np.array([k[0] for k, _ in reps], dtype=np.int64)
+    freq = np.array([k[2] for k, _ in reps], dtype=np.int64).reshape(-1, 4)
+    mono = np.array([k[3] for k, _ in reps], dtype=np.int64).reshape(-1, 4)
+    return W, var, mono, freq
 
 
 def series_at(ev: Evaluated, t: np.ndarray, xB: np.ndarray) -> np.ndarray:
     """gamma, dgamma/dt, xi, dxi/dt (rows) at times t with rotating-frame amplitudes xB (rows of t)."""
     out = np.empty((4, len(t)))
-    keep, fac, var, mono, freq = _half_series(ev.case)
-    N.reconstruct(np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(xB), ev.lam, ev.serc[keep] * fac, var,
+    W, var, mono, freq = _half_series(ev.case)
+    N.reconstruct(np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(xB), ev.lam, W @ ev.serc, var,
                   mono, freq, ev.omega, out)
     return out
 
@@ -241,8 +248,8 @@ def _solve_impl(case: Case, params: Parameters, t: np.ndarray) -> MSTSolution:
     J = np.empty((4, 4))
     N.mod_jac(x0, ev.modc, case.MOD_AMP, case.MOD_MONO, ev.lam, J)
     rate = max(float(np.sqrt(np.sum(J * J))), float(np.max(np.abs(ev.lam))), 1e-12)
-    # h * rate <= 0.01 keeps RK4 (and the Hermite output) near 1e-9 relative over O(1) slow times
-    hmax = 0.01 / rate
+    # h * rate <= 0.002: RK4 and its Hermite output stay well below the O(eps^3) truncation error
+    hmax = 0.002 / rate
     steps = N.integrate_rk4(t, x0, ev.modc, case.MOD_AMP, case.MOD_MONO, ev.lam, hmax, xB)
     ser = series_at(ev, t, xB)
     e = params.eps

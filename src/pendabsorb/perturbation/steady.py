@@ -379,8 +379,8 @@ def _curve_compiled(case, params, vary, start, stop, points):
     lo, hi = min(start, stop), max(start, stop)
     span = hi - lo
     tab = _Table(case, params, vary, lo - 0.02 * span, hi + 0.02 * span, max(2 * points, 200))
-    keep, fac, svar, smono, sfreq = _half_series(case)
-    ts = np.ascontiguousarray(tab.serc[:, keep] * fac)
+    W, svar, smono, sfreq = _half_series(case)
+    ts = np.ascontiguousarray(tab.serc @ W.T)
     amp, mono = case.MOD_AMP, case.MOD_MONO
     ds = 1.0 / points
     max_steps = 8 * points
