@@ -20,6 +20,7 @@ This module imports numpy and scipy only.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from dataclasses import dataclass, field, fields
@@ -283,8 +284,9 @@ class Parameters:
                 raise ParameterError("u0", self.u0, f"|u0| < {umax - us:.6g} m (inside the softening spring's well)")
 
     # ---- views -------------------------------------------------------------------------
-    @property
+    @functools.cached_property
     def reduced(self) -> Reduced:
+        # computed once per (immutable) instance: every kernel pack and MST evaluation reads it
         return _reduced(self)
 
     @property
