@@ -46,7 +46,7 @@ def _half_series(case: Case):
     """Weights folding the series onto one row per conjugate pair (the series is real: 2 Re of half).
 
     Rows with the same (variable, grade, frequency, monomial) -- distinct (n, m) pairs can share
-    n + m -- are summed first.  Returns (W, var, mono, freq) with ``half_coefficients = W @ serc``.
+    n + m -- are summed first.  Returns (fold, var, mono, freq); see :func:`fold_series`.
     """
     groups = {}
     for k in range(len(case.SER_VAR)):
@@ -61,21 +61,30 @@ def _half_series(case: Case):
             reps.append((key, 1.0))
         elif key < ck:
             reps.append((key, 2.0))
-    W = np.zeros((len(reps), len(case.SER_VAR)))
-    for i, (key, fac) in enumerate(reps):
-        W[i, groups[key]] = fac
+    order, starts, fac = [], [], []
+    for key, f_ in reps:
+        starts.append(len(order))
+        order.extend(groups[key])
+        fac.append(f_)
+    fold = (np.array(order, dtype=np.int64), np.array(starts, dtype=np.int64), np.array(fac))
     var = np.array([k[0] for k, _ in reps], dtype=np.int64)
     freq = np.array([k[2] for k, _ in reps], dtype=np.int64).reshape(-1, 4)
     mono = np.array([k[3] for k, _ in reps], dtype=np.int64).reshape(-1, 4)
-    return W, var, mono, freq
+    return fold, var, mono, freq
+
+
+def fold_series(fold, serc: np.ndarray) -> np.ndarray:
+    """Half-series coefficients from the full ones (last axis); sums without BLAS (shared machine)."""
+    order, starts, fac = fold
+    return np.add.reduceat(serc[..., order], starts, axis=-1) * fac
 
 
 def series_at(ev: Evaluated, t: np.ndarray, xB: np.ndarray) -> np.ndarray:
     """gamma, dgamma/dt, xi, dxi/dt (rows) at times t with rotating-frame amplitudes xB (rows of t)."""
     out = np.empty((4, len(t)))
-    W, var, mono, freq = _half_series(ev.case)
-    N.reconstruct(np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(xB), ev.lam, W @ ev.serc, var,
-                  mono, freq, ev.omega, out)
+    fold, var, mono, freq = _half_series(ev.case)
+    N.reconstruct(np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(xB), ev.lam, fold_series(fold, ev.serc),
+                  var, mono, freq, ev.omega, out)
     return out
 
 

@@ -370,17 +370,25 @@ def resonance_curve(params: Parameters, *, model: str = "centered", resonance: s
     return _curve_impl(case, params, vary, float(start), float(stop), int(points))
 
 
+AFFINE = ("sigma1", "F", "a", "b")
+"""Varied parameters that every coefficient depends on affinely: a coarse table is exact."""
+
+
+def _rows(vary, points):
+    return 101 if vary in AFFINE else max(points + 1, 201)
+
+
 _STATUS = {0: "done", 1: "max_steps", 2: "step_too_small", 3: "start_failed"}
 
 
 def _curve_compiled(case, params, vary, start, stop, points):
-    from .solution import _half_series
+    from .solution import _half_series, fold_series
 
     lo, hi = min(start, stop), max(start, stop)
     span = hi - lo
-    tab = _Table(case, params, vary, lo - 0.02 * span, hi + 0.02 * span, max(2 * points, 200))
-    W, svar, smono, sfreq = _half_series(case)
-    ts = np.ascontiguousarray(tab.serc @ W.T)
+    tab = _Table(case, params, vary, lo - 0.02 * span, hi + 0.02 * span, _rows(vary, points))
+    fold, svar, smono, sfreq = _half_series(case)
+    ts = np.ascontiguousarray(fold_series(fold, tab.serc))
     amp, mono = case.MOD_AMP, case.MOD_MONO
     ds = 1.0 / points
     max_steps = 8 * points
@@ -432,7 +440,7 @@ def _curve_compiled(case, params, vary, start, stop, points):
             st, st_rh = np.empty(nb, np.bool_), np.empty(nb, np.bool_)
             pa, ua = np.empty(nb), np.empty(nb)
             N.branch_properties(xsb, lamv, nb, tab.modc, tab.lam, ts, np.ascontiguousarray(tab.omega), tab.lo, tab.h,
-                                amp, mono, svar, smono, sfreq, np.ascontiguousarray(tab.eps, dtype=float), 96, st,
+                                amp, mono, svar, smono, sfreq, np.ascontiguousarray(tab.eps, dtype=float), 64, st,
                                 st_rh, pa, ua)
             a1 = 2 * np.hypot(xsb[:, 0], xsb[:, 1])
             a2 = 2 * np.hypot(xsb[:, 2], xsb[:, 3])
@@ -455,7 +463,7 @@ def _curve_compiled(case, params, vary, start, stop, points):
 def _curve_impl(case, params, vary, start, stop, points):
     lo, hi = min(start, stop), max(start, stop)
     span = hi - lo
-    tab = _Table(case, params, vary, lo - 0.02 * span, hi + 0.02 * span, max(2 * points, 200))
+    tab = _Table(case, params, vary, lo - 0.02 * span, hi + 0.02 * span, _rows(vary, points))
     amp, mono = case.MOD_AMP, case.MOD_MONO
     r = np.empty(4)
     Jx = np.empty((4, 4))
