@@ -1089,7 +1089,7 @@ def compare_with_mst(full, mst_lam, mst_amp, mst_stable, *, mst_folds=(), quanti
     dict
         ``max_rel_gap``: max over the compared stable MST points of ``|A_mst - A_full|/A_full``,
         ``A_full`` the nearest stable full-equation amplitude at that lam (interpolated along
-        stable segments); ``n_compared``, ``n_excluded``; ``full_folds``, ``mst_folds`` and
+        stable segments), at ``worst_at``; ``n_compared``, ``n_excluded``; ``full_folds``, ``mst_folds`` and
         ``fold_gaps`` (each MST fold minus the nearest full fold).
     """
     branches = [full] if isinstance(full, OrbitBranch) else list(full)
@@ -1107,7 +1107,7 @@ def compare_with_mst(full, mst_lam, mst_amp, mst_stable, *, mst_folds=(), quanti
         zones.append((min(m, m - g) - margin, max(m, m - g) + margin))
     for f in ffolds:
         zones.append((f - margin, f + margin))
-    gaps, excluded = [], 0
+    gaps, where, excluded = [], [], 0
     for lam, A in zip(mst_lam[mst_stable], mst_amp[mst_stable]):
         if any(a <= lam <= b for a, b in zones):
             excluded += 1
@@ -1128,7 +1128,10 @@ def compare_with_mst(full, mst_lam, mst_amp, mst_stable, *, mst_folds=(), quanti
                 Af = _refined_amplitude(B, i, w, float(lam), quantity, Af)
             if Af > 0:
                 gaps.append(abs(A - Af) / Af)
-    return {"max_rel_gap": float(max(gaps)) if gaps else float("nan"), "n_compared": len(gaps),
+                where.append(float(lam))
+    k = int(np.argmax(gaps)) if gaps else -1
+    return {"max_rel_gap": float(max(gaps)) if gaps else float("nan"), "worst_at": where[k] if gaps else float("nan"),
+            "n_compared": len(gaps),
             "n_excluded": excluded, "full_folds": ffolds, "mst_folds": mfolds, "fold_gaps": fold_gaps}
 
 
