@@ -43,8 +43,9 @@ PROBE = """(name) => {
   s.connect(s.streaming, hit);
 }"""
 STATUS = """() => { const out = [];
-  const walk = (n) => { if (n.shadowRoot) { for (const c of n.shadowRoot.children) { out.push(c.innerText || ''); walk(c); } }
-                        for (const c of (n.children || [])) walk(c); };
+  const walk = (n) => {
+    if (n.shadowRoot) { for (const c of n.shadowRoot.children) { out.push(c.innerText || ''); walk(c); } }
+    for (const c of (n.children || [])) walk(c); };
   walk(document.body); return out.join('\\n'); }"""
 
 

@@ -12,7 +12,6 @@ import socket
 import subprocess
 import sys
 import time
-import urllib.request
 from pathlib import Path
 from urllib.parse import urlparse
 
@@ -68,18 +67,18 @@ def server():
          "--address", "127.0.0.1", f"--allow-websocket-origin=127.0.0.1:{port}"],
         cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
     url = f"http://127.0.0.1:{port}/app"
-    deadline = time.time() + 90
+    # wait for the port only: every GET of the app creates a session (and its first computation)
+    deadline = time.time() + 120
     while True:
         try:
-            with urllib.request.urlopen(url, timeout=5) as r:
-                if r.status == 200:
-                    break
+            with socket.create_connection(("127.0.0.1", port), timeout=2):
+                break
         except OSError:
             pass
         if proc.poll() is not None or time.time() > deadline:
             proc.kill()
             pytest.fail("panel serve did not start")
-        time.sleep(0.3)
+        time.sleep(0.2)
     yield url
     proc.terminate()
     try:
@@ -128,8 +127,8 @@ def open_page(browser, server):
         page.add_init_script(DEEP_TEXT)
         watches.append(_Watch(page))
         contexts.append(ctx)
-        page.goto(url or server)
-        page.wait_for_function(READY, timeout=90_000)
+        page.goto(url or server, timeout=180_000)
+        page.wait_for_function(READY, timeout=180_000)
         _wait_idle(page)
         return page
 
@@ -142,8 +141,17 @@ def open_page(browser, server):
 
 def _wait_idle(page, timeout=30.0):
     """Wait until the streamed run is complete (the status line reports the sample count)."""
-    page.wait_for_function("() => !window.__deepText().includes('computing…')", timeout=timeout * 1000)
+    page.wait_for_function(
+        "() => Bokeh.documents[0].get_model_by_name('run').data.t.length == 5000 "
+        "&& !window.__deepText().includes('computing…')", timeout=timeout * 1000)
     time.sleep(0.3)
+
+
+def _wait_new_run(page, before):
+    """Wait until the run source no longer starts with ``before`` (a new run arrived), then idle."""
+    page.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('run').data.phi[1] != {before!r}",
+                           timeout=60_000)
+    _wait_idle(page)
 
 
 def _col(page, name, source="run", n=None):
@@ -179,7 +187,12 @@ def test_page_loads_offline_and_every_view_renders(open_page):
     boxes = [canvases.nth(i).bounding_box() for i in range(canvases.count())]
     big = [b for b in boxes if b and b["width"] > 150 and b["height"] > 150]
     assert len(big) >= 8, boxes  # phi, u, difference, amplitudes, 2 phase portraits, curve, mechanism
-    assert page.locator(".katex").count() > 0  # LaTeX rendered by the locally served KaTeX
+    # equations (LaTeX rendered by the locally served KaTeX) and the resonance curve come from the
+    # session's helper process once the page is idle
+    page.wait_for_selector(".katex", state="attached", timeout=120_000)
+    if _mst_available():
+        page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('curve_s').data.x.length > 0",
+                               timeout=120_000)
     assert "reduced parameter" in _text(page, ".info-table")
     assert _text(page, ".validity").strip()
     frame = _col(page, "y", "frame")
@@ -212,14 +225,15 @@ def test_preset_and_model_switch_update_every_view(open_page):
     s0 = snapshot()
     page.locator(".ctl-preset select").select_option("internal-2to1")
     page.wait_for_function("() => window.__deepText().includes('autoparametric')", timeout=30_000)
-    _wait_idle(page)
+    _wait_new_run(page, float(s0["phi"][1]))
     s1 = snapshot()
     for k in ("phi", "v", "frame"):
         assert not np.allclose(s0[k], s1[k]), k
     assert s1["info"] != s0["info"] and s1["note"] != s0["note"]
     page.locator(".ctl-model select").select_option("exact")
     page.wait_for_function("() => window.__deepText().includes('Lagrange')", timeout=30_000)
-    _wait_idle(page)
+    _wait_new_run(page, float(s1["phi"][1]))
+    page.wait_for_function("() => window.__deepText().includes('exact ← in use')", timeout=30_000)
     s2 = snapshot()
     for k in ("phi", "v", "frame", "op"):
         assert not np.allclose(s1[k], s2[k]), k
@@ -229,9 +243,10 @@ def test_preset_and_model_switch_update_every_view(open_page):
 def test_url_round_trip_restores_state(open_page):
     page = open_page()
     _press_slider(page, "eps")
+    before = float(_col(page, "phi")[1])
     page.locator(".ctl-model select").select_option("printed")
     page.wait_for_function("() => window.__deepText().includes('as printed')", timeout=30_000)
-    _wait_idle(page)
+    _wait_new_run(page, before)
     url = page.url
     assert "eps=0.105" in url and "model=printed" in url
     phi = _col(page, "phi")

@@ -96,6 +96,7 @@ class App(pn.viewable.Viewer):
         self.overlay_providers: list = []  # hook for issue 5: fn(params, model, vary, start, stop) -> (x, y)
         self._guard = False
         self._executor = None
+        self._closed = False
         self._procs = None
         self._curve_future = None
         if not self.sync:
@@ -382,7 +383,12 @@ class App(pn.viewable.Viewer):
 
         def in_thread():
             out = run()
-            doc.add_next_tick_callback(partial(self._in_doc, apply, out))
+            if self._closed:
+                return
+            try:
+                doc.add_next_tick_callback(partial(self._in_doc, apply, out))
+            except Exception:  # the session went away meanwhile
+                pass
 
         self._executor.submit(in_thread)
 
@@ -406,19 +412,23 @@ class App(pn.viewable.Viewer):
         fut = self._procs.submit(fn, arg)
 
         def done(f):
-            if f.cancelled():
+            if f.cancelled() or self._closed:
                 return
             try:
                 out = f.result()
             except Exception as exc:
                 out = exc
-            doc.add_next_tick_callback(partial(self._in_doc, apply, out))
+            try:
+                doc.add_next_tick_callback(partial(self._in_doc, apply, out))
+            except Exception:  # the session went away meanwhile: nothing to show it on
+                pass
 
         fut.add_done_callback(done)
         return fut
 
     def _shutdown(self, *_):
         """Stop the session's worker thread and helper process (session closed)."""
+        self._closed = True
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)
         if self._procs is not None:
