@@ -10,6 +10,7 @@ x-image: &image
   cap_drop: [ALL]
   security_opt: ["no-new-privileges:true"]
   restart: unless-stopped
+  stop_grace_period: 30s  # workers close their sessions and helper processes before exiting (<= 25 s)
 
 services:
   lab:

@@ -200,7 +200,9 @@ class Student(threading.Thread):
             sess = _session_class()(m.group(1), self.url.replace("http://", "ws://") + "ws")
             sess.connect()
             if not sess.connected:
-                raise RuntimeError("websocket refused")
+                c = sess._connection
+                raise RuntimeError(f"websocket refused ({getattr(c, 'error_reason', '')}: "
+                                   f"{getattr(c, 'error_detail', '')})")
             _pull(sess)
             self.open_s = time.perf_counter() - t_open
             self.connected.set()

@@ -520,7 +520,7 @@ def _set_pdeathsig() -> None:
         pass
 
 
-def _install_parent_signals(gauge: SessionGauge, parent_pid: int, grace_s: float = 10.0) -> None:
+def _install_parent_signals(gauge: SessionGauge, parent_pid: int, grace_s: float = 25.0) -> None:
     """Parent of forked workers: forward SIGTERM/SIGINT/SIGHUP, SIGKILL stragglers after ``grace_s``."""
 
     def forward(signum, frame):
