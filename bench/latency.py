@@ -105,17 +105,23 @@ def main(argv=None):
                                  str(port), "--address", "127.0.0.1", f"--allow-websocket-origin=127.0.0.1:{port}"],
                                 cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
-            while True:
+            while True:  # the port first: every GET of the app is a session
                 try:
-                    page.goto(url, timeout=60_000)
-                    break
-                except Exception:
+                    with socket.create_connection(("127.0.0.1", port), timeout=1):
+                        break
+                except OSError:
                     if time.perf_counter() - t0 > 120:
                         raise
-                    time.sleep(0.1)
-            page.wait_for_function(READY, timeout=60_000)
+                    time.sleep(0.05)
+            t_port = time.perf_counter() - t0
+            page.goto(url, timeout=120_000, wait_until="commit")
+            t_html = time.perf_counter() - t0
+            page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0", timeout=120_000)
+            t_doc = time.perf_counter() - t0
+            page.wait_for_function(READY, timeout=120_000)
             cold = time.perf_counter() - t0
-            print(f"cold start (server start -> first rendered page with data): {cold:.2f} s")
+            print(f"cold start (server start -> first rendered page with data): {cold:.2f} s "
+                  f"[port open {t_port:.2f} s, page HTML {t_html:.2f} s, Bokeh document {t_doc:.2f} s]")
             time.sleep(1.0)
 
             handle = page.locator(".ctl-eps .noUi-handle").first

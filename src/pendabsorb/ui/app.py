@@ -52,7 +52,7 @@ def _trace(msg):
 
 
 _VARY_LABEL = {"Omega1": "Ω₁ (rad/s)", "Omega": "Ω (rad/s)", "F": "F* (N m)", "a": "a (m)", "b": "b (m)"}
-_SPEEDS = {"×1": 1, "×2": 2, "×5": 5, "×10": 10, "×25": 25}
+_SPEEDS = {"×1": 1, "×5": 5, "×25": 25}
 
 
 class App(pn.viewable.Viewer):
@@ -175,7 +175,7 @@ class App(pn.viewable.Viewer):
         self.validity = pn.pane.Alert("", alert_type="success", css_classes=["validity"], sizing_mode="stretch_width")
         self.info = pn.pane.Markdown("", css_classes=["info-table"], sizing_mode="stretch_width")
         self.latex = pn.pane.LaTeX("", css_classes=["equations"], sizing_mode="stretch_width",
-                                   styles={"font-size": "13px"})
+                                   styles={"font-size": "12px", "overflow-x": "auto", "max-width": "100%"})
         self.curve_msg = pn.pane.Markdown("", css_classes=["curve-msg"], styles={"font-size": "12px"})
 
     def _build_layout(self):
@@ -210,7 +210,11 @@ class App(pn.viewable.Viewer):
                 sizing_mode="stretch_width", margin=(0, 10)),
             self.busy, self.status, sizing_mode="stretch_width")
         anim = pn.Column(bk(v.fig_anim, sizing_mode="fixed"), self.player,
-                         pn.Row(pn.pane.Markdown("speed", margin=(8, 5)), self.w_speed), width=350)
+                         pn.Row(pn.pane.Markdown("speed", margin=(8, 5)), self.w_speed),
+                         pn.pane.Markdown("Black: pivot Q on its ellipse (dotted, to scale); blue: bob M; orange: "
+                                          "absorber m sliding on the rod. Press ▶ to animate; the green line in the "
+                                          "time plots follows.", styles={"font-size": "12px"}, width=330),
+                         width=350)
         curve = pn.Column(self.w_vary, self.curve_msg, bk(v.fig_curve), sizing_mode="stretch_width")
         info = pn.Column(pn.pane.Markdown("### Validity of the perturbation solution", margin=(0, 10)), self.validity,
                          pn.pane.Markdown("### Modulation equations and stability", margin=(0, 10)), self.latex,
@@ -783,8 +787,8 @@ def _katex_blocks(tex: str) -> list[str]:
         line = line.strip()
         if not line:
             continue
-        if line.startswith("%"):
-            out.append(f"**{line.lstrip('% ').strip()}**")
+        if line.startswith("%"):  # a heading of the engine's output (the LaTeX pane shows plain text)
+            out.append(line.lstrip("% ").strip() + ":")
             continue
         if line.startswith("\\[") and line.endswith("\\]"):
             line = line[2:-2]

@@ -131,7 +131,7 @@ class Views:
                                  ("full equations", [r7])])
         self.fig_curve.add_tools(HoverTool(renderers=[r1, r2, r3, r4], tooltips=[("x", "@x"), ("amp", "@y")]))
 
-        self.fig_anim = figure(title="The mechanism (pivot on the ellipse, rod, bob, absorber)",
+        self.fig_anim = figure(title="Mechanism at the green time line",
                                tools="pan,wheel_zoom,reset",
                                height=320, width=320, match_aspect=True, x_axis_label="y, horizontal (m)",
                                y_axis_label="−x, up (m)", x_range=Range1d(-2.2, 2.2), y_range=Range1d(-2.6, 0.6))
