@@ -1,8 +1,10 @@
 """Serve the pendabsorb dashboard: ``panel serve app/app.py`` (or ``pendabsorb serve``).
 
 Only builds and serves the UI; everything else lives in :mod:`pendabsorb.ui`.  ``inline=True``
-bundles every JavaScript/CSS resource (Bokeh, Panel, KaTeX) into the page so it requests nothing
-outside its own server: the lab works on a classroom network without internet.
+makes Panel use its bundled copies of every JavaScript/CSS resource (Bokeh, Panel, KaTeX), served
+from this server's ``static/`` routes instead of a CDN, so the page requests nothing outside its own
+server: the lab works on a classroom network without internet (tests/test_ui_browser.py fails on
+any request to another host).
 """
 
 import sys
