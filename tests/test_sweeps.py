@@ -202,26 +202,3 @@ def test_sweep_progress_and_cancel():
               options=SweepOptions(settle_tol=1e-4))
     assert r.status == "cancelled" and r.n_points == 3 and calls[-1] == (3, 8)
     assert len(r.up) == 3 and r.down is None
-
-
-@pytest.mark.parametrize("model", ["printed", "centered", "exact"])
-def test_fixed_pivot_fast_path_is_bitwise_the_general_kernel(model):
-    # models.rhs skips the pivot's cos/sin when Omega = 0 (all pivot terms carry Omega^2); the
-    # values must be exactly those of the general kernels, whatever a and b are
-    from pendabsorb import models
-
-    rng = np.random.default_rng(3)
-    p = Parameters(C1=0.2, C2=0.1, F=0.3, Omega1=2.2, a=0.05, b=0.03, k2=2.5)
-    pk = models.pack(p, model)
-    mid = models.model_id(model)
-    for _ in range(20):
-        y = np.array([rng.uniform(-1, 1), rng.uniform(-2, 2), p.u_s(model) + rng.uniform(-0.2, 0.2),
-                      rng.uniform(-1, 1)])
-        t = rng.uniform(0, 100)
-        fast, ref = np.empty(4), np.empty(4)
-        models.rhs(mid, t, y, pk, fast)
-        if model == "exact":
-            models.rhs_exact(t, y, pk, ref)
-        else:
-            models.rhs_printed_like(t, y, pk, model == "centered", ref)
-        np.testing.assert_array_equal(fast, ref)

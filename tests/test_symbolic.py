@@ -25,6 +25,8 @@ def test_kernel_equals_sympy_at_random_states(model):
                        k1=rng.uniform(5, 40), k2=rng.uniform(-0.5, 3), C1=rng.uniform(0, 1), C2=rng.uniform(0, 1),
                        F=rng.uniform(0, 2), Omega=rng.uniform(0, 5), Omega1=rng.uniform(0, 5), a=rng.uniform(0, .3),
                        b=rng.uniform(0, .3))
+        if trial == 0:  # the fixed-pivot path of the kernels (no cos/sin of Omega t), with a, b set
+            p = p.with_values(Omega=0.0)
         subs = {sym: getattr(p, name) for name, sym in S.PARAMETER_SYMBOLS.items()}
         f = sp.lambdify((S.t, S.phi, S.dphi, S.u, S.du), [ddphi.subs(subs), ddu.subs(subs)], "math")
         pk = mo.pack(p, model)

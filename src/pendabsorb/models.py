@@ -81,7 +81,9 @@ def rhs_printed_like(t, y, p, centered, dy):
     sphi = phi - phi * phi * phi / 6.0
     cphi = 1.0 - 0.5 * phi * phi
     W = p[P_OMEGA]
-    ct, st = math.cos(W * t), math.sin(W * t)
+    # a fixed pivot (every preset but pivot/saturation) need not pay the pivot's cos/sin, most of
+    # a call's cost; every pivot term carries W2 = 0 then, so the values are the same
+    ct, st = (math.cos(W * t), math.sin(W * t)) if W != 0.0 else (1.0, 0.0)
     W2 = W * W
     inertia = 1.0 + beta * L * L
     num = (p[P_F] * math.cos(p[P_OMEGA1] * t) - p[P_C1] * dphi - 2.0 * beta * L * du * dphi
@@ -102,7 +104,7 @@ def rhs_exact(t, y, p, dy):
     G = p[P_ELLC_INV] + beta * u
     s, c = math.sin(phi), math.cos(phi)
     W = p[P_OMEGA]
-    ct, st = math.cos(W * t), math.sin(W * t)
+    ct, st = (math.cos(W * t), math.sin(W * t)) if W != 0.0 else (1.0, 0.0)  # as in rhs_printed_like
     W2 = W * W
     inertia = p[P_INERTIA_BOB] + beta * L * L
     num = (p[P_F] * math.cos(p[P_OMEGA1] * t) - p[P_C1] * dphi - 2.0 * beta * L * du * dphi
@@ -139,9 +141,6 @@ def rhs(model, t, y, p, dy):
     """
     if model >= 10:
         rhs_variational(model - 10, t, y, p, dy)
-        return
-    if model < 3 and p[P_OMEGA] == 0.0:
-        rhs_fixed_pivot(model, t, y, p, dy)  # same values, without the pivot's cos/sin
         return
     if model == 2:
         rhs_exact(t, y, p, dy)
@@ -269,41 +268,9 @@ def jacobian(model, t, y, p, J):
 
 
 @njit(cache=True)
-def rhs_fixed_pivot(model, t, y, p, dy):
-    """dy/dt of printed (0), centered (1) or exact (2) with the pivot at rest (``Omega = 0``).
-
-    Every pivot term carries ``Omega^2 = 0``, so the general kernels add exact zeros; their
-    ``cos/sin(Omega t)`` are most of a kernel call (~100 ns of ~130 ns here), which a fixed-pivot
-    run (every preset but ``pivot`` and ``saturation``) need not pay.  Same operations in the same
-    order otherwise, so the values are identical (tests/test_sweeps.py checks it bit for bit).
-    """
-    phi, dphi, u, du = y[0], y[1], y[2], y[3]
-    beta, g = p[P_BETA], p[P_G]
-    L = p[P_ELL] + p[P_ELL0] + u
-    G = p[P_ELLC_INV] + beta * u
-    if model == 2:
-        s, c = math.sin(phi), math.cos(phi)
-        inertia = p[P_INERTIA_BOB] + beta * L * L
-        grav = g * c
-    else:
-        s = phi - phi * phi * phi / 6.0
-        c = 1.0 - 0.5 * phi * phi
-        inertia = 1.0 + beta * L * L
-        grav = -0.5 * g * phi * phi if model == 1 else g * c
-    num = p[P_F] * math.cos(p[P_OMEGA1] * t) - p[P_C1] * dphi - 2.0 * beta * L * du * dphi - G * (g * s)
-    dy[0] = dphi
-    dy[1] = num / inertia
-    dy[2] = du
-    dy[3] = -p[P_C2] * du - p[P_W2SQ] * u - p[P_ALPHA] * u * u * u + L * dphi * dphi + grav
-
-
-@njit(cache=True)
 def _rhs_state(model, t, y, p, dy):
     # the base dispatch again: calling rhs() from here would make it recursive, which numba's
     # type inference (and its cache) handles poorly
-    if model < 3 and p[P_OMEGA] == 0.0:
-        rhs_fixed_pivot(model, t, y, p, dy)
-        return
     if model == 2:
         rhs_exact(t, y, p, dy)
     elif model == 0:
