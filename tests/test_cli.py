@@ -143,3 +143,19 @@ def test_set_values_are_validated(key, value):
         import math
 
         assert all(math.isfinite(v) for v in p.as_dict().values())
+
+
+@pytest.mark.parametrize("method", ["mst", "orbits"])
+def test_resonance_columns_by_method(method, capsys):
+    assert main(["resonance", "--preset", "primary", "--resonance", "primary", "--vary", "Omega1", "--from", "2.5",
+                 "--to", "2.6", "--points", "10", "--method", method, "--out", "-"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    header = lines[0].split(",")
+    assert header[:8] == ["Omega1", "branch", "phi_amp", "u_amp", "a1", "a2", "stable", "label"]
+    assert ("multipliers" in header) == (method == "orbits")
+    for line in lines[1:]:
+        row = line.split(",")
+        assert len(row) == len(header) and 2.5 - 1e-9 <= float(row[0]) <= 2.6 + 1e-9 and float(row[2]) > 0
+        if method == "orbits":  # four Floquet multipliers; a stable orbit has all |mu| <= 1
+            mu = [complex(x) for x in row[8].split(";")]
+            assert len(mu) == 4 and (max(abs(m) for m in mu) <= 1 + 1e-6) == (row[6] == "1")

@@ -2,7 +2,8 @@
 
 ``resonance --method mst`` continues the steady states of the modulation equations;
 ``--method orbits|sweep`` asks :func:`pendabsorb.orbits.resonance_rows` for the full equations'
-answer in the same columns (``PARAM,branch,phi_amp,u_amp,a1,a2,stable,label``).
+answer in the same columns (``PARAM,branch,phi_amp,u_amp,a1,a2,stable,label``) plus
+``multipliers`` (Floquet multipliers ``re+imj;...``).
 """
 
 from __future__ import annotations
@@ -37,7 +38,11 @@ def _write_rows(path, rows, vary, meta):
     from .cli import write_table
 
     names = [vary, "branch", "phi_amp", "u_amp", "a1", "a2", "stable", "label"]
+    if rows and "multipliers" in rows[0]:  # full-equation methods add the Floquet multipliers
+        names.append("multipliers")
     if path.endswith(".json"):
+        if "multipliers" in names:
+            meta = dict(meta, multipliers=[str(r.get("multipliers", "")) for r in rows])
         cols, labels = _rows_to_columns(rows, vary)
         meta = dict(meta)
         meta["labels"] = labels
@@ -53,7 +58,7 @@ def _write_rows(path, rows, vary, meta):
             vals = []
             for k in names:
                 v = r.get(k)
-                if k == "label":
+                if k in ("label", "multipliers"):
                     vals.append(str(v or ""))
                 elif k == "stable":
                     vals.append("1" if v else "0")
