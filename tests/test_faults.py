@@ -105,9 +105,22 @@ def _helpers(root: int) -> list[int]:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not DASHBOARD.exists(), reason="the dashboard (app/app.py) is not there")
+def _cpu_ticks(pids) -> int:
+    """utime + stime (clock ticks) summed over ``pids`` still alive."""
+    total = 0
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += int(fields[11]) + int(fields[12])
+    return total
+
+
 def test_dashboard_sessions_leave_no_work_or_process_behind():
-    """The dashboard runs long work in per-session helper threads/processes.  (1) A student closes
-    the tab mid-run: once the session is destroyed (idle cleanup) its helper processes are gone.
+    """The dashboard runs long work in a per-session thread and a pool of helper processes shared
+    by the server's sessions.  (1) A student closes the tab mid-run: once the session is destroyed
+    (idle cleanup) nothing works for it any more -- the helpers fall idle (no CPU over 2 s).
     (2) The server is stopped with a session open: every process below it is gone, helpers and
     multiprocessing resource trackers included."""
     import bkclient
@@ -121,14 +134,24 @@ def test_dashboard_sessions_leave_no_work_or_process_behind():
         while time.monotonic() < end and not [h for w in workers for h in _helpers(w)]:
             time.sleep(0.2)
         helpers = [h for w in workers for h in _helpers(w)]
+        assert helpers, "the dashboard started no helper process"
         sess.close()  # mid-computation
-        assert _wait_gone(helpers, timeout=30) == [], s.output()
+        end = time.monotonic() + 40
+        while True:  # queued work is cancelled; a job already running is one bounded request
+            before = _cpu_ticks(helpers)
+            time.sleep(2.0)
+            busy = _cpu_ticks(helpers) - before
+            if busy == 0 or time.monotonic() > end:
+                break
+        assert busy == 0, f"helpers still working after the session closed ({busy} ticks in 2 s)\n{s.output()}"
 
         page = serving.get(s.url, timeout=120)[2]
         sess = bkclient.open_session(s.url, serving.session_token(page), timeout=120)
         end = time.monotonic() + 60
         while time.monotonic() < end and not [h for w in workers for h in _helpers(w)]:
             time.sleep(0.2)
+        # one shared helper per server process (PENDABSORB_HELPER_PROCS=1), however many sessions came
+        assert all(len(_helpers(w)) <= 1 for w in workers), [_helpers(w) for w in workers]
         tree = serving.descendants(s.proc.pid)
         try:
             assert s.stop() == 0, s.output()

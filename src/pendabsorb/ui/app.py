@@ -14,6 +14,7 @@ server (tests), chunks are applied synchronously.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import io
 import json
@@ -24,6 +25,7 @@ import sys
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from functools import partial
 
 import numpy as np
@@ -54,6 +56,46 @@ def _trace(msg):
 _VARY_LABEL = {"Omega1": "Ω₁ (rad/s)", "Omega": "Ω (rad/s)", "F": "F* (N m)", "a": "a (m)", "b": "b (m)"}
 _SPEEDS = {"×1": 1, "×5": 5, "×25": 25}
 
+
+
+# One pool of helper processes per server process, shared by its sessions: the jobs are pure
+# functions of a (hashable) request, so nothing mutable is shared, and a classroom of sessions
+# costs a couple of interpreters instead of one spawned interpreter (~150 MB) per session.
+_HELPERS = None
+_HELPERS_LOCK = threading.Lock()
+
+
+def _helper_count() -> int:
+    try:
+        n = int(os.environ.get("PENDABSORB_HELPER_PROCS", "1"))
+    except ValueError:
+        n = 1
+    return min(max(n, 1), 8)
+
+
+def _submit_to_helpers(fn, arg):
+    global _HELPERS
+    with _HELPERS_LOCK:
+        for _attempt in (0, 1):
+            if _HELPERS is None:
+                _HELPERS = ProcessPoolExecutor(max_workers=_helper_count(), mp_context=mp.get_context("spawn"))
+            try:
+                return _HELPERS.submit(fn, arg)
+            except BrokenProcessPool:  # a helper died (killed, OOM): start a fresh pool once
+                _HELPERS = None
+        raise RuntimeError("helper processes unavailable")
+
+
+def shutdown_helpers() -> None:
+    """Stop the shared helper processes (server shutdown)."""
+    global _HELPERS
+    with _HELPERS_LOCK:
+        if _HELPERS is not None:
+            _HELPERS.shutdown(wait=False, cancel_futures=True)
+            _HELPERS = None
+
+
+atexit.register(shutdown_helpers)
 
 class App(pn.viewable.Viewer):
     """The pendabsorb lab (one per session).
@@ -97,7 +139,7 @@ class App(pn.viewable.Viewer):
         self._guard = False
         self._executor = None
         self._closed = False
-        self._procs = None
+        self._futures: set = set()
         self._curve_future = None
         if not self.sync:
             self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pendabsorb-session")
@@ -397,7 +439,7 @@ class App(pn.viewable.Viewer):
         self._executor.submit(in_thread)
 
     def _in_helper(self, fn, arg, apply):
-        """Run ``fn(arg)`` in the session's helper *process*, then ``apply(result)`` on the event loop.
+        """Run ``fn(arg)`` in a helper *process*, then ``apply(result)`` on the event loop.
 
         Resonance curves (continuation, seconds of pure Python) would hold the GIL against the event
         loop if run in a thread -- every keypress would then wait behind them.  A separate process
@@ -410,10 +452,10 @@ class App(pn.viewable.Viewer):
                 out = exc
             apply(out)
             return None
-        if self._procs is None:
-            self._procs = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
         doc = self._doc
-        fut = self._procs.submit(fn, arg)
+        fut = _submit_to_helpers(fn, arg)
+        self._futures.add(fut)
+        fut.add_done_callback(self._futures.discard)
 
         def done(f):
             if f.cancelled() or self._closed:
@@ -431,12 +473,12 @@ class App(pn.viewable.Viewer):
         return fut
 
     def _shutdown(self, *_):
-        """Stop the session's worker thread and helper process (session closed)."""
+        """Stop the session's worker thread and cancel its queued helper work (session closed)."""
         self._closed = True
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)
-        if self._procs is not None:
-            self._procs.shutdown(wait=False, cancel_futures=True)
+        for fut in list(self._futures):  # the shared helpers are the server's: drop only our queued work
+            fut.cancel()
 
     def _in_doc(self, apply, out):
         with set_curdoc(self._doc):
