@@ -141,15 +141,8 @@ def rhs(model, t, y, p, dy):
     """
     if model >= 10:
         rhs_variational(model - 10, t, y, p, dy)
-        return
-    if model == 2:
-        rhs_exact(t, y, p, dy)
-    elif model == 0:
-        rhs_printed_like(t, y, p, False, dy)
-    elif model == 1:
-        rhs_printed_like(t, y, p, True, dy)
     else:
-        rhs_linear(t, y, p, dy)
+        _rhs_state(model, t, y, p, dy)
 
 
 def rhs_python(params: Parameters, model: str):
@@ -269,8 +262,8 @@ def jacobian(model, t, y, p, J):
 
 @njit(cache=True)
 def _rhs_state(model, t, y, p, dy):
-    # the base dispatch again: calling rhs() from here would make it recursive, which numba's
-    # type inference (and its cache) handles poorly
+    # the base models' dispatch; rhs_variational calls this, not rhs(), since recursion through
+    # rhs would trouble numba's type inference (and its cache)
     if model == 2:
         rhs_exact(t, y, p, dy)
     elif model == 0:
