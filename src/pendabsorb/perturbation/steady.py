@@ -381,6 +381,20 @@ def _rows(vary, points):
 _STATUS = {0: "done", 1: "max_steps", 2: "step_too_small", 3: "start_failed"}
 
 
+def _on_traced(traced, x, lam, window) -> bool:
+    """Is the fixed point ``x`` at ``lam`` already on a traced branch ``(values, a1, a2)``?
+
+    Seeds that land on a branch already followed are skipped; ``window`` is the parameter
+    distance within which branch points are compared.
+    """
+    a1, a2 = 2 * math.hypot(x[0], x[1]), 2 * math.hypot(x[2], x[3])
+    for vals, A1, A2 in traced:
+        k = np.abs(vals - lam) <= window
+        if np.any(k) and np.min(np.abs(A1[k] - a1) + np.abs(A2[k] - a2)) < 0.02 * max(1.0, a1 + a2):
+            return True
+    return False
+
+
 def _curve_compiled(case, params, vary, start, stop, points):
     from .solution import _half_series, fold_series
 
@@ -397,12 +411,7 @@ def _curve_compiled(case, params, vary, start, stop, points):
     n_steps = 0
 
     def on_traced(x, lam):
-        a1, a2 = 2 * math.hypot(x[0], x[1]), 2 * math.hypot(x[2], x[3])
-        for vals, A1, A2 in traced:
-            k = np.abs(vals - lam) <= 6 * span * ds
-            if np.any(k) and np.min(np.abs(A1[k] - a1) + np.abs(A2[k] - a2)) < 0.02 * max(1.0, a1 + a2):
-                return True
-        return False
+        return _on_traced(traced, x, lam, 6 * span * ds)
 
     for lam_s in seeds_lam:
         ev = tab.evaluated(case, lam_s)
@@ -490,12 +499,7 @@ def _curve_impl(case, params, vary, start, stop, points):
     traced = []  # (values, a1, a2) of traced branches, to skip seeds already on one
 
     def on_traced(x, lam):
-        a1, a2 = 2 * math.hypot(x[0], x[1]), 2 * math.hypot(x[2], x[3])
-        for vals, A1, A2 in traced:
-            k = np.abs(vals - lam) <= 1.5 * span * 4 * ds
-            if np.any(k) and np.min(np.abs(A1[k] - a1) + np.abs(A2[k] - a2)) < 0.02 * max(1.0, a1 + a2):
-                return True
-        return False
+        return _on_traced(traced, x, lam, 1.5 * span * 4 * ds)
 
     for lam_s in seeds_lam:
         ev = tab.evaluated(case, lam_s)
