@@ -181,3 +181,31 @@ def test_mst_columns_or_clear_message():
     # the third-order solution meets the initial state (initial amplitudes are solved for it)
     assert res.mst["phi"][0] == pytest.approx(p.phi0, rel=1e-9)
     assert res.mst["u"][0] == pytest.approx(p.u_s("centered") + p.u0, abs=1e-12)
+
+
+def test_operator_caps_refuse_oversized_runs_naming_the_cap(monkeypatch):
+    monkeypatch.setenv("PENDABSORB_MAX_T_END", "100")
+    monkeypatch.setenv("PENDABSORB_MAX_POINTS", "1000")
+    p = Parameters.preset("free", "centered")
+    with pytest.raises(ParameterError, match="PENDABSORB_MAX_T_END") as info:
+        svc.RunRequest(p, t_end=200.0, points=500)
+    assert info.value.name == "t_end"
+    with pytest.raises(ParameterError, match="PENDABSORB_MAX_POINTS"):
+        svc.RunRequest(p, t_end=50.0, points=5000)
+    svc.RunRequest(p, t_end=100.0, points=1000)  # at the caps: allowed
+
+
+def test_compute_budget_stops_a_run_with_a_message_and_is_not_cached(monkeypatch):
+    ticks = iter(float(i) for i in range(10**6))  # every deadline read advances 1 s of "compute"
+    monkeypatch.setenv("PENDABSORB_COMPUTE_BUDGET_S", "2.5")
+    monkeypatch.setattr(svc.limits.Limits, "deadline",
+                        lambda self, *_: svc.limits.Deadline(self.compute_budget_s, lambda: next(ticks)))
+    service = svc.SimulationService(svc.ServiceOptions(first_chunk=100, chunk=100))
+    req = svc.RunRequest(Parameters.preset("free", "centered"), t_end=50.0, points=1001)
+    res = service.run(req)
+    assert res.status == "budget_exceeded" and "budget" in res.message
+    t, phi = res.full["t"], res.full["phi"]
+    assert np.isfinite(phi[:100]).all() and np.isnan(phi[-1]) and t[-1] == 50.0  # partial, not faked
+    assert service.cached(req) is None
+    monkeypatch.setenv("PENDABSORB_COMPUTE_BUDGET_S", "86400")
+    assert service.run(req).status == "ok"

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from . import models
+from . import limits, models
 from .errors import ParameterError
 from .parameters import MODELS, Parameters
 
@@ -246,6 +246,8 @@ class RunRequest:
             raise ParameterError("t_end", self.t_end, "0 < t_end <= 1e5 s")
         if not (isinstance(self.points, (int, np.integer)) and 2 <= self.points <= 200_000):
             raise ParameterError("points", self.points, "an integer in [2, 200000]")
+        # the operator's caps of a shared server (PENDABSORB_MAX_T_END, ...), named when hit
+        limits.current().check(t_end=self.t_end, points=self.points)
         if not (0 < self.rtol < 1):
             raise ParameterError("rtol", self.rtol, "0 < rtol < 1")
         if not (0 < self.atol < 1):
@@ -431,9 +433,15 @@ class SimulationService:
         ylock = None
         total = 0.0
         stopped = False
+        deadline = limits.current().deadline()  # the request's compute budget, checked per chunk
         for idx in range(len(bounds) - 1):
             i0, i1 = bounds[idx], bounds[idx + 1]
             t0 = time.perf_counter()
+            if not stopped:
+                try:
+                    deadline.check("this simulation")
+                except limits.BudgetExceeded as exc:  # keep what was computed, say why it stops
+                    stopped, status, message = True, "budget_exceeded", str(exc)
             # the numerical solution on samples [i0, i1): integrate from the previous sample
             if not stopped:
                 j0 = max(i0 - 1, 0)
@@ -487,7 +495,8 @@ class SimulationService:
                                 len(bounds) - 1, total)
                 job.result = res
                 self.computed += 1
-                self._store(res)
+                if status != "budget_exceeded":  # a cut-short run must not answer the next request
+                    self._store(res)
             yield Chunk(job.generation, idx, i0, i1, fchunk, mchunk, lchunk, done, status,
                         message or mst_msg, dt)
 
