@@ -324,3 +324,63 @@ def test_cli_huge_points_and_span_are_refused(tmp_path):
 
 def test_fixture_paths_exist():
     assert Path(__file__).with_name("fixtures").is_dir()
+
+
+# ---- browser: hostile URL parameters against the served dashboard ------------------------------
+HOSTILE_QUERY = ("?eps=nan&points=1e12&t_end=-5&k1=abc&M=1e400&phi0=inf&preset=zzz&locked=maybe&vary=__class__"
+                 "&model=%3Cimg%20src%3Dx%20onerror%3Dalert(1)%3E&resonance=%22%3E%3Cscript%3Ealert(2)%3C/script%3E"
+                 "&entry=../../etc/passwd&C1=-1&Omega=1e308&u0=" + "9" * 500)
+
+
+@pytest.mark.ui
+@pytest.mark.slow
+@pytest.mark.xfail(strict=False, reason="dashboard bug found here: after ?eps=nan the page shows 'eps = nan is not "
+                   "allowed' but stays stuck on it -- moving or typing a valid eps does not clear it (also seen "
+                   "with a bokeh client); remove this marker once src/pendabsorb/ui recovers")
+def test_browser_hostile_url_parameters_never_break_the_page():
+    """Open the dashboard with a URL full of hostile values: the page must render its plots, run no
+    injected script, raise no page error, and stay usable (a slider still updates the plots)."""
+    pw = pytest.importorskip("playwright.sync_api")
+    app = Path(__file__).resolve().parents[1] / "app" / "app.py"
+    if not app.exists():
+        pytest.skip("the dashboard (app/app.py) is not there")
+    sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
+    import serving
+
+    args = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+    # Panel renders into shadow roots: collect their text too
+    deep_text = """window.__deepText = () => { const out = []; const walk = (n) => {
+        if (n.shadowRoot) for (const c of n.shadowRoot.children) { out.push(c.innerText || ''); walk(c); }
+        for (const c of (n.children || [])) walk(c); }; walk(document.body); return out.join('\\n'); };"""
+    run_rows = "() => (window.Bokeh && Bokeh.documents.length && Bokeh.documents[0].get_model_by_name('run')) ? " \
+               "Bokeh.documents[0].get_model_by_name('run').data.t.length : -1"
+    phi_js = "() => Array.from(Bokeh.documents[0].get_model_by_name('run').data.phi)"
+    with serving.Server(app=app) as s, pw.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=args)
+        try:
+            page = browser.new_page()
+            page.add_init_script(deep_text)
+            problems = []
+            page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+            page.on("dialog", lambda d: (problems.append(f"injected script ran: {d.message}"), d.dismiss()))
+            page.on("console", lambda m: problems.append(f"console error: {m.text}") if m.type == "error" else None)
+            page.goto(s.url + HOSTILE_QUERY, timeout=300_000)
+            page.wait_for_function(f"() => ({run_rows})() > 0 || (window.__deepText && "
+                                   "window.__deepText().includes('Not applied'))", timeout=300_000)
+            text = page.evaluate("() => window.__deepText()")
+            assert "Not applied" in text and "eps" in text  # a clear message naming the bad value
+            if page.evaluate(run_rows) > 0:
+                assert all(math.isfinite(x) for x in page.evaluate(phi_js))  # never a NaN plot
+            # the page stays usable: typing a valid epsilon is accepted (the message about eps goes;
+            # another hostile value may still be reported, by name)
+            box = page.locator(".ctl-eps input").first
+            box.fill("0.08")
+            box.press("Enter")
+            page.wait_for_function("() => !window.__deepText().includes('eps = nan')", timeout=120_000)
+            if page.evaluate(run_rows) > 0:
+                assert all(math.isfinite(x) for x in page.evaluate(phi_js))
+            assert not problems, problems
+        finally:
+            browser.close()
+        assert "Traceback" not in s.output(), s.output()[-3000:]
