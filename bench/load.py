@@ -319,6 +319,11 @@ def _settle(server: Server, wait_s: float) -> float:
 
 
 def main(argv=None) -> int:
+    # bokeh's Python client handles each incoming message one stack level deeper than the last
+    # (ClientConnection._next -> _handle_messages -> _next ...): a busy session overflows the
+    # default recursion limit after a few hundred messages, so give the student threads room
+    sys.setrecursionlimit(1_000_000)
+    threading.stack_size(512 * 1024 * 1024)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--app", default=str(ROOT / "app" / "app.py"))
     ap.add_argument("--sessions", type=int, nargs="+", default=[20])
