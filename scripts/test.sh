@@ -21,7 +21,8 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
 .venv/bin/python -m pip install -q --upgrade pip >/dev/null
-.venv/bin/python -m pip install -q -e ".[test]"
+# runtime dependencies at the exact versions the Docker image uses (requirements.lock)
+.venv/bin/python -m pip install -q -c requirements.lock -e ".[test]"
 
 export PYTHONHASHSEED=0
 exec .venv/bin/python -m pytest "$@"
