@@ -1,6 +1,6 @@
 """Hostile input over the API and the CLI: every bad value gets a clear message, never a crash.
 
-The threat model is a student on a shared server (docs/server.md): anything they can type --
+The threat model is a student on a shared server (README: Running the lab for a class): anything they can type --
 URL values, widget values, ``--params`` files, CLI flags -- must end in either a valid result
 or a :class:`~pendabsorb.errors.ParameterError` naming what was wrong (exit code 2 and one line
 on stderr for the CLI), never a traceback, a hang or NaN output.  Hypothesis generates the
@@ -334,9 +334,6 @@ HOSTILE_QUERY = ("?eps=nan&points=1e12&t_end=-5&k1=abc&M=1e400&phi0=inf&preset=z
 
 @pytest.mark.ui
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="open question: after ?eps=nan the 'eps = nan' message did not go away when a "
-                   "valid eps was typed (first runs); the error box may only have been hidden with stale text, which "
-                   "the visible-only text walk now ignores -- confirm on a quiet machine and remove this marker")
 def test_browser_hostile_url_parameters_never_break_the_page():
     """Open the dashboard with a URL full of hostile values: the page must render its plots, run no
     injected script, raise no page error, and stay usable (a slider still updates the plots)."""
@@ -352,7 +349,7 @@ def test_browser_hostile_url_parameters_never_break_the_page():
     # Panel renders into shadow roots: collect their text too -- of shown elements only (innerText
     # of a display:none element is still its text, so a hidden error box would seem to stay)
     deep_text = """window.__deepText = () => { const out = []; const walk = (n) => {
-        if (n.checkVisibility && !n.checkVisibility()) return;
+        if (n.nodeType === 1 && getComputedStyle(n).display === 'none') return;  // display:contents is shown
         if (n.shadowRoot) for (const c of n.shadowRoot.children) { out.push(c.innerText || ''); walk(c); }
         for (const c of (n.children || [])) walk(c); }; walk(document.body); return out.join('\\n'); };"""
     run_rows = "() => (window.Bokeh && Bokeh.documents.length && Bokeh.documents[0].get_model_by_name('run')) ? " \
