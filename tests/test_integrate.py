@@ -262,7 +262,8 @@ _bad = {
     "points": st.one_of(st.integers(max_value=1), st.integers(min_value=10_000_001, max_value=10**12),
                         st.floats(2.5, 100.5).filter(lambda v: v != int(v)), st.just("100"), st.just(True)),
     "rtol": st.one_of(_not_a_number, st.floats(0.0, 9.9e-15), st.floats(0.0101, 1e6), st.floats(-1e3, 0.0)),
-    "atol": st.one_of(_not_a_number, st.floats(-1e3, 0.0), st.floats(0.0, 1e-31, exclude_min=True), st.floats(1.0001, 1e6)),
+    "atol": st.one_of(_not_a_number, st.floats(-1e3, 0.0), st.floats(0.0, 1e-31, exclude_min=True),
+                      st.floats(1.0001, 1e6)),
     "max_steps": st.one_of(st.integers(max_value=0), st.floats(1.5, 1e3), st.just("10"), st.just(None)),
     "t_start": st.one_of(_not_a_number, st.floats(1e9 + 1e3, 1e12)),
 }

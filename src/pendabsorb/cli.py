@@ -12,7 +12,7 @@ import argparse
 import importlib
 import json
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 from .errors import ParameterError
 from .parameters import MODELS, PHYSICAL_NAMES, SCALED_NAMES, Parameters, apply_overrides, export_dict, load_parameters

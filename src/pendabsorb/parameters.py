@@ -23,8 +23,9 @@ import dataclasses
 import functools
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any
 
 from .errors import ParameterError
 
@@ -34,8 +35,10 @@ the exact model linearised about its static equilibrium."""
 
 MODEL_NOTES = {
     "printed": "Eqs. (6)-(7) as printed: sin/cos truncated, constant -g kept, so the absorber sags by u_s.",
-    "centered": "Eqs. (6)-(7) with u measured from equilibrium (-g(1-phi^2/2) -> +g phi^2/2): linear frequencies are exactly Eq. (5)'s.",
-    "exact": "Lagrange's equations of T and V (Eq. 2) with no truncation; pendulum inertia M/(m+M)+beta L^2 instead of Eq. (6)'s 1+beta L^2.",
+    "centered": ("Eqs. (6)-(7) with u measured from equilibrium (-g(1-phi^2/2) -> +g phi^2/2): "
+                 "linear frequencies are exactly Eq. (5)'s."),
+    "exact": ("Lagrange's equations of T and V (Eq. 2) with no truncation; pendulum inertia "
+              "M/(m+M)+beta L^2 instead of Eq. (6)'s 1+beta L^2."),
     "linear": "The exact model linearised about its static equilibrium (for comparison with linear theory).",
 }
 
@@ -310,16 +313,16 @@ class Parameters:
 
     # ---- construction ------------------------------------------------------------------
     @classmethod
-    def from_scaled(cls, base: "Parameters | None" = None, **values) -> "Parameters":
+    def from_scaled(cls, base: Parameters | None = None, **values) -> Parameters:
         """Build from a mix of physical and scaled names (scaled use ``eps`` of the result)."""
         return apply_overrides(base or cls(), values)
 
-    def with_values(self, **values) -> "Parameters":
+    def with_values(self, **values) -> Parameters:
         """Return a copy with physical and/or scaled values replaced (see :func:`apply_overrides`)."""
         return apply_overrides(self, values)
 
     @classmethod
-    def preset(cls, name: str, model: str = "centered") -> "Parameters":
+    def preset(cls, name: str, model: str = "centered") -> Parameters:
         """A named preset, with its frequencies tuned to ``model``'s linear frequencies."""
         from .presets import preset
 

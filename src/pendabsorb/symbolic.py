@@ -11,7 +11,7 @@ This module imports sympy only.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import sympy as sp
 
@@ -40,10 +40,11 @@ def energies():
     W = Omega
     T = (sp.Rational(1, 2) * M * ((b * W * sp.cos(W * t) + ell * ph.diff(t) * sp.cos(ph)) ** 2
                                   + (a * W * sp.sin(W * t) + ell * ph.diff(t) * sp.sin(ph)) ** 2)
-         + sp.Rational(1, 2) * m * ((b * W * sp.cos(W * t) + uu.diff(t) * sp.sin(ph) + L * ph.diff(t) * sp.cos(ph)) ** 2
-                                    + (a * W * sp.sin(W * t) - uu.diff(t) * sp.cos(ph) + L * ph.diff(t) * sp.sin(ph)) ** 2))
-    V = (sp.Rational(1, 2) * k1 * uu**2 + sp.Rational(1, 4) * k2 * uu**4 - M * g * (a * sp.cos(W * t) + ell * sp.cos(ph))
-         - m * g * (a * sp.cos(W * t) + L * sp.cos(ph)))
+         + sp.Rational(1, 2) * m * (
+             (b * W * sp.cos(W * t) + uu.diff(t) * sp.sin(ph) + L * ph.diff(t) * sp.cos(ph)) ** 2
+             + (a * W * sp.sin(W * t) - uu.diff(t) * sp.cos(ph) + L * ph.diff(t) * sp.sin(ph)) ** 2))
+    V = (sp.Rational(1, 2) * k1 * uu**2 + sp.Rational(1, 4) * k2 * uu**4
+         - M * g * (a * sp.cos(W * t) + ell * sp.cos(ph)) - m * g * (a * sp.cos(W * t) + L * sp.cos(ph)))
     return T, V, ph, uu
 
 
@@ -54,7 +55,7 @@ def _to_plain(expr, ph, uu):
     return expr.subs({ph: phi, uu: u})
 
 
-@lru_cache(maxsize=None)
+@cache
 def residuals(model: str):
     """(R_phi, R_u) of ``model`` in ``printed``, ``centered``, ``exact``, normalised as Eqs. (6)-(7)."""
     r = reduced_symbols()
@@ -84,7 +85,7 @@ def residuals(model: str):
     return sp.expand(Rphi), sp.expand(Ru)
 
 
-@lru_cache(maxsize=None)
+@cache
 def accelerations(model: str):
     """(ddphi, ddu) of ``model`` solved from its residuals."""
     Rphi, Ru = residuals(model)
