@@ -72,7 +72,7 @@ def initial_state(params: Parameters, model: str) -> np.ndarray:
     return np.array([params.phi0, params.dphi0, params.u_s(model) + params.u0, params.du0])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rhs_printed_like(t, y, p, centered, dy):
     phi, dphi, u, du = y[0], y[1], y[2], y[3]
     beta, g = p[P_BETA], p[P_G]
@@ -96,7 +96,7 @@ def rhs_printed_like(t, y, p, centered, dy):
              + W2 * (p[P_A] * cphi * ct + p[P_B] * sphi * st))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rhs_exact(t, y, p, dy):
     phi, dphi, u, du = y[0], y[1], y[2], y[3]
     beta, g = p[P_BETA], p[P_G]
@@ -116,7 +116,7 @@ def rhs_exact(t, y, p, dy):
              + W2 * (p[P_A] * ct * c + p[P_B] * st * s))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rhs_linear(t, y, p, dy):
     phi, dphi, v, du = y[0], y[1], y[2] - p[P_US], y[3]
     beta, g = p[P_BETA], p[P_G]
@@ -132,7 +132,7 @@ def rhs_linear(t, y, p, dy):
     dy[3] = -p[P_C2] * du - p[P_OM2EFF_SQ] * v + W2 * p[P_A] * ct
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rhs(model, t, y, p, dy):
     """Write dy/dt of ``model`` (id from :data:`MODEL_ID`) at ``(t, y)`` into ``dy``.
 
@@ -260,7 +260,7 @@ def jacobian(model, t, y, p, J):
     J[3, 3] = -p[P_C2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rhs_state(model, t, y, p, dy):
     # the base models' dispatch; rhs_variational calls this, not rhs(), since recursion through
     # rhs would trouble numba's type inference (and its cache)
