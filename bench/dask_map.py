@@ -4,7 +4,8 @@ Each point settles a heavily damped primary resonance (a few ms), so the map mea
 distribution, not the physics.  Two LocalClusters (1 and 2 single-threaded worker processes)
 are started and warmed up (worker start, numba cache load).  The machine is shared, so the
 10 000 points are timed in rounds that alternate between the clusters (default 5 rounds of a
-40 x 50 = 2000-point map on each, 50 points per task): each round gives a ratio under nearly
+40 x 50 = 2000-point map on each, 10 points per task -- settling costs differ tenfold between
+points, so small tasks keep both workers busy to the end): each round gives a ratio under nearly
 the same load; the median round ratio and the total-time ratio are printed.
 
 Run: ``python bench/dask_map.py [rounds nx ny]``
@@ -25,7 +26,7 @@ from pendabsorb.presets import preset
 from pendabsorb.sweeps import SweepOptions
 
 
-def main(rounds: int = 5, nx: int = 40, ny: int = 50):
+def main(rounds: int = 5, nx: int = 40, ny: int = 50, chunk: int = 10):
     p = preset("primary", "centered", eps=0.1).with_values(c1_hat=20.0, c2_hat=20.0)
     w1 = p.Omega1
     opts = SweepOptions(settle_tol=1e-4, chunk_periods=10, min_periods=10)
@@ -53,7 +54,7 @@ def main(rounds: int = 5, nx: int = 40, ny: int = 50):
                     t = time.perf_counter()
                     res = run_map(p, model="centered", x="Omega1", x_values=xv, y="F", y_values=yv,
                                   out=os.path.join(tmp, f"map{n}_{r}.csv"), options=opts, client=clusters[n][1],
-                                  chunk=50, progress=False)
+                                  chunk=chunk, progress=False)
                     el[n] = time.perf_counter() - t
                     assert res.success, res.message
                     tot[n] += el[n]
@@ -72,4 +73,4 @@ def main(rounds: int = 5, nx: int = 40, ny: int = 50):
 
 
 if __name__ == "__main__":
-    main(*[int(v) for v in sys.argv[1:4]])
+    main(*[int(v) for v in sys.argv[1:5]])  # rounds nx ny chunk

@@ -128,7 +128,7 @@ def register(sub) -> None:
     sp.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                     help="use a running dask scheduler instead of a LocalCluster")
     sp.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
-    sp.add_argument("--chunk", type=int, default=50, help="grid points per dask task")
+    sp.add_argument("--chunk", type=int, default=10, help="grid points per dask task (small: balances uneven settling)")
     sp.add_argument("--settle-tol", type=float, default=1e-5, help="stroboscopic-map settle tolerance (relative)")
     sp.add_argument("--max-periods", type=int, default=20000, help="cap on forcing periods per point")
     sp.add_argument("--rtol", type=float, default=1e-9)

@@ -134,7 +134,7 @@ def _progress_bar(done: int, total: int, t0: float, stream=None) -> None:
 
 def run_map(params: Parameters, *, model: str = "centered", x: str, x_values, y: str, y_values, out: str,
             options: SweepOptions | None = None, scheduler: str | None = None, client=None, n_workers: int = 2,
-            chunk: int = 50, retries: int = 3, progress: bool | callable = True, on_rows=None) -> MapResult:
+            chunk: int = 10, retries: int = 3, progress: bool | callable = True, on_rows=None) -> MapResult:
     """Compute the settled response on the grid ``x_values x y_values`` with dask.distributed.
 
     Parameters
