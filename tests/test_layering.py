@@ -42,3 +42,14 @@ def test_importing_the_core_loads_no_ui_module():
             + f"print(sorted(m for m in sys.modules if m.split('.')[0] in {FORBIDDEN!r}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]", out
+
+
+def test_perturbation_solution_never_imports_sympy():
+    """The dashboard must never wait on sympy: solving from the generated cases does not load it."""
+    code = ("import sys\nimport pendabsorb as p\nfrom pendabsorb import perturbation as P\n"
+            "P.solve(p.Parameters.preset('primary'), resonance='primary', t_end=5, points=11)\n"
+            "P.resonance_curve(p.Parameters.preset('primary'), resonance='primary', vary='Omega1', start=2.4, "
+            "stop=2.7, points=20)\n"
+            "print('sympy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"

@@ -44,14 +44,20 @@ def check_model(model: str) -> None:
         raise ParameterError("model", model, "one of " + ", ".join(MST_MODELS) + " for the multiple-scales solution")
 
 
+ENGINE_VERSION = 1  # bump when derive/codegen change what a generated module holds
+
+
+def module_name(model: str, resonance: str) -> str:
+    """File stem of the generated module of ``model`` and a canonical resonance key."""
+    return f"{model}__{resonance.replace(',', '__').replace('-', '_')}"
+
+
 @cache
 def get_case(model: str, resonance: str) -> Case:
     """The derived case of ``model`` and the resonance set (any spelling/order of the names)."""
     check_model(model)
     key = sets.key(sets.parse(resonance))
-    from . import codegen
-
-    name = codegen.module_name(model, key)
+    name = module_name(model, key)  # no codegen import here: it pulls in sympy (~0.7 s)
     try:
         from ._generated import CASES
     except ImportError:  # pragma: no cover - before the first generation
@@ -64,12 +70,12 @@ def get_case(model: str, resonance: str) -> Case:
                              + "; ".join(sorted({k for m, k in CASES if m == model})))
     try:
         mod = importlib.import_module(f"{__package__}._generated.{name}")
-        if getattr(mod, "ENGINE_VERSION", None) == codegen.ENGINE_VERSION:
+        if getattr(mod, "ENGINE_VERSION", None) == ENGINE_VERSION:
             return Case(model, key, mod, "generated")
     except ModuleNotFoundError:
         pass
     # not generated (or stale): derive now -- slow (seconds), never on the dashboard's path
-    from . import derive
+    from . import codegen, derive
 
     try:
         src = codegen.generate(model, key)

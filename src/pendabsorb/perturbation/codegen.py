@@ -22,14 +22,10 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from . import derive as D
 from . import sets
+from .cases import ENGINE_VERSION, module_name  # noqa: F401 - defined sympy-free in cases
 
-ENGINE_VERSION = 1
 GEN_DIR = os.path.join(os.path.dirname(__file__), "_generated")
 VAR_INDEX = {"gamma": 0, "dgamma": 1, "xi": 2, "dxi": 3}
-
-
-def module_name(model: str, resonance: str) -> str:
-    return f"{model}__{resonance.replace(',', '__').replace('-', '_')}"
 
 
 class _Printer(PythonCodePrinter):
