@@ -91,6 +91,19 @@ MAX_STEPS_DEFAULT = 10_000_000
 
 
 # ---- the compiled kernel -----------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _stages(model, t, y, h, p, K, ytmp, s_from, s_to):
+    """Runge-Kutta stages ``K[s_from:s_to]`` of the step ``(t, y, h)`` (main or dense-output ones)."""
+    n = y.shape[0]
+    for s in range(s_from, s_to):
+        for i in range(n):
+            acc = 0.0
+            for j in range(s):
+                acc += K[j, i] * A[s, j]
+            ytmp[i] = y[i] + acc * h
+        models.rhs(model, t + C[s] * h, ytmp, p, K[s])
+
+
 @njit(cache=True)
 def _dop853_impl(model, y0, p, t_eval, rtol, atol, max_steps, phi_max, y_max, h_fixed, Y):
     """DOP853 from ``t_eval[0]`` to ``t_eval[-1]``; dense output written into ``Y``.
@@ -184,13 +197,7 @@ def _dop853_impl(model, y0, p, t_eval, rtol, atol, max_steps, phi_max, y_max, h_
             # the 12 stages and f(t+h, y_new), K[12]
             for i in range(n):
                 K[0, i] = f[i]
-            for s in range(1, N_STAGES):
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += K[j, i] * A[s, j]
-                    ytmp[i] = y[i] + acc * h
-                models.rhs(model, t + C[s] * h, ytmp, p, K[s])
+            _stages(model, t, y, h, p, K, ytmp, 1, N_STAGES)
             for i in range(n):
                 acc = 0.0
                 for j in range(N_STAGES):
@@ -248,13 +255,7 @@ def _dop853_impl(model, y0, p, t_eval, rtol, atol, max_steps, phi_max, y_max, h_
         # dense output on the accepted step [t, t_new] for every t_eval in (t, t_new]
         # (the first point t0 belongs to the first step, as in solve_ivp)
         if i_out < n_eval and t_eval[i_out] <= t_new:
-            for s in range(N_STAGES + 1, N_STAGES_EXTENDED):
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += K[j, i] * A[s, j]
-                    ytmp[i] = y[i] + acc * h
-                models.rhs(model, t + C[s] * h, ytmp, p, K[s])
+            _stages(model, t, y, h, p, K, ytmp, N_STAGES + 1, N_STAGES_EXTENDED)
             n_rhs += N_STAGES_EXTENDED - N_STAGES - 1
             for i in range(n):
                 dyi = y_new[i] - y[i]
