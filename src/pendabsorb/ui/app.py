@@ -428,7 +428,10 @@ class App(pn.viewable.Viewer):
         doc = self._doc
 
         def in_thread():
-            out = run()
+            try:
+                out = run()
+            except Exception as exc:  # delivered like a result: never a silently dead worker and a busy page
+                out = exc
             if self._closed:
                 return
             try:
@@ -512,6 +515,8 @@ class App(pn.viewable.Viewer):
                 self.busy.value = False
                 self._show_error(str(chunk) if isinstance(chunk, ParameterError)
                                  else f"internal error: {type(chunk).__name__}: {chunk}")
+            else:  # a superseded run's failure is as stale as its data
+                self.counts["stale_dropped"] += 1
             return
         if chunk is None or not job.current:
             self.counts["stale_dropped"] += 1
