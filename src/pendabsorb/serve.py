@@ -558,6 +558,26 @@ def _install_worker_signals(server) -> None:
         signal.signal(s, stop)
 
 
+def _quiet_closed_sockets(loop) -> None:
+    """Log a write to a websocket the browser already closed as one line, not a traceback.
+
+    A student closing the tab while an update is in flight makes Tornado's unawaited write task
+    fail with ``WebSocketClosedError``; asyncio then prints "Task exception was never retrieved"
+    with a traceback for an event that is normal on a shared server.  Anything else goes to the
+    default handler unchanged.
+    """
+    from tornado.iostream import StreamClosedError
+    from tornado.websocket import WebSocketClosedError
+
+    def handler(lp, context):
+        if isinstance(context.get("exception"), (WebSocketClosedError, StreamClosedError)):
+            print("pendabsorb serve: a browser closed its connection during an update", file=sys.stderr)
+            return
+        lp.default_exception_handler(context)
+
+    loop.set_exception_handler(handler)
+
+
 def serve(opts: ServeOptions) -> int:
     """Run the lab server until it is told to stop; returns the process exit status (0).
 
@@ -601,6 +621,7 @@ def serve(opts: ServeOptions) -> int:
             os._exit(0)  # the parent died or is stopping while we were being forked
         gauge.bind(tid)
     _install_worker_signals(server)
+    _quiet_closed_sockets(server.io_loop.asyncio_loop)
     url = f"http://{'localhost' if opts.address in ('0.0.0.0', '::') else opts.address}:{server.port}/"
     if tid in (None, 0):
         print(f"pendabsorb serve: {url} ({opts.num_procs} process{'es' if opts.num_procs > 1 else ''}, "
