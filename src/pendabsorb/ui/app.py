@@ -38,6 +38,7 @@ from ..errors import ParameterError
 from ..parameters import MODEL_NOTES, MODELS, export_dict
 from ..presets import PRESETS
 from ..presets import preset as make_preset
+from .fullcurves import FullCurves, Target
 from .state import NUMERIC, PHYSICAL, RUN, SCALED, LabState, doc, label
 from .views import RUN_COLUMNS, Views
 
@@ -149,6 +150,9 @@ class App(pn.viewable.Viewer):
         self._latex_cache: dict = {}
         self._build_widgets()
         self._build_panes()
+        # issue 5 item 7: full-equation overlay on the resonance figure + Poincare/spectrum card
+        self.full = FullCurves(self.views.fig_curve, self._full_target, lambda: self.curve, doc=self._doc,
+                               sync=self.sync)
         self.state.param.watch(self._on_change, list(_RECOMPUTE_KEYS))
         self.state.param.watch(self._on_preset_state, ["preset"])
         self.state.param.watch(lambda e: self._update_curve(), ["vary"])
@@ -257,7 +261,8 @@ class App(pn.viewable.Viewer):
                                           "absorber m sliding on the rod. Press ▶ to animate; the green line in the "
                                           "time plots follows.", styles={"font-size": "12px"}, width=330),
                          width=350)
-        curve = pn.Column(self.w_vary, self.curve_msg, bk(v.fig_curve), sizing_mode="stretch_width")
+        curve = pn.Column(self.w_vary, self.curve_msg, bk(v.fig_curve), self.full.overlay_panel,
+                          sizing_mode="stretch_width")
         info = pn.Column(pn.pane.Markdown("### Validity of the perturbation solution", margin=(0, 10)), self.validity,
                          pn.pane.Markdown("### Modulation equations and stability", margin=(0, 10)), self.latex,
                          pn.pane.Markdown("### Parameters and linear frequencies", margin=(0, 10)), self.info,
@@ -268,7 +273,7 @@ class App(pn.viewable.Viewer):
             pn.Row(bk(v.fig_err), bk(v.fig_amp), sizing_mode="stretch_width"),
             pn.Row(bk(v.fig_pp1), bk(v.fig_pp2), sizing_mode="stretch_width"),
             pn.Row(anim, curve, sizing_mode="stretch_width"),
-            info, sizing_mode="stretch_width")
+            self.full.section_panel, info, sizing_mode="stretch_width")
         return pn.Row(controls, main, sizing_mode="stretch_width")
 
     # ------------------------------------------------------------------------------------
@@ -381,6 +386,7 @@ class App(pn.viewable.Viewer):
         if self.error.visible:
             self.error.visible = False
         self.params = req.params
+        self.full.target_changed()  # a full-equation run for other parameters is cancelled and cleared
         job = self.service.submit(req)
         if self.sync:
             self._update_static(req)
@@ -478,6 +484,7 @@ class App(pn.viewable.Viewer):
     def _shutdown(self, *_):
         """Stop the session's worker thread and cancel its queued helper work (session closed)."""
         self._closed = True
+        self.full.shutdown()
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)
         for fut in list(self._futures):  # the shared helpers are the server's: drop only our queued work
@@ -558,6 +565,7 @@ class App(pn.viewable.Viewer):
         self.player.value = min(self.player.value, self.player.end)
         self._update_frame(self.player.value)
         if self.sync:
+            self.full.trajectory_changed(job.request.params, job.request.model, res.full)
             self._update_curve()
             self._update_latex()
         else:
@@ -568,6 +576,8 @@ class App(pn.viewable.Viewer):
     def _after_pause(self, generation):
         if self.service.is_current(generation):
             with set_curdoc(self._doc):
+                # the Poincare section integrates in a thread (holding the GIL): after the pause too
+                self.full.trajectory_changed(self.params, self.state.model, self.result.full)
                 self._update_curve()
                 self._update_latex()
 
@@ -682,6 +692,13 @@ class App(pn.viewable.Viewer):
         _set(self.latex, "\n\n".join(parts) + "\n\nStability of a steady state (Routh–Hurwitz conditions "
                              f"on the characteristic polynomial of the Jacobian): $${rh}$$")
 
+    def _full_target(self):
+        """The MST curve's problem now on the page, for the full-equation overlay (None: no valid set)."""
+        if self.params is None:
+            return None
+        start, stop = self._curve_range(self.params, self.state.vary)
+        return Target(self.params, self.state.model, self.state.vary, float(start), float(stop))
+
     def _curve_range(self, p, vary):
         v0 = getattr(p, vary)
         if vary in ("Omega1", "Omega"):
@@ -698,6 +715,7 @@ class App(pn.viewable.Viewer):
         vary = self.state.vary
         v.fig_curve.xaxis.axis_label = _VARY_LABEL[vary]
         start, stop = self._curve_range(p, vary)
+        self.full.target_changed()
         if self.result is not None:
             phi = self.result.full["phi"]
             tail = phi[int(0.75 * len(phi)):]
@@ -741,6 +759,7 @@ class App(pn.viewable.Viewer):
         msg = str(getattr(curve, "message", "") or "")
         self.curve_msg.object = ("Solid: stable steady states, dashed: unstable; diamonds: folds (jumps); "
                                  "star: numerical amplitude over the last quarter of the run. " + msg)
+        self.full.curve_changed()
         _p, model, _r, vary, start, stop = key
         for fn in self.overlay_providers:  # issue 5 hook: full-equation points
             try:

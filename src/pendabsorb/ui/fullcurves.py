@@ -1,0 +1,771 @@
+"""The dashboard's full-equation views: the resonance-curve overlay and the Poincaré/spectrum card.
+
+:class:`FullCurves` is composed by :class:`~pendabsorb.ui.app.App` and owns its own sources,
+figures and widgets (the App only constructs it, places its panels and calls three hooks).
+
+Overlay (issue 5, item 7)
+    On **Compute**, the full equations are solved over the same parameter and range as the
+    multiple-scales (MST) curve currently shown: periodic orbits by shooting and pseudo-arclength
+    continuation with Floquet stability (:func:`pendabsorb.orbits.follow_orbits`, default), or a
+    settled up/down sweep (:func:`pendabsorb.sweeps.sweep`, one value at a time so each point
+    streams).  The work runs in the component's own worker thread; every accepted point is queued
+    and streamed (``ColumnDataSource.stream``) onto the resonance figure on the document's next
+    tick (``doc.add_next_tick_callback``, the one Document method safe from another thread).
+    Stable points are filled markers, unstable (or unsettled) ones open; fold / PD / NS labels
+    follow when the branch is done.  **Cancel** sets a :class:`threading.Event` that the point
+    callback checks (the continuation stops at the next point and keeps the branch so far).  A
+    control change that changes the curve's parameters cancels the run and clears the overlay;
+    a generation counter drops whatever a superseded run still delivers.  The operator's caps
+    (:mod:`pendabsorb.limits`: continuation steps, sweep values, compute budget) are enforced
+    with a message in the page.  When the run ends, :func:`pendabsorb.orbits.compare_with_mst`
+    measures the gap to the MST branches (one line under the plot).
+
+Poincaré / spectrum
+    Whenever the trajectory is recomputed (and when the section's controls change): the
+    stroboscopic section ``x(kT)`` (``T`` the forcing period) of the trajectory from the run's
+    initial state (:func:`pendabsorb.sweeps.poincare`, ``periods`` and ``skip`` controls), and the
+    Hann-windowed amplitude spectrum of the run's φ(t) and u(t) (:func:`pendabsorb.sweeps.spectrum`)
+    with the forcing and linear natural frequencies marked.  The section is classified in words
+    (periodic with period qT, transient still decaying, or quasi-periodic).
+
+Without a Bokeh server (``sync=True``, tests) everything runs inline, in order.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from functools import partial
+
+import numpy as np
+import panel as pn
+import param
+from bokeh.document import Document
+from bokeh.models import ColumnDataSource, LabelSet, LegendItem, Range1d, Span
+from bokeh.plotting import figure
+from panel.io.state import set_curdoc
+
+from .. import limits
+from ..errors import ParameterError
+from ..orbits import compare_with_mst, follow_orbits
+from ..sweeps import SweepOptions, poincare, spectrum, strobe_period, sweep
+
+__all__ = ["FullCurves", "FullOptions", "Target", "classify_section", "ABBREV"]
+
+PHI_COLOR = "#1f77b4"  # the page's colour of the phi amplitude on the resonance figure
+U_COLOR = "#ff7f0e"    # ... and of the u amplitude
+ABBREV = {"fold": "fold", "period-doubling": "PD", "neimark-sacker": "NS"}
+METHODS = {"periodic orbits + Floquet stability": "orbits", "settled up/down sweep": "sweep"}
+_POINT_KEYS = ("x", "phi", "u", "fill", "stable", "branch")
+_TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
+
+
+class _Cancelled(Exception):
+    """Unwinds a run from inside a point callback (cancel or superseded)."""
+
+
+@dataclass(frozen=True)
+class Target:
+    """What a full-equation curve is computed for: the MST curve's problem on the page.
+
+    Attributes
+    ----------
+    params : Parameters
+    model : str
+    vary : str
+        The abscissa (``Omega1``, ``Omega``, ``F``, ``a``, ``b``).
+    start, stop : float
+        Its range (same units as ``vary``).
+    """
+
+    params: object
+    model: str
+    vary: str
+    start: float
+    stop: float
+
+
+class FullOptions(param.Parameterized):
+    """Controls of the overlay and of the Poincaré section (per session)."""
+
+    method = param.Selector(default="periodic orbits + Floquet stability", objects=list(METHODS),
+                            label="full equations: method", doc=(
+                                "periodic orbits: shooting + continuation, stability from the Floquet "
+                                "multipliers (unstable branches too); sweep: settle the motion at each value "
+                                "going up then down (only attractors: jumps and hysteresis)"))
+    points = param.Integer(default=120, bounds=(2, None), softbounds=(10, 400), label="points", doc=(
+        "target number of orbits along the branch (continuation), or values per sweep direction"))
+    periods = param.Integer(default=500, bounds=(1, None), softbounds=(10, 2000), label="section periods", doc=(
+        "number of stroboscopic points x(kT) (T: forcing period)"))
+    skip = param.Integer(default=0, bounds=(0, None), softbounds=(0, 2000), label="skip periods", doc=(
+        "periods left out first (the transient)"))
+
+
+def classify_section(X: np.ndarray, scale: np.ndarray, periodic_forcing: bool = True, tol: float = 1e-4) -> str:
+    """Plain-language kind of a stroboscopic section.
+
+    Parameters
+    ----------
+    X : ndarray (n, 4)
+        Section points ``x(kT)`` in order.
+    scale : ndarray (4,)
+        Size of each coordinate (amplitude over a period), > 0.
+    periodic_forcing : bool
+        False when the strobe period is not a period of the forcing (incommensurate Ω/Ω₁).
+    tol : float
+        Relative repetition tolerance of ``x_{k+q} = x_k``.
+
+    Returns
+    -------
+    str
+        ``"periodic (period T)"``, ``"periodic (period qT)"``, a decaying-transient note, or
+        ``"quasi-periodic ..."``.
+    """
+    n = len(X)
+    if n < 8:
+        return "too few section points to tell periodic from quasi-periodic motion (raise 'section periods')"
+    tail = X[n // 2:]
+    for q in (1, 2, 3, 4):
+        if len(tail) <= q:
+            break
+        d = np.max(np.abs(tail[q:] - tail[:-q]) / scale)
+        if d < tol:
+            if not periodic_forcing:
+                return ("the section repeats although Ω/Ω₁ is irrational: the pivot forcing has no effect "
+                        "at this resolution")
+            return "periodic: the section is one point (period T)" if q == 1 else (
+                f"periodic with period {q}T: the section repeats every {q} points (subharmonic response)")
+    # a decaying transient: the step between section points shrinks geometrically (light damping:
+    # by ~exp(-c T/2) per period, slow), a quasi-periodic section keeps its spread -- fit the rate
+    d = np.max(np.abs(np.diff(X, axis=0)) / scale, axis=1)
+    ok = d > 0
+    if np.count_nonzero(ok) >= 8:
+        k = np.arange(len(d))[ok]
+        slope = float(np.polyfit(k, np.log(d[ok]), 1)[0])
+        if math.exp(slope * len(d)) < 0.7:
+            more = math.log(tol / d[-1]) / slope if d[-1] > tol else 0.0
+            return ("transient still decaying: the section spirals in towards a fixed point (about "
+                    f"{more:.0f} more periods to settle at this rate; raise 'skip periods' to see where it settles)")
+    why = "" if periodic_forcing else " (Ω/Ω₁ is irrational: the forcing itself is quasi-periodic)"
+    return "quasi-periodic or chaotic: the section points do not repeat" + why
+
+
+def _empty_points() -> dict:
+    return {"x": np.zeros(0), "phi": np.zeros(0), "u": np.zeros(0), "fill": np.zeros(0), "stable": np.zeros(0),
+            "branch": np.zeros(0)}
+
+
+def _fig(title, x_label, y_label, **kw):
+    f = figure(title=title, x_axis_label=x_label, y_axis_label=y_label, tools=_TOOLS, height=280,
+               sizing_mode="stretch_width", output_backend="canvas", **kw)
+    f.toolbar.logo = None
+    f.title.text_font_size = "13px"
+    return f
+
+
+class _SweepAsBranch:
+    """A sweep direction in the shape :func:`compare_with_mst` reads (lam, amplitudes, stable)."""
+
+    def __init__(self, lam, phi_amp, u_amp, stable, folds=()):
+        self.lam, self.phi_amp, self.u_amp = np.asarray(lam), np.asarray(phi_amp), np.asarray(u_amp)
+        self.stable = np.asarray(stable, bool)
+        self._folds = list(folds)
+
+    def indices(self, label):
+        return list(self._folds) if label == "fold" else []
+
+
+def _jump(lam, amp) -> int | None:
+    """Index of a sweep's jump (largest amplitude step, if it stands out), else None."""
+    a = np.asarray(amp, float)
+    if len(a) < 4 or not np.all(np.isfinite(a)):
+        return None
+    d = np.abs(np.diff(a))
+    j = int(np.argmax(d))
+    if d[j] > 5 * np.median(d) and d[j] > 0.1 * np.max(np.abs(a)):
+        return j
+    return None
+
+
+class FullCurves:
+    """Full-equation overlay on the resonance figure, and the Poincaré/spectrum card.
+
+    Parameters
+    ----------
+    fig_curve : bokeh.plotting.figure
+        The resonance figure (renderers are added to it once, here).
+    target : callable
+        ``target() -> Target or None``: the MST curve's problem now on the page.
+    mst_curve : callable
+        ``mst_curve() -> ResonanceCurve or None``: the MST curve now shown (for the comparison).
+    doc : bokeh.document.Document, optional
+        The session's document (needed unless ``sync``).
+    sync : bool
+        Run inline (tests without a server).
+
+    Attributes
+    ----------
+    points : ColumnDataSource
+        Streamed points: ``x`` (the varied parameter), ``phi``, ``u`` (half peak-to-peak, rad and
+        m), ``fill`` (1 stable, 0 unstable), ``stable``, ``branch``.
+    labels : ColumnDataSource
+        Bifurcation labels ``x, y, text``.
+    section, spec : ColumnDataSource
+        Poincaré points ``phi, dphi, v, dv`` (v = u - u_s) and the spectrum ``omega, phi, u``.
+    counts : dict
+        ``runs, points_streamed, stale_dropped, cancelled, capped, sections, spectra``.
+    last : dict or None
+        Outcome of the last finished run: ``status, message, n_points, seconds, result, comparison``.
+    """
+
+    def __init__(self, fig_curve, target, mst_curve=lambda: None, *, doc=None, sync: bool = True):
+        self.fig_curve, self._target, self._mst_curve = fig_curve, target, mst_curve
+        self._doc, self.sync = doc, bool(sync)
+        self.opts = FullOptions()
+        self.counts = {"runs": 0, "points_streamed": 0, "stale_dropped": 0, "cancelled": 0, "capped": 0,
+                       "sections": 0, "spectra": 0}
+        self.last: dict | None = None
+        self.point_log: list = []  # (generation, lam, phi_amp, u_amp, stable) as computed, for tests
+        self._gen = 0  # overlay generation: bumped by a new run, a cancel-and-clear, a target change
+        self._sec_gen = 0
+        self._run_target: Target | None = None
+        self._cancel = threading.Event()
+        self._lock = threading.Lock()
+        self._pending: list = []
+        self._flush_posted = False
+        self._t0 = 0.0
+        self._n_target = 1
+        self._shown = 0
+        self._running = False
+        self._closed = False
+        self._section_args = None
+        self._executor = None if self.sync else ThreadPoolExecutor(max_workers=2,
+                                                                   thread_name_prefix="pendabsorb-full")
+        self._build_overlay()
+        self._build_section()
+
+    # ------------------------------------------------------------------------------------
+    # figures and widgets
+    # ------------------------------------------------------------------------------------
+    def _build_overlay(self):
+        f = self.fig_curve
+        self.points = ColumnDataSource(_empty_points(), name="full_points")
+        self.labels = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0), "text": []}, name="full_labels")
+        # one source per run, filled (stable) or open (unstable) through the fill_alpha column:
+        # stream() appends to one source, no per-stability view to keep in step
+        r_phi = f.scatter("x", "phi", source=self.points, marker="circle", size=7, line_color=PHI_COLOR,
+                          fill_color=PHI_COLOR, fill_alpha="fill", line_width=1.5)
+        r_u = f.scatter("x", "u", source=self.points, marker="square", size=7, line_color=U_COLOR,
+                        fill_color=U_COLOR, fill_alpha="fill", line_width=1.5)
+        r_lab = f.scatter("x", "y", source=self.labels, marker="x", size=14, color="black", line_width=2)
+        f.add_layout(LabelSet(x="x", y="y", text="text", source=self.labels, x_offset=6, y_offset=6,
+                              text_font_size="11px", text_font_style="bold"))
+        self.renderers = [r_phi, r_u, r_lab]
+        for leg in f.legend:
+            # the figure's placeholder "full equations" entry (an empty hook source) gives way
+            leg.items = [it for it in leg.items if "full equations" not in str(getattr(it.label, "value", ""))]
+            leg.items.extend([LegendItem(label="full eqs φ (● stable, ○ unstable)", renderers=[r_phi]),
+                              LegendItem(label="full eqs u (■ stable, □ unstable)", renderers=[r_u]),
+                              LegendItem(label="fold / PD / NS (full eqs)", renderers=[r_lab])])
+        o = self.opts
+        self.w_method = pn.widgets.Select.from_param(o.param.method, css_classes=["ctl-full-method"], width=260)
+        self.w_points = pn.widgets.IntInput.from_param(o.param.points, css_classes=["ctl-full-points"], width=90)
+        self.b_compute = pn.widgets.Button(label="Compute full equations", button_type="primary",
+                                           css_classes=["full-compute"], width=190)
+        self.b_cancel = pn.widgets.Button(label="Cancel", button_type="warning", disabled=True,
+                                          css_classes=["full-cancel"], width=80)
+        self.b_compute.on_click(lambda e: self.compute())
+        self.b_cancel.on_click(lambda e: self.cancel())
+        self.progress = pn.indicators.Progress(value=0, max=1, width=200, bar_color="primary", active=False,
+                                               css_classes=["full-progress"], margin=(12, 10))
+        self.progress_text = pn.pane.HTML("", css_classes=["full-progress-text"], margin=(8, 5),
+                                          styles={"font-size": "12px"})
+        self.message = pn.pane.Markdown("", css_classes=["full-msg"], styles={"font-size": "12px"},
+                                        sizing_mode="stretch_width")
+        self.discrepancy = pn.pane.Markdown("", css_classes=["full-discrepancy"], styles={"font-size": "12px"},
+                                            sizing_mode="stretch_width")
+        self.overlay_panel = pn.Column(
+            pn.Row(self.w_method, self.w_points, self.b_compute, self.b_cancel, sizing_mode="stretch_width"),
+            pn.Row(self.progress, self.progress_text), self.message, self.discrepancy,
+            sizing_mode="stretch_width")
+
+    def _build_section(self):
+        self.section = ColumnDataSource({k: np.zeros(0) for k in ("k", "phi", "dphi", "v", "dv")},
+                                        name="poincare")
+        self.spec = ColumnDataSource({k: np.zeros(0) for k in ("omega", "phi", "u")}, name="spectrum")
+        self.fig_sec_phi = _fig("Poincaré section of the pendulum: (φ, φ′) at t = kT", "φ (rad)", "φ′ (rad/s)")
+        self.fig_sec_phi.scatter("phi", "dphi", source=self.section, size=4, color=PHI_COLOR, alpha=0.7)
+        self.fig_sec_u = _fig("Poincaré section of the absorber: (u − u_s, u′) at t = kT", "u − u_s (m)",
+                              "u′ (m/s)")
+        self.fig_sec_u.scatter("v", "dv", source=self.section, size=4, color=U_COLOR, alpha=0.7)
+        self.fig_spec = _fig("Amplitude spectrum of the run (Hann window)", "ω (rad/s)",
+                             "amplitude (rad for φ, m for u)", y_axis_type="log", x_range=Range1d(0, 10))
+        r1 = self.fig_spec.line("omega", "phi", source=self.spec, color=PHI_COLOR, line_width=1.3)
+        r2 = self.fig_spec.line("omega", "u", source=self.spec, color=U_COLOR, line_width=1.3)
+        from bokeh.models import Legend
+
+        self.fig_spec.add_layout(Legend(items=[("φ", [r1]), ("u", [r2])], location="top_right",
+                                        label_text_font_size="11px", background_fill_alpha=0.6))
+        span = lambda color, dash: Span(location=0.0, dimension="height", line_color=color, line_dash=dash,
+                                        line_width=1.5, visible=False)
+        self.marks = {"Omega1": span("#d62728", "dashed"), "Omega": span("#9467bd", "dashed"),
+                      "omega1": span("#2ca02c", "dotted"), "omega2": span("#7f7f7f", "dotted")}
+        for s in self.marks.values():
+            self.fig_spec.add_layout(s)
+        o = self.opts
+        self.w_periods = pn.widgets.IntInput.from_param(o.param.periods, css_classes=["ctl-sec-periods"], width=120)
+        self.w_skip = pn.widgets.IntInput.from_param(o.param.skip, css_classes=["ctl-sec-skip"], width=120)
+        o.param.watch(lambda e: self._recompute_section(), ["periods", "skip"])
+        self.section_kind = pn.pane.Markdown("", css_classes=["section-kind"], styles={"font-size": "13px"},
+                                             sizing_mode="stretch_width")
+        caption = pn.pane.Markdown(
+            "Stroboscopic section: the state sampled once per forcing period T from the run's initial state. "
+            "One point: a periodic response; a closed curve: quasi-periodic; a spiral: a decaying transient. "
+            "Spectrum of the whole run: red dashed Ω₁ (torque), purple dashed Ω (pivot), green dotted ω₁ and "
+            "grey dotted ω₂ (linear natural frequencies of the model).", styles={"font-size": "12px"},
+            sizing_mode="stretch_width")
+        bk = lambda f: pn.pane.Bokeh(f, sizing_mode="stretch_width")
+        self.section_panel = pn.Card(
+            pn.Row(self.w_periods, self.w_skip, self.section_kind, sizing_mode="stretch_width"),
+            pn.Row(bk(self.fig_sec_phi), bk(self.fig_sec_u), bk(self.fig_spec), sizing_mode="stretch_width"),
+            caption, title="Poincaré section and spectrum (full equations)", sizing_mode="stretch_width",
+            header_background="#eef3f8", css_classes=["poincare-card"])
+
+    # ------------------------------------------------------------------------------------
+    # thread plumbing
+    # ------------------------------------------------------------------------------------
+    def _hold(self):
+        return pn.io.hold(self._doc) if isinstance(self._doc, Document) else contextlib.nullcontext()
+
+    def _post(self, fn, *args):
+        """Run ``fn(*args)`` on the document's thread (inline when ``sync``)."""
+        if self.sync:
+            fn(*args)
+            return
+        if self._closed:
+            return
+        try:
+            self._doc.add_next_tick_callback(partial(self._in_doc, fn, *args))
+        except Exception:  # the session went away meanwhile: nothing to show it on
+            pass
+
+    def _in_doc(self, fn, *args):
+        ctx = set_curdoc(self._doc) if isinstance(self._doc, Document) else contextlib.nullcontext()
+        with ctx:
+            try:
+                fn(*args)
+            except Exception as exc:  # never leave the card dead
+                self.message.object = f"**Full equations: internal error** {type(exc).__name__}: {exc}"
+
+    def _spawn(self, fn, *args):
+        if self.sync:
+            fn(*args)
+        else:
+            self._executor.submit(fn, *args)
+
+    def shutdown(self, *_):
+        """Stop the run and the worker threads (session closed)."""
+        self._closed = True
+        self._cancel.set()
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, cancel_futures=True)
+
+    # ------------------------------------------------------------------------------------
+    # the overlay: public actions
+    # ------------------------------------------------------------------------------------
+    @property
+    def running(self) -> bool:
+        return self._running
+
+    @property
+    def generation(self) -> int:
+        return self._gen
+
+    def compute(self) -> None:
+        """Start a full-equation curve for the MST curve's problem now on the page (Compute)."""
+        tgt = self._target()
+        if tgt is None:
+            self.message.object = "No valid parameter set yet: nothing to compute."
+            return
+        self._cancel.set()  # a run still going is superseded
+        self._gen += 1
+        gen = self._gen
+        self._cancel = threading.Event()
+        method = METHODS[self.opts.method]
+        n = int(self.opts.points)
+        self._clear()
+        lim = limits.current()
+        try:
+            if method == "orbits":
+                lim.check(continuation_points=n)
+            else:
+                lim.check(sweep_points=n)
+        except ParameterError as exc:
+            self.counts["capped"] += 1
+            self.message.object = f"**Not computed (server cap):** {exc}"
+            return
+        self.counts["runs"] += 1
+        self._run_target = tgt
+        self._running = True
+        self._t0 = time.monotonic()
+        self._n_target = n if method == "orbits" else 2 * n
+        self._shown = 0
+        with self._hold():
+            self.b_compute.disabled = True
+            self.b_cancel.disabled = False
+            self.progress.max = self._n_target
+            self.progress.value = 0
+            self.progress.active = True
+            self.progress_text.object = f"0 / {self._n_target} points, 0.0 s elapsed"
+            self.message.object = (f"Computing the full equations ({self.opts.method}) over "
+                                   f"{tgt.vary} = {tgt.start:.5g} … {tgt.stop:.5g}…")
+        self._spawn(self._work, gen, tgt, method, n, self._cancel, lim)
+
+    def cancel(self) -> None:
+        """Stop the run at its next point; the points already shown stay (Cancel)."""
+        if self._running:
+            self._cancel.set()
+
+    def target_changed(self) -> None:
+        """Hook: the page's controls changed; a run or overlay for other parameters is dropped."""
+        if self._run_target is None:
+            return
+        tgt = self._target()
+        if tgt == self._run_target:
+            return
+        self._cancel.set()
+        self._gen += 1  # whatever the old run still delivers is stale
+        self._run_target = None
+        was_running = self._running
+        self._running = False
+        self._clear()
+        with self._hold():
+            self.b_compute.disabled = False
+            self.b_cancel.disabled = True
+            self.progress.active = False
+            self.progress.value = 0
+            self.progress_text.object = ""
+            self.message.object = ("The parameters changed: the full-equation points were for the old ones"
+                                   + (" (run cancelled)" if was_running else "") + ". Press Compute again.")
+
+    def curve_changed(self) -> None:
+        """Hook: a new MST curve is shown; compare it with a finished full-equation curve."""
+        if self.last is None or self._running or self.last.get("target") != self._target():
+            return
+        if self.last.get("comparison") is not None:
+            return
+        gen = self._gen
+        self._spawn(self._compare_job, gen, self.last)
+
+    def _clear(self):
+        with self._lock:
+            self._pending = []
+        with self._hold():
+            self.points.data = _empty_points()
+            self.labels.data = {"x": np.zeros(0), "y": np.zeros(0), "text": []}
+            self.discrepancy.object = ""
+        self.last = None
+
+    # ------------------------------------------------------------------------------------
+    # the overlay: work (worker thread) and its application (document thread)
+    # ------------------------------------------------------------------------------------
+    def _emit(self, gen, cancel, deadline, cap, count, lam, phi, u, stable, branch):
+        """One computed point (worker thread): queue it, then check cancel, the cap and the budget.
+
+        ``count`` is the run's one-element point counter.  Raising here unwinds the run (the
+        points already queued are still shown).
+        """
+        if cancel.is_set() or gen != self._gen:
+            raise _Cancelled
+        self.point_log.append((gen, float(lam), float(phi), float(u), bool(stable)))
+        with self._lock:
+            self._pending.append((float(lam), float(phi), float(u), bool(stable), branch))
+            post = not self._flush_posted
+            self._flush_posted = True
+        if post:
+            self._post(self._flush, gen)
+        count[0] += 1
+        if cap is not None and count[0] >= cap:
+            # folds add steps beyond the requested points: the server's cap still holds
+            raise ParameterError("continuation_points", count[0],
+                                 f"continuation_points <= {cap:,} (max_continuation_points of this server)",
+                                 "the operator sets it with PENDABSORB_MAX_CONTINUATION_POINTS")
+        deadline.check("the full-equation curve")
+
+    def _flush(self, gen):
+        """Stream the queued points (document thread)."""
+        with self._lock:
+            batch, self._pending = self._pending, []
+            self._flush_posted = False
+        if gen != self._gen:
+            self.counts["stale_dropped"] += len(batch)
+            return
+        if not batch:
+            return
+        lam, phi, u, st, br = (np.array(c) for c in zip(*batch))
+        new = {"x": lam.astype(float), "phi": phi.astype(float), "u": u.astype(float),
+               "fill": st.astype(float), "stable": st.astype(float), "branch": br.astype(float)}
+        self._shown += len(batch)
+        self.counts["points_streamed"] += len(batch)
+        with self._hold():
+            self.points.stream(new)
+            self.progress.value = min(self._shown, self.progress.max)
+            self.progress_text.object = (f"{self._shown} / {self._n_target} points, "
+                                         f"{time.monotonic() - self._t0:.1f} s elapsed")
+
+    def _work(self, gen, tgt: Target, method, n, cancel, lim):
+        deadline = lim.deadline()
+        t0 = time.monotonic()
+        out = {"target": tgt, "method": method, "result": None, "labels": [], "comparison": None}
+        try:
+            if method == "orbits":
+                out.update(self._work_orbits(gen, tgt, n, cancel, deadline, lim.max_continuation_points))
+            else:
+                out.update(self._work_sweep(gen, tgt, n, cancel, deadline))
+        except _Cancelled:
+            out.update(status="cancelled", message="cancelled")
+        except limits.BudgetExceeded as exc:
+            self.counts["capped"] += 1
+            out.update(status="capped", message=f"stopped: {exc}")
+        except ParameterError as exc:
+            if "continuation_points" in str(exc):
+                self.counts["capped"] += 1
+                out.update(status="capped", message=f"stopped: {exc}")
+            else:
+                out.update(status="failed", message=str(exc))
+        except Exception as exc:  # shown in the page, never a silently dead worker
+            out.update(status="failed", message=f"internal error: {type(exc).__name__}: {exc}")
+        out["seconds"] = time.monotonic() - t0
+        if out["status"] in ("done", "cancelled", "capped") and out["result"] is not None and gen == self._gen:
+            out["comparison"] = self._comparison(out)
+        self._post(self._finish, gen, out)
+
+    def _work_orbits(self, gen, tgt, n, cancel, deadline, cap):
+        emit = partial(self._emit, gen, cancel, deadline, cap, [0])
+
+        def on_point(lam, d):
+            if cancel.is_set() or gen != self._gen:
+                return False  # the continuation stops here and returns the branch so far
+            emit(lam, d.get("phi_amp", np.nan), d.get("u_amp", np.nan), d.get("stable", False), 0)
+            return None
+
+        br = follow_orbits(tgt.params, model=tgt.model, vary=tgt.vary, start=tgt.start, stop=tgt.stop, points=n,
+                           on_point=on_point)
+        labels = [(float(br.lam[i]), float(br.phi_amp[i]), ABBREV.get(lab, lab)) for i, lab in br.labels]
+        status = "cancelled" if br.status == "cancelled" else ("done" if br.success else "partial")
+        return {"result": br, "labels": labels, "status": status,
+                "message": f"{len(br)} periodic orbits ({br.n_steps} continuation steps, {br.n_integrations} "
+                           f"integrations); {br.message}"}
+
+    def _work_sweep(self, gen, tgt, n, cancel, deadline):
+        emit = partial(self._emit, gen, cancel, deadline, None, [0])
+        values = np.linspace(tgt.start, tgt.stop, n)
+        opts = SweepOptions()
+        x = None
+        parts = []
+        try:
+            for b, order in enumerate((values, values[::-1])):
+                lam_l, phi_l, u_l, st_l, rp_l = [], [], [], [], []
+                parts.append((lam_l, phi_l, u_l, st_l, rp_l))
+                for lam in order:
+                    # one value per call, the state carried on by hand, so every point can stream
+                    res = sweep(tgt.params, model=tgt.model, vary=tgt.vary, values=[float(lam)], direction="up",
+                                y0=x, options=opts)
+                    p = res.up
+                    x = None if not np.all(np.isfinite(p.states[0])) else p.states[0]
+                    lam_l.append(float(lam))
+                    phi_l.append(float(p.phi_amp[0]))
+                    u_l.append(float(p.u_amp[0]))
+                    st_l.append(bool(p.settled[0]))
+                    rp_l.append(int(p.response_periods[0]))
+                    emit(lam, p.phi_amp[0], p.u_amp[0], p.settled[0], b)
+            status = "done"
+        except _Cancelled:  # keep the points so far: they are shown, and compared below
+            status = "cancelled"
+        branches, labels = [], []
+        for b, (lam_l, phi_l, u_l, st_l, rp_l) in enumerate(parts):
+            if not lam_l:
+                continue
+            j = _jump(lam_l, phi_l)
+            if j is None:
+                branches.append(_SweepAsBranch(lam_l, phi_l, u_l, st_l))
+            else:
+                # two pieces, so the comparison never interpolates across the jump; the jump (the
+                # last point before it) stands for the fold the sweep fell off
+                branches.append(_SweepAsBranch(lam_l[:j + 1], phi_l[:j + 1], u_l[:j + 1], st_l[:j + 1], [j]))
+                branches.append(_SweepAsBranch(lam_l[j + 1:], phi_l[j + 1:], u_l[j + 1:], st_l[j + 1:]))
+                labels.append((float(lam_l[j]), float(phi_l[j]), "jump ↑" if b == 0 else "jump ↓"))
+            rp = np.asarray(rp_l)
+            for i in np.flatnonzero((rp[1:] == 2) & (rp[:-1] == 1)):
+                labels.append((float(lam_l[i + 1]), float(phi_l[i + 1]), "PD"))
+        n_done = sum(len(p[0]) for p in parts)
+        n_set = sum(int(np.sum(p[3])) for p in parts)
+        message = (f"{n_done} of {2 * n} sweep points (up, then down), {n_set} settled" +
+                   ("; cancelled" if status == "cancelled" else ""))
+        return {"result": branches, "labels": labels, "status": status, "message": message}
+
+    def _comparison(self, out) -> dict | None:
+        """``compare_with_mst`` against each branch of the MST curve on the page (worker thread)."""
+        curve = self._mst_curve()
+        tgt = out["target"]
+        if curve is None or getattr(curve, "vary", tgt.vary) != tgt.vary or not getattr(curve, "branches", None):
+            return None
+        full = out["result"]
+        refine = out["method"] == "orbits"
+        if refine and len(full) < 2:
+            return None
+        comps = []
+        for b in curve.branches:
+            folds = [float(b.values[i]) for i, lab in enumerate(b.labels) if lab == "fold"]
+            try:
+                comps.append(compare_with_mst(full, b.values, b.phi_amp, b.stable, mst_folds=folds, refine=refine))
+            except Exception:  # a comparison that fails leaves the overlay as it is
+                continue
+        if not comps:
+            return None
+        gaps = [c["max_rel_gap"] for c in comps if c["n_compared"]]
+        worst = max(comps, key=lambda c: c["max_rel_gap"] if c["n_compared"] else -1.0)
+        return {"max_rel_gap": max(gaps) if gaps else float("nan"), "worst_at": worst["worst_at"],
+                "n_compared": sum(c["n_compared"] for c in comps),
+                "full_folds": comps[0]["full_folds"],
+                "mst_folds": sorted({f for c in comps for f in c["mst_folds"]}),
+                "fold_gaps": [g for c in comps for g in c["fold_gaps"]], "branches": comps}
+
+    def _compare_job(self, gen, last):
+        comp = self._comparison(last)
+        self._post(self._apply_comparison, gen, comp)
+
+    def _apply_comparison(self, gen, comp):
+        if gen != self._gen or self.last is None:
+            return
+        self.last["comparison"] = comp
+        self.discrepancy.object = self._discrepancy_text(comp)
+
+    def _discrepancy_text(self, comp) -> str:
+        if comp is None:
+            return "Discrepancy to the multiple-scales curve: no MST branch to compare with (yet)."
+        tgt = self._run_target or (self.last or {}).get("target")
+        v = tgt.vary if tgt else "λ"
+        gap = comp["max_rel_gap"]
+        gtxt = (f"max relative gap of the φ amplitude on the stable branches **{100 * gap:.2f} %** "
+                f"(at {v} = {comp['worst_at']:.5g}, {comp['n_compared']} points compared)"
+                if math.isfinite(gap) else "no stable points to compare")
+        fmt = lambda xs: ", ".join(f"{x:.5g}" for x in xs) or "none"
+        return (f"**Full equations vs multiple scales:** {gtxt}; folds: full {fmt(comp['full_folds'])}, "
+                f"MST {fmt(comp['mst_folds'])}" + (f" (MST − full: {', '.join(f'{g:+.3g}' for g in comp['fold_gaps'])})"
+                                                   if comp["fold_gaps"] else "") + ".")
+
+    def _finish(self, gen, out):
+        if gen != self._gen:
+            self.counts["stale_dropped"] += 1
+            return
+        self._flush(gen)  # points queued after the last flush
+        self._running = False
+        if out["status"] == "cancelled":
+            self.counts["cancelled"] += 1
+        out["n_points"] = self._shown
+        self.last = out
+        lab = out.get("labels") or []
+        with self._hold():
+            self.labels.data = {"x": np.array([x for x, _, _ in lab], float),
+                                "y": np.array([y for _, y, _ in lab], float), "text": [t for _, _, t in lab]}
+            self.b_compute.disabled = False
+            self.b_cancel.disabled = True
+            self.progress.active = False
+            if out["status"] == "done":
+                self.progress.value = self.progress.max
+            word = {"done": "done", "cancelled": "cancelled", "capped": "stopped at a server cap",
+                    "partial": "done (branch ended early)", "failed": "failed"}.get(out["status"], out["status"])
+            self.progress_text.object = (f"{self._shown} / {self._n_target} points, {out['seconds']:.1f} s elapsed "
+                                         f"— {word}")
+            kept = " The points computed so far are kept." if out["status"] in ("cancelled", "capped") else ""
+            prefix = "**Full equations:**" if out["status"] != "failed" else "**Full equations failed:**"
+            self.message.object = f"{prefix} {out['message']}.{kept}"
+            if out["status"] != "failed":
+                self.discrepancy.object = self._discrepancy_text(out["comparison"])
+
+    # ------------------------------------------------------------------------------------
+    # Poincaré section and spectrum
+    # ------------------------------------------------------------------------------------
+    def trajectory_changed(self, params, model, full: dict) -> None:
+        """Hook: a run finished; ``full`` holds ``t, phi, u`` (uniform samples) of the full equations."""
+        self._section_args = (params, model, full)
+        self._recompute_section()
+
+    def _recompute_section(self):
+        if self._section_args is None:
+            return
+        self._sec_gen += 1
+        params, model, full = self._section_args
+        periods, skip = int(self.opts.periods), int(self.opts.skip)
+        self._spawn(self._section_job, self._sec_gen, params, model, full, periods, skip)
+
+    def _section_job(self, gen, params, model, full, periods, skip):
+        try:
+            out = self._section_impl(params, model, full, periods, skip)
+        except Exception as exc:  # shown in the card
+            out = exc
+        self._post(self._apply_section, gen, params, model, out)
+
+    @staticmethod
+    def _section_impl(params, model, full, periods, skip):
+        T, periodic = strobe_period(params)
+        note = ""
+        lim = limits.current()
+        span = (periods + skip) * T
+        if span > lim.max_t_end:  # the operator's cap on simulated time: fewer periods, said so
+            periods = max(1, int(lim.max_t_end / T) - skip)
+            if periods < 1 or (periods + skip) * T > lim.max_t_end:
+                skip, periods = 0, max(1, int(lim.max_t_end / T))
+            note = (f" (reduced to {periods} periods after {skip} skipped: this server allows t_end <= "
+                    f"{lim.max_t_end:g} s)")
+        sec = poincare(params, model=model, periods=periods, skip_periods=skip)
+        X = np.column_stack([sec.phi, sec.dphi, sec.u, sec.du])
+        kind = "the motion diverged" if sec.status != "success" else ""
+        if not kind:
+            # the coordinates' sizes over one period from the last section point (64 samples)
+            per = poincare(params, model=model, periods=64, y0=X[-1], frequency=64 * 2 * math.pi / T)
+            Yp = np.column_stack([per.phi, per.dphi, per.u, per.du])
+            scale = np.maximum(0.5 * (Yp.max(axis=0) - Yp.min(axis=0)), [1e-12, 1e-12, 1e-12, 1e-12])
+            kind = classify_section(X, scale, periodic)
+        us = params.u_s(model)
+        sec_data = {"k": sec.k.astype(float), "phi": sec.phi, "dphi": sec.dphi, "v": sec.u - us, "dv": sec.du}
+        t = np.asarray(full["t"], float)
+        spec = None
+        if len(t) >= 8 and np.all(np.isfinite(full["phi"])) and np.all(np.isfinite(full["u"])):
+            dt = float(t[1] - t[0])
+            sp = spectrum(full["phi"], dt, window="hann")
+            su = spectrum(full["u"], dt, window="hann")
+            floor = 1e-14
+            spec = {"omega": sp.omega, "phi": np.maximum(sp.amplitude, floor * max(sp.amplitude.max(), floor)),
+                    "u": np.maximum(su.amplitude, floor * max(su.amplitude.max(), floor))}
+        return {"section": sec_data, "kind": kind, "note": note, "period": T, "spectrum": spec,
+                "message": sec.message}
+
+    def _apply_section(self, gen, params, model, out):
+        if gen != self._sec_gen:
+            return
+        if isinstance(out, Exception):
+            self.section_kind.object = f"**Section not available:** {out}"
+            return
+        w1, w2 = params.omega_linear(model)
+        with self._hold():
+            self.section.data = out["section"]
+            self.counts["sections"] += 1
+            if out["spectrum"] is not None:
+                self.spec.data = out["spectrum"]
+                self.counts["spectra"] += 1
+            locs = {"Omega1": params.Omega1 if params.F > 0 else 0.0,
+                    "Omega": params.Omega if (params.a > 0 or params.b > 0) else 0.0, "omega1": w1, "omega2": w2}
+            for k, s in self.marks.items():
+                s.location = float(locs[k])
+                s.visible = bool(locs[k] > 0)
+            top = 2.5 * max(locs.values())
+            if top > 0 and out["spectrum"] is not None:
+                self.fig_spec.x_range.end = min(top, float(out["spectrum"]["omega"][-1]))
+            self.section_kind.object = (f"**Section ({len(out['section']['k'])} points, T = {out['period']:.5g} s):** "
+                                        f"{out['kind']}{out['note']}")
