@@ -274,9 +274,9 @@ class FullCurves:
         o = self.opts
         self.w_method = pn.widgets.Select.from_param(o.param.method, css_classes=["ctl-full-method"], width=260)
         self.w_points = pn.widgets.IntInput.from_param(o.param.points, css_classes=["ctl-full-points"], width=90)
-        self.b_compute = pn.widgets.Button(label="Compute full equations", button_type="primary",
+        self.b_compute = pn.widgets.Button(label="Compute full equations", color="primary",
                                            css_classes=["full-compute"], width=190)
-        self.b_cancel = pn.widgets.Button(label="Cancel", button_type="warning", disabled=True,
+        self.b_cancel = pn.widgets.Button(label="Cancel", color="warning", disabled=True,
                                           css_classes=["full-cancel"], width=80)
         self.b_compute.on_click(lambda e: self.compute())
         self.b_cancel.on_click(lambda e: self.cancel())
@@ -723,7 +723,9 @@ class FullCurves:
                 skip, periods = 0, max(1, int(lim.max_t_end / T))
             note = (f" (reduced to {periods} periods after {skip} skipped: this server allows t_end <= "
                     f"{lim.max_t_end:g} s)")
-        sec = poincare(params, model=model, periods=periods, skip_periods=skip)
+        # tighter than the default tolerances: the section of a periodic response must collapse to a
+        # point well below the (small) absorber amplitude, not to the integration noise
+        sec = poincare(params, model=model, periods=periods, skip_periods=skip, rtol=1e-10, atol=1e-13)
         X = np.column_stack([sec.phi, sec.dphi, sec.u, sec.du])
         kind = "the motion diverged" if sec.status != "success" else ""
         if not kind:
