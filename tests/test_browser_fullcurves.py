@@ -1,0 +1,48 @@
+"""Browser test of the full-equation overlay: Compute streams points and the progress reaches done;
+Cancel stops a second (longer) run and keeps its points.  Same server, browser and page watch as
+tests/test_ui_browser.py (no console errors, no failed or outside requests)."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+pytestmark = pytest.mark.ui
+
+pytest.importorskip("playwright.sync_api")
+
+from test_ui_browser import ARTIFACTS, _text, browser, open_page, server  # noqa: E402,F401  (fixtures)
+
+_N = "() => Bokeh.documents[0].get_model_by_name('full_points').data.x.length"
+
+
+def test_compute_streams_points_then_cancel_stops_a_second_run(open_page):  # noqa: F811 (the imported fixture)
+    page = open_page()
+    assert page.evaluate(_N) == 0
+    page.locator(".full-compute button").first.click()
+    page.wait_for_function(f"() => ({_N})() > 0", timeout=60_000)
+    page.wait_for_function("() => window.__deepText().includes('s elapsed — done')", timeout=90_000)
+    n = page.evaluate(_N)
+    assert n > 20
+    prog = _text(page, ".full-progress-text")
+    assert f"{n} / " in prog and "done" in prog
+    fills = page.evaluate("() => Array.from(Bokeh.documents[0].get_model_by_name('full_points').data.fill)")
+    assert set(fills) <= {0.0, 1.0} and 1.0 in fills  # stable points filled
+    labels = page.evaluate("() => Array.from(Bokeh.documents[0].get_model_by_name('full_labels').data.text)")
+    assert "fold" in labels
+    page.locator(".full-discrepancy").first.scroll_into_view_if_needed()
+    page.screenshot(path=str(ARTIFACTS / "dashboard_fullcurves.png"), full_page=True)
+
+    # second run: the settled sweep (slow: settling every value), cancelled once points stream
+    page.locator(".ctl-full-method select").select_option("settled up/down sweep")
+    time.sleep(0.5)
+    page.locator(".full-compute button").first.click()
+    page.wait_for_function(f"() => ({_N})() > 0 && ({_N})() < {n}", timeout=60_000)  # cleared, then streaming
+    page.locator(".full-cancel button").first.click()
+    page.wait_for_function("() => window.__deepText().includes('s elapsed — cancelled')", timeout=60_000)
+    k = page.evaluate(_N)
+    assert 1 <= k < 240  # 120 values up and down: stopped early, the points shown are kept
+    time.sleep(1.0)
+    assert page.evaluate(_N) == k  # nothing arrives after the cancel
+    assert "kept" in _text(page, ".full-msg")
