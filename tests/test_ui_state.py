@@ -8,6 +8,7 @@ import time
 from types import SimpleNamespace
 
 import numpy as np
+import param
 import pytest
 from bokeh.document import Document
 from PIL import Image
@@ -107,6 +108,35 @@ def test_entry_switch_keeps_parameters_and_shows_other_form(app):
     assert "Physical values" in app.other_form.object
     app.state.c1_hat = p.scaled.c1_hat
     assert app.params.C1 == pytest.approx(p.C1)
+
+
+def _shown_controls(column):
+    return [row[0].css_classes[0].removeprefix("ctl-") for row in column.objects]
+
+
+def test_hidden_controls_are_built_when_first_shown():
+    from pendabsorb.ui.app import MECHANISM
+    from pendabsorb.ui.state import PHYSICAL, SCALED
+
+    app = App(t_end=20.0, points=201)
+    # the inactive entry form and the collapsed card carry no widgets until shown
+    assert _shown_controls(app._scaled_col) == list(SCALED) and app._physical_col.objects == []
+    assert app._mechanism.objects == [] and not set(PHYSICAL + MECHANISM) & set(app.widgets)
+    app.state.entry = "physical"
+    assert _shown_controls(app._physical_col) == list(PHYSICAL) and app._physical_col.visible
+    w = app.widgets["C1"]
+    assert [app.widgets[k].value for k in PHYSICAL] == pytest.approx([getattr(app.state, k) for k in PHYSICAL])
+    with param.edit_constant(w):  # what a slider release does: the late-built widget drives the state
+        w.value_throttled = 3.0
+    assert app.state.C1 == 3.0
+    app.state.C1 = 4.0
+    assert w.value == 4.0
+    app.state.M = 25.0  # beyond the slider's soft range (0.1..10 kg), set while the slider does not exist
+    card = app._layout[0][3]
+    card.collapsed = False
+    assert _shown_controls(app._mechanism) == list(MECHANISM)
+    assert app.widgets["M"].end >= 25.0
+    assert [app.widgets[k].value for k in MECHANISM] == pytest.approx([getattr(app.state, k) for k in MECHANISM])
 
 
 def test_locked_toggle_overlays_locked_response(app):

@@ -54,6 +54,7 @@ def _trace(msg):
               flush=True)
 
 
+MECHANISM = ("M", "m", "ell", "ell0", "k1", "k2")
 _VARY_LABEL = {"Omega1": "Ω₁ (rad/s)", "Omega": "Ω (rad/s)", "F": "F* (N m)", "a": "a (m)", "b": "b (m)"}
 _SPEEDS = {"×1": 1, "×5": 5, "×25": 25}
 
@@ -170,19 +171,11 @@ class App(pn.viewable.Viewer):
     # widgets and panes
     # ------------------------------------------------------------------------------------
     def _build_widgets(self):
+        # numeric sliders are built on first use: the inactive entry form and the collapsed
+        # "Mechanism" card stay out of the page until shown, so a session starts with about
+        # half the sliders (each ~10 Bokeh models) -- a lighter page to build, send and lay out
+        self.widgets = _LazyWidgets(self._make_slider)
         st = self.state
-        self.widgets: dict = {}
-        for name in NUMERIC + RUN:
-            p = st.param[name]
-            lo, hi = p.softbounds
-            cls = pn.widgets.EditableIntSlider if name == "points" else pn.widgets.EditableFloatSlider
-            w = cls(label=label(name), start=lo, end=hi, step=p.step, value=getattr(st, name),
-                    sizing_mode="stretch_width", css_classes=[f"ctl-{name}"], format="0[.]00000")
-            if name == "points":
-                w.format = "0"
-            w.param.watch(partial(self._widget_to_state, name), ["value_throttled"])
-            st.param.watch(partial(self._state_to_widget, w), [name])
-            self.widgets[name] = w
         self.w_preset = pn.widgets.Select(label="preset", options=list(PRESETS) + ["custom"], value=st.preset,
                                           description="named parameter set, tuned to the chosen model",
                                           css_classes=["ctl-preset"])
@@ -210,6 +203,30 @@ class App(pn.viewable.Viewer):
         self.dl_png = pn.widgets.FileDownload(callback=self._png, filename="pendabsorb_time_histories.png",
                                               label="plots (PNG)", color="light", css_classes=["dl-png"])
 
+    def _make_slider(self, name):
+        st = self.state
+        p = st.param[name]
+        v = getattr(st, name)
+        lo, hi = p.softbounds
+        lo, hi = min(lo, v), max(hi, v)  # built late, perhaps after a typed or URL value beyond the soft range
+        cls = pn.widgets.EditableIntSlider if name == "points" else pn.widgets.EditableFloatSlider
+        w = cls(label=label(name), start=lo, end=hi, step=p.step, value=v,
+                sizing_mode="stretch_width", css_classes=[f"ctl-{name}"], format="0[.]00000")
+        if name == "points":
+            w.format = "0"
+        w.param.watch(partial(self._widget_to_state, name), ["value_throttled"])
+        st.param.watch(partial(self._state_to_widget, w), [name])
+        return w
+
+    def _make_row(self, name):
+        """A numeric control with a (?) tooltip carrying its param doc (sliders take no description)."""
+        return pn.Row(self.widgets[name], pn.widgets.TooltipIcon(value=doc(name), margin=(28, 0, 0, 0), width=18),
+                      sizing_mode="stretch_width")
+
+    def _show_lazy(self, column, names):
+        if not column.objects:
+            column.objects = [self._rows[k] for k in names]
+
     def _build_panes(self):
         self.error = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["error-box"],
                                    sizing_mode="stretch_width")
@@ -225,21 +242,23 @@ class App(pn.viewable.Viewer):
         self.curve_msg = pn.pane.Markdown("", css_classes=["curve-msg"], styles={"font-size": "12px"})
 
     def _build_layout(self):
-        w0 = self.widgets
-        # each numeric control with a (?) tooltip carrying its param doc (sliders take no description)
-        w = {k: pn.Row(w0[k], pn.widgets.TooltipIcon(value=doc(k), margin=(28, 0, 0, 0), width=18),
-                       sizing_mode="stretch_width") for k in w0}
+        w = self._rows = _LazyWidgets(self._make_row)
         card = lambda title, *objs, **kw: pn.Card(*objs, title=title, sizing_mode="stretch_width",
                                                   header_background="#eef3f8", **kw)
-        self._scaled_col = pn.Column(*[w[k] for k in SCALED], sizing_mode="stretch_width")
-        self._physical_col = pn.Column(*[w[k] for k in PHYSICAL], sizing_mode="stretch_width")
+        self._scaled_col = pn.Column(sizing_mode="stretch_width")
+        self._physical_col = pn.Column(sizing_mode="stretch_width")
+        self._show_lazy(self._scaled_col if self.state.entry == "scaled" else self._physical_col,
+                        SCALED if self.state.entry == "scaled" else PHYSICAL)
+        self._mechanism = pn.Column(sizing_mode="stretch_width")
+        mechanism = card("4. Mechanism", self._mechanism, collapsed=True)
+        mechanism.param.watch(lambda e: e.new or self._show_lazy(self._mechanism, MECHANISM), ["collapsed"])
         controls = pn.Column(
             card("1. Start from a preset", self.w_preset, self.preset_note, self.w_model, self.model_note,
                  self.w_resonance),
             card("2. Small effects and initial state", self.w_entry, w["eps"], self._scaled_col, self._physical_col,
                  self.other_form),
             card("3. Forcing frequencies", w["Omega1"], w["Omega"]),
-            card("4. Mechanism", w["M"], w["m"], w["ell"], w["ell0"], w["k1"], w["k2"], collapsed=True),
+            mechanism,
             card("5. Time window", w["t_end"], w["points"], self.w_locked),
             card("Share and export", pn.pane.Markdown("The page address holds the full state: copy it to share.",
                                                       styles={"font-size": "12px"}),
@@ -591,6 +610,8 @@ class App(pn.viewable.Viewer):
         _set(self.preset_note, st.preset_note())
         self._scaled_col.visible = st.entry == "scaled"
         self._physical_col.visible = st.entry == "physical"
+        self._show_lazy(self._scaled_col if st.entry == "scaled" else self._physical_col,
+                        SCALED if st.entry == "scaled" else PHYSICAL)
         s = p.scaled
         if st.entry == "scaled":
             other = (
@@ -838,6 +859,18 @@ def _latex_job(key):
 # ------------------------------------------------------------------------------------------
 # pure helpers (tested without a server)
 # ------------------------------------------------------------------------------------------
+
+
+class _LazyWidgets(dict):
+    """``name -> widget``, each built on first access by ``make(name)``."""
+
+    def __init__(self, make):
+        super().__init__()
+        self._make = make
+
+    def __missing__(self, name):
+        w = self[name] = self._make(name)
+        return w
 
 
 def _set(pane, obj):

@@ -1,0 +1,113 @@
+"""Cold start of ``pendabsorb serve``: process start -> first rendered dashboard page with data.
+
+Run: ``python bench/coldstart.py [--rounds 3]``.  Each round starts ``pendabsorb serve`` on a free
+port (numba cache warm: any earlier run or test has compiled the kernels), with Chromium already
+running, and times the phases a student waits through:
+
+* port open (the server accepts connections),
+* page HTML received (the session was created on the server: app module run, ``App`` built),
+* Bokeh document in the browser (JS parsed, websocket connected, document pulled),
+* first data in the plots (the ``run`` source holds samples).
+
+Baseline, side by side in the same rounds: the same server command serving a one-line Panel app
+(``pn.pane.Markdown``), so the printed ratio says how much of the wait is ours rather than
+Panel's and the browser's.  Issue 4's target is <= 5 s to the first rendered page with data.
+Timings are printed, never asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+READY = ("() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].get_model_by_name('run') "
+         "&& Bokeh.documents[0].get_model_by_name('run').data.t.length > 0")
+DOC = "() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].roots().length > 0"
+TRIVIAL = 'import panel as pn\npn.extension(inline=True)\npn.pane.Markdown("hello").servable()\n'
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _round(browser, app: str | None, ready: str) -> dict:
+    port = _free_port()
+    cmd = [sys.executable, "-c", "import sys; from pendabsorb.cli import main; sys.exit(main())", "serve", "--port", str(port), "--no-show"]
+    if app:
+        cmd += ["--app", app]
+    page = browser.new_page(viewport={"width": 1500, "height": 1100})
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    out = {}
+    try:
+        while True:  # the port first: every GET of the app is a session
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=1):
+                    break
+            except OSError:
+                if time.perf_counter() - t0 > 120:
+                    raise
+                time.sleep(0.02)
+        out["port"] = time.perf_counter() - t0
+        page.goto(f"http://127.0.0.1:{port}/", timeout=120_000, wait_until="commit")
+        out["html"] = time.perf_counter() - t0
+        page.wait_for_function(DOC, timeout=120_000, polling=20)
+        out["doc"] = time.perf_counter() - t0
+        page.wait_for_function(ready, timeout=120_000, polling=20)
+        out["ready"] = time.perf_counter() - t0
+    finally:
+        page.close()
+        proc.terminate()
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    return out
+
+
+def _fmt(rs: list[dict]) -> str:
+    med = {k: statistics.median(r[k] for r in rs) for k in rs[0]}
+    return (f"{med['ready']:.2f} s  [port {med['port']:.2f}, HTML {med['html']:.2f}, "
+            f"document {med['doc']:.2f}]"), med
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args(argv)
+    from playwright.sync_api import sync_playwright
+
+    with tempfile.TemporaryDirectory() as tmp, sync_playwright() as p:
+        trivial = Path(tmp) / "trivial.py"
+        trivial.write_text(TRIVIAL)
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
+        ours, base = [], []
+        try:
+            for _ in range(args.rounds):  # interleaved, so drift hits both alike
+                base.append(_round(browser, str(trivial), DOC))
+                ours.append(_round(browser, None, READY))
+        finally:
+            browser.close()
+    so, mo = _fmt(ours)
+    sb, mb = _fmt(base)
+    print(f"pendabsorb serve -> first dashboard page with data, median of {args.rounds}: {so}")
+    print(f"baseline: same server, one-line Panel app -> first rendered page:    {sb}")
+    print(f"ratio dashboard / baseline: {mo['ready'] / mb['ready']:.2f}  (target: dashboard <= 5 s)")
+    print("rounds (s): " + ", ".join(f"{r['ready']:.2f}" for r in ours))
+
+
+if __name__ == "__main__":
+    main()
