@@ -2,16 +2,31 @@
 
 Each simulated student is a Bokeh websocket client in its own thread (lighter than a browser):
 it GETs the page through the server's session gate, joins the session with the page's token,
-then repeatedly moves one slider (by default the dashboard's epsilon) and waits for the
-server's first data change in any ColumnDataSource -- the "update latency" a student sees,
-minus the browser's drawing.  The server runs on 127.0.0.1 as a subprocess.
+announces the document as rendered (the ``document_ready`` event BokehJS sends: until Panel sees
+it, it treats the session as unconnected and *drops* every change made under ``pn.io.hold`` --
+so without it the dashboard's plot data never reaches this client), then repeatedly moves one
+slider (by default the dashboard's epsilon) and waits for the first change of the plots' data
+source (``run``, replaced or streamed) -- the "update latency" a student sees, minus the
+browser's drawing, the same event bench/latency.py times in Chromium.  The server runs on
+127.0.0.1 as a subprocess.
+
+Load pattern (a classroom, not a stress test): a student releases the slider at most about once a
+second (the dashboard recomputes on ``value_throttled``, i.e. on release), so each simulated
+student moves every ``--period`` s (default 1.0 s, the top of that range; if the reply is later,
+the next move follows it after 0.1 s), at a random phase (seeded) so the class is not in
+lock-step, and always to a value it has not asked for yet (a grid of slider steps in a random
+order), so every move is a real computation, never a replay from the session's cache.
 
 Printed: p50/p95/max update latency (and their ratio to a one-session baseline measured in the
 same run), errors, server RSS (all processes) idle / peak / after the sessions closed and the
 idle-cleanup interval passed, RSS per session, and whether memory came back within 10 %.
 
+    python bench/load.py                       # N = 20 then N = 50, 2 processes, 30 s each
     python bench/load.py --sessions 20 --num-procs 2 --duration 30
-    python bench/load.py --sessions 50 --num-procs 2 --duration 30
+
+The client threads share this machine's cores with the server: the client's own CPU time per
+wall second is printed, so a saturated client is visible rather than charged silently to the
+server.
 
 Targets (issue 6): N = 20 with 2 processes: zero errors, p95 <= 500 ms, <= 20 MB per session,
 memory back within 10 % of idle.  ``--app`` defaults to app/app.py (the dashboard).
@@ -24,6 +39,7 @@ import asyncio
 import importlib
 import json
 import os
+import random
 import re
 import signal
 import statistics
@@ -122,6 +138,9 @@ class Server:
         return rc
 
 
+_DATA_KINDS = frozenset({"ColumnDataChanged", "ColumnsStreamed", "ColumnsPatched"})
+
+
 # ---- one simulated student ----------------------------------------------------------------------
 def _session_class():
     import panel.models  # noqa: F401 - registers Panel's model types for deserialization
@@ -129,11 +148,30 @@ def _session_class():
     from bokeh.util.token import get_session_id
 
     class TokenSession(ClientSession):
-        """Joins the session the served page created, with the page's signed token."""
+        """Joins the session the served page created, with the page's signed token.
+
+        Plot-data patches (column replaced / streamed / patched, nothing else) are timed when they
+        have been read from the socket in full and then *not* decoded: the Python client decodes a
+        500-row x 17-column replace in ~90 ms of pure Python (measured; BokehJS maps the same
+        binary buffers as typed arrays), and N client threads share one GIL on the machine that
+        also runs the server -- decoding would measure the load generator, not the server.  The
+        student never reads plot data, so its document needs none of it.
+        """
 
         def __init__(self, token: str, websocket_url: str):
             self._page_token = token
+            self.on_data_message = None  # fn(set of model ids) for each plot-data patch
+            self.data_bytes = 0
             super().__init__(session_id=get_session_id(token), websocket_url=websocket_url)
+
+        def _handle_patch(self, message) -> None:
+            events = message.content.get("events", []) if isinstance(message.content, dict) else []
+            if events and all(e.get("kind") in _DATA_KINDS for e in events):
+                self.data_bytes += sum(memoryview(b.data).nbytes for b in message.buffers)
+                if self.on_data_message is not None:
+                    self.on_data_message({e.get("model", {}).get("id") for e in events})
+                return
+            super()._handle_patch(message)
 
         @property
         def token(self) -> str:
@@ -157,6 +195,18 @@ def _pull(sess) -> None:
     sess.pull()
 
 
+def _document_ready(sess) -> None:
+    """Tell the server the page is rendered, as BokehJS does once the document is idle.
+
+    Panel marks the session connected on this event (``state._on_load``); before it, events
+    collected by ``pn.io.hold`` are dropped on the assumption that the full document is still
+    to be serialized -- true for a browser, not for a client that pulled the document already.
+    """
+    from bokeh.events import DocumentReady
+
+    sess.document.callbacks.send_event(DocumentReady())
+
+
 def _find_slider(doc, control: str | None):
     sliders = []
     for m in doc.models:
@@ -174,15 +224,18 @@ def _find_slider(doc, control: str | None):
 class Student(threading.Thread):
     """Moves one slider back and forth for ``duration`` s, recording update latencies."""
 
-    def __init__(self, url: str, control: str | None, duration: float, think: float, timeout: float,
-                 start_at: float):
+    def __init__(self, url: str, control: str | None, duration: float, period: float, timeout: float,
+                 start_at: float, seed: int = 0):
         super().__init__(daemon=True)
-        self.url, self.control, self.duration, self.think, self.timeout = url, control, duration, think, timeout
-        self.start_at = start_at
+        self.url, self.control, self.duration, self.period, self.timeout = url, control, duration, period, timeout
+        self.rng = random.Random(seed)
+        self.start_at = start_at + self.rng.uniform(0.0, period)  # each student its own phase
         self.latencies: list[float] = []
         self.first_reply: list[float] = []
         self.open_s: float | None = None
         self.errors: list[str] = []
+        self.updates_sent = 0
+        self.data_bytes = 0
         self.connected = threading.Event()
         self.done = threading.Event()
 
@@ -204,6 +257,7 @@ class Student(threading.Thread):
                 raise RuntimeError(f"websocket refused ({getattr(c, 'error_reason', '')}: "
                                    f"{getattr(c, 'error_detail', '')})")
             _pull(sess)
+            _document_ready(sess)
             self.open_s = time.perf_counter() - t_open
             self.connected.set()
             self._drive(sess)
@@ -212,6 +266,7 @@ class Student(threading.Thread):
         finally:
             self.connected.set()
             if sess is not None:
+                self.data_bytes = getattr(sess, "data_bytes", 0)
                 try:
                     sess.close()
                 except Exception:  # noqa: BLE001
@@ -222,8 +277,16 @@ class Student(threading.Thread):
         doc = sess.document
         slider = _find_slider(doc, self.control)
         lo, hi = float(slider.start), float(slider.end)
-        values = [lo + f * (hi - lo) for f in (0.3, 0.45, 0.6, 0.4, 0.55, 0.35)]
-        sources = [m for m in doc.models if type(m).__name__ == "ColumnDataSource"]
+        step = float(slider.step or (hi - lo) / 100.0)
+        # slider steps between 20 % and 80 % of the range, in a random order: no value repeats,
+        # so no move is answered from the session's cache (as a student exploring would not)
+        grid = [round(lo + k * step, 10) for k in range(int(0.2 * (hi - lo) / step), int(0.8 * (hi - lo) / step) + 1)]
+        grid = [v for v in grid if v != slider.value] or [lo + 0.5 * (hi - lo)]
+        self.rng.shuffle(grid)
+        values = grid
+        # the plots' data: the dashboard's `run` source (any source for another --app)
+        sources = [m for m in doc.models if type(m).__name__ == "ColumnDataSource" and m.name == "run"]
+        sources = sources or [m for m in doc.models if type(m).__name__ == "ColumnDataSource"]
         # the client connection runs its own IOLoop (not this thread's current one); incoming
         # messages are read only while the connection loops, so drive from inside that loop
         loop = sess._connection.io_loop
@@ -236,14 +299,15 @@ class Student(threading.Thread):
 
         doc.on_change(on_any)
 
-        def on_data(attr, old, new):
-            if state["sent"] is not None:
+        watched = {s.id for s in sources}
+
+        def on_data(ids):
+            if state["sent"] is not None and ids & watched:
                 self.latencies.append(time.perf_counter() - state["sent"])
                 state["sent"] = None
                 state["hit"].set()
 
-        for s in sources:
-            s.on_change("data", on_data)
+        sess.on_data_message = on_data
 
         async def drive():
             try:
@@ -258,11 +322,13 @@ class Student(threading.Thread):
             end = time.monotonic() + self.duration
             i = 0
             while time.monotonic() < end:
+                t_move = time.monotonic()
                 state["hit"].clear()
                 state["sent"] = time.perf_counter()
                 v = values[i % len(values)]
                 i += 1
                 slider.value = v
+                self.updates_sent += 1
                 # the dashboard recomputes on release (value_throttled), as a browser drag ends;
                 # the property is read-only in Python, so set it the way a client message would
                 slider.set_from_json("value_throttled", v)
@@ -272,7 +338,7 @@ class Student(threading.Thread):
                 except TimeoutError:
                     state["sent"] = None
                     self.errors.append(f"no update within {self.timeout:g} s")
-                await asyncio.sleep(self.think)
+                await asyncio.sleep(max(0.1, t_move + self.period - time.monotonic()))
 
         loop.add_callback(drive)
         sess._connection.loop_until_closed()
@@ -287,12 +353,14 @@ def _pct(xs, q):
     return xs[k]
 
 
-def run_load(server: Server, n: int, duration: float, control: str | None, think: float, timeout: float,
-             arrival: float = 0.5) -> dict:
+def run_load(server: Server, n: int, duration: float, control: str | None, period: float, timeout: float,
+             arrival: float = 0.5, seed: int = 0) -> dict:
     # every session joins before anyone moves: students arrive `arrival` s apart, then all work
     start_at = time.monotonic() + 10.0 + (arrival + 1.0) * n
-    students = [Student(server.url, control, duration, think, timeout, start_at) for _ in range(n)]
+    students = [Student(server.url, control, duration, period, timeout, start_at, seed=1000 * seed + i)
+                for i in range(n)]
     peak = server.rss_mb()
+    cpu0, wall0 = time.process_time(), time.monotonic()
     for s in students:
         s.start()
         time.sleep(arrival)  # a class arriving, not one packet
@@ -300,7 +368,10 @@ def run_load(server: Server, n: int, duration: float, control: str | None, think
     while time.monotonic() < end and not all(s.done.is_set() for s in students):
         peak = max(peak, server.rss_mb())
         time.sleep(0.25)
+    client_cpu = (time.process_time() - cpu0) / max(time.monotonic() - wall0, 1e-9)
     lat = [x for s in students for x in s.latencies]
+    moves = sum(s.updates_sent for s in students)
+    data_mb = sum(s.data_bytes for s in students) / 1e6
     first = [x for s in students for x in s.first_reply]
     opens = [s.open_s for s in students if s.open_s is not None]
     errors = [e for s in students for e in s.errors]
@@ -310,7 +381,8 @@ def run_load(server: Server, n: int, duration: float, control: str | None, think
             "mean_ms": 1e3 * statistics.fmean(lat) if lat else float("nan"), "errors": len(errors),
             "error_kinds": sorted(set(errors))[:5], "peak_rss_mb": peak,
             "first_reply_p50_ms": 1e3 * _pct(first, 50), "first_reply_p95_ms": 1e3 * _pct(first, 95),
-            "open_p50_s": _pct(opens, 50), "open_p95_s": _pct(opens, 95)}
+            "open_p50_s": _pct(opens, 50), "open_p95_s": _pct(opens, 95), "client_cpu_per_s": client_cpu,
+            "plot_data_mb_per_move": data_mb / moves if moves else float("nan")}
 
 
 def _settle(server: Server, wait_s: float) -> float:
@@ -326,10 +398,11 @@ def main(argv=None) -> int:
     threading.stack_size(512 * 1024 * 1024)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--app", default=str(ROOT / "app" / "app.py"))
-    ap.add_argument("--sessions", type=int, nargs="+", default=[20])
+    ap.add_argument("--sessions", type=int, nargs="+", default=[20, 50])
     ap.add_argument("--num-procs", type=int, default=2)
     ap.add_argument("--duration", type=float, default=30.0, help="seconds each session moves the control")
-    ap.add_argument("--think", type=float, default=0.5, help="pause between a reply and the next move (s)")
+    ap.add_argument("--period", type=float, default=1.0,
+                    help="seconds between one student's moves (a released slider about once a second at most)")
     ap.add_argument("--timeout", type=float, default=15.0, help="an update later than this is an error (s)")
     ap.add_argument("--arrival", type=float, default=0.5, help="seconds between students opening the page")
     ap.add_argument("--control", default="eps", help="dashboard control to move (its ctl-NAME class)")
@@ -341,19 +414,19 @@ def main(argv=None) -> int:
     server = Server(args.app, args.num_procs, max(args.sessions) + 10, args.lifetime_ms, args.check_ms)
     cleanup_s = (args.lifetime_ms + 2 * args.check_ms) / 1000.0 + 3.0
     out = {"load_average_start": os.getloadavg(), "app": args.app,
-           "num_procs": args.num_procs, "duration_s": args.duration, "think_s": args.think,
+           "num_procs": args.num_procs, "duration_s": args.duration, "period_s": args.period,
            "runs": []}
     try:
         out["rss_cold_mb"] = server.rss_mb()
         # baseline: one session (also imports and compiles everything each worker needs)
-        for _ in range(max(1, args.num_procs)):
-            run_load(server, 1, 3.0, args.control, args.think, args.timeout)
-        base = run_load(server, 1, min(args.duration, 10.0), args.control, args.think, args.timeout)
+        for k in range(max(1, args.num_procs)):
+            run_load(server, 1, 3.0, args.control, args.period, args.timeout, seed=90 + k)
+        base = run_load(server, 1, min(args.duration, 10.0), args.control, args.period, args.timeout, seed=99)
         out["baseline"] = base
         idle = _settle(server, cleanup_s)
         out["rss_idle_mb"] = idle
         for n in args.sessions:
-            r = run_load(server, n, args.duration, args.control, args.think, args.timeout, args.arrival)
+            r = run_load(server, n, args.duration, args.control, args.period, args.timeout, args.arrival, seed=n)
             after = _settle(server, cleanup_s)
             r["rss_idle_before_mb"] = idle
             r["rss_after_mb"] = after
@@ -370,7 +443,7 @@ def main(argv=None) -> int:
         print(json.dumps(out, indent=2))
         return 0
     print(f"app {out['app']}, {args.num_procs} server processes, {args.duration:g} s per run, "
-          f"think {args.think:g} s, students {args.arrival:g} s apart")
+          f"one move per student every {args.period:g} s, students {args.arrival:g} s apart")
     la0, la1 = out["load_average_start"][0], out["load_average_end"][0]
     print(f"machine: {os.cpu_count()} cores, 1-min load average {la0:.1f} at start, {la1:.1f} at end "
           "(other work on the machine inflates every latency below)")
@@ -385,7 +458,9 @@ def main(argv=None) -> int:
               f"max {r['max_ms']:.0f} ms, errors {r['errors']} {r['error_kinds'] or ''}")
         print(f"        first server reaction p50 {r['first_reply_p50_ms']:.0f} ms, "
               f"p95 {r['first_reply_p95_ms']:.0f} ms; "
-              f"page open -> session ready p50 {r['open_p50_s']:.1f} s, p95 {r['open_p95_s']:.1f} s")
+              f"page open -> session ready p50 {r['open_p50_s']:.1f} s, p95 {r['open_p95_s']:.1f} s; "
+              f"load client CPU {r['client_cpu_per_s']:.2f} s/s; "
+              f"plot data received {r['plot_data_mb_per_move']:.2f} MB per move")
         print(f"        RSS idle {r['rss_idle_before_mb']:.0f} MB -> peak {r['peak_rss_mb']:.0f} MB "
               f"({r['rss_per_session_mb']:.1f} MB/session) -> after close + cleanup {r['rss_after_mb']:.0f} MB "
               f"({'back within 10 %' if r['memory_back_within_10pct'] else 'NOT back within 10 %'} of idle)")
