@@ -398,6 +398,7 @@ class FullCurves:
         method = METHODS[self.opts.method]
         n = int(self.opts.points)
         self._clear()
+        self.point_log = []
         lim = limits.current()
         try:
             if method == "orbits":
