@@ -36,15 +36,28 @@ DOC = "() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].ro
 TRIVIAL = 'import panel as pn\npn.extension(inline=True)\npn.pane.Markdown("hello").servable()\n'
 
 
-def _free_port():
+def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
+def wait_for_port(port: int, t0: float, timeout: float = 120.0) -> float:
+    """Block until 127.0.0.1:port accepts a connection; seconds since ``t0`` (perf_counter)."""
+    while True:  # the port first: every GET of the app is a session
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=1):
+                return time.perf_counter() - t0
+        except OSError:
+            if time.perf_counter() - t0 > timeout:
+                raise
+            time.sleep(0.02)
+
+
 def _round(browser, app: str | None, ready: str) -> dict:
-    port = _free_port()
-    cmd = [sys.executable, "-c", "import sys; from pendabsorb.cli import main; sys.exit(main())", "serve", "--port", str(port), "--no-show"]
+    port = free_port()
+    cmd = [sys.executable, "-c", "import sys; from pendabsorb.cli import main; sys.exit(main())",
+           "serve", "--port", str(port), "--no-show"]
     if app:
         cmd += ["--app", app]
     page = browser.new_page(viewport={"width": 1500, "height": 1100})
@@ -53,15 +66,7 @@ def _round(browser, app: str | None, ready: str) -> dict:
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     out = {}
     try:
-        while True:  # the port first: every GET of the app is a session
-            try:
-                with socket.create_connection(("127.0.0.1", port), timeout=1):
-                    break
-            except OSError:
-                if time.perf_counter() - t0 > 120:
-                    raise
-                time.sleep(0.02)
-        out["port"] = time.perf_counter() - t0
+        out["port"] = wait_for_port(port, t0)
         page.goto(f"http://127.0.0.1:{port}/", timeout=120_000, wait_until="commit")
         out["html"] = time.perf_counter() - t0
         page.wait_for_function(DOC, timeout=120_000, polling=20)

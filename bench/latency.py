@@ -1,9 +1,9 @@
-"""Dashboard latency in Chromium: cold start, slider keypress -> plot data changed, server compute.
+"""Dashboard latency in Chromium: slider keypress -> plot data changed, server compute.
 
 Run: ``python bench/latency.py [--changes 24]``.  Starts ``panel serve app/app.py`` on a free port
 (the numba cache is warm once any test or run has compiled the kernels), and prints
 
-* cold start: server process start -> first page whose plots hold data (browser already running);
+* (cold start has its own benchmark: bench/coldstart.py);
 * for the default view (t = 0..200, 5000 points, numerical + MST): keypress on the eps slider ->
   the ``run`` source's data changed in the browser, median and p95 over N changes (always moving
   the same way, so no change is served from the cache);
@@ -19,18 +19,15 @@ from __future__ import annotations
 
 import argparse
 import re
-import socket
 import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from coldstart import ARGS, READY, free_port, wait_for_port  # bench/ is on sys.path when run as a script
+
 ROOT = Path(__file__).resolve().parents[1]
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-READY = ("() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].get_model_by_name('run') "
-         "&& Bokeh.documents[0].get_model_by_name('run').data.t.length > 0")
 # records the time of the last keydown/click anywhere (events from shadow roots are composed)
 # and of the last data change (replace or stream) of a named source
 PROBE = """(name) => {
@@ -47,12 +44,6 @@ STATUS = """() => { const out = [];
     if (n.shadowRoot) { for (const c of n.shadowRoot.children) { out.push(c.innerText || ''); walk(c); } }
     for (const c of (n.children || [])) walk(c); };
   walk(document.body); return out.join('\\n'); }"""
-
-
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _pct(xs, q):
@@ -95,7 +86,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
-    port = _free_port()
+    port = free_port()
     url = f"http://127.0.0.1:{port}/app"
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
@@ -105,23 +96,9 @@ def main(argv=None):
                                  str(port), "--address", "127.0.0.1", f"--allow-websocket-origin=127.0.0.1:{port}"],
                                 cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
-            while True:  # the port first: every GET of the app is a session
-                try:
-                    with socket.create_connection(("127.0.0.1", port), timeout=1):
-                        break
-                except OSError:
-                    if time.perf_counter() - t0 > 120:
-                        raise
-                    time.sleep(0.05)
-            t_port = time.perf_counter() - t0
+            wait_for_port(port, t0)
             page.goto(url, timeout=120_000, wait_until="commit")
-            t_html = time.perf_counter() - t0
-            page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0", timeout=120_000)
-            t_doc = time.perf_counter() - t0
             page.wait_for_function(READY, timeout=120_000)
-            cold = time.perf_counter() - t0
-            print(f"cold start (server start -> first rendered page with data): {cold:.2f} s "
-                  f"[port open {t_port:.2f} s, page HTML {t_html:.2f} s, Bokeh document {t_doc:.2f} s]")
             time.sleep(1.0)
 
             handle = page.locator(".ctl-eps .noUi-handle").first
