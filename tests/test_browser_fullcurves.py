@@ -46,3 +46,17 @@ def test_compute_streams_points_then_cancel_stops_a_second_run(open_page):  # no
     time.sleep(1.0)
     assert page.evaluate(_N) == k  # nothing arrives after the cancel
     assert "kept" in _text(page, ".full-msg")
+
+
+def test_poincare_card_renders_its_section_when_opened(open_page):  # noqa: F811 (the imported fixture)
+    page = open_page()
+    sec = "() => Bokeh.documents[0].get_model_by_name('poincare')"
+    assert page.evaluate(sec) is None  # collapsed and empty: its figures are not in the page yet
+    page.locator(".poincare-card .card-header").first.click()
+    page.wait_for_function(f"() => ({sec})() && ({sec})().data.phi.length > 0", timeout=60_000)
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('spectrum').data.omega.length > 0",
+                           timeout=60_000)
+    assert "periodic" in _text(page, ".section-kind") or "transient" in _text(page, ".section-kind")
+    canvases = page.locator(".poincare-card canvas")
+    boxes = [canvases.nth(i).bounding_box() for i in range(canvases.count())]
+    assert len([b for b in boxes if b and b["width"] > 150 and b["height"] > 150]) >= 3, boxes

@@ -215,6 +215,10 @@ def test_section_of_a_periodic_orbit_is_one_point_and_spectrum_peaks_at_forcing(
     src, spec = fc.section, fc.spec
     fc.opts.periods = 100
     fc.trajectory_changed(po, "centered", {"t": tr.t, "phi": tr.phi, "u": tr.u})
+    # the card starts collapsed and empty: nothing is integrated until it is opened
+    assert fc.section_panel.objects == [] and fc.counts["sections"] == 0 and len(fc.section.data["phi"]) == 0
+    fc.section_panel.collapsed = False
+    assert len(fc.section_panel.objects) == 3 and fc.counts["sections"] == 1
     d = fc.section.data
     assert len(d["phi"]) == 100
     amp = {"phi": orb.stats["phi_amp"], "dphi": orb.stats["phi_amp"] * p.Omega1, "v": orb.stats["u_amp"],
@@ -248,6 +252,7 @@ def test_classify_section_known_kinds():
 
 
 def test_app_recompute_updates_the_section(app):
+    app.full.section_panel.collapsed = False  # opened by the student: from now on each run updates it
     before = np.array(app.full.section.data["phi"])
     n = app.full.counts["sections"]
     app.state.eps = 0.095

@@ -329,11 +329,23 @@ class FullCurves:
             "grey dotted ω₂ (linear natural frequencies of the model).", styles={"font-size": "12px"},
             sizing_mode="stretch_width")
         bk = lambda f: pn.pane.Bokeh(f, sizing_mode="stretch_width")
-        self.section_panel = pn.Card(
+        self._section_body = [
             pn.Row(self.w_periods, self.w_skip, self.section_kind, sizing_mode="stretch_width"),
             pn.Row(bk(self.fig_sec_phi), bk(self.fig_sec_u), bk(self.fig_spec), sizing_mode="stretch_width"),
-            caption, title="Poincaré section and spectrum (full equations)", sizing_mode="stretch_width",
-            header_background="#eef3f8", css_classes=["poincare-card"])
+            caption]
+        # collapsed and empty until opened: three figures fewer to build, send and lay out per page
+        # load, and no section integrated after every run for a card nobody looks at
+        self.section_panel = pn.Card(title="Poincaré section and spectrum (full equations)", collapsed=True,
+                                     sizing_mode="stretch_width", header_background="#eef3f8",
+                                     css_classes=["poincare-card"])
+        self.section_panel.param.watch(self._on_section_card, ["collapsed"])
+
+    def _on_section_card(self, event):
+        if event.new:
+            return
+        if not self.section_panel.objects:
+            self.section_panel.objects = self._section_body
+        self._recompute_section()
 
     # ------------------------------------------------------------------------------------
     # thread plumbing
@@ -698,7 +710,7 @@ class FullCurves:
         self._recompute_section()
 
     def _recompute_section(self):
-        if self._section_args is None:
+        if self._section_args is None or self.section_panel.collapsed:
             return
         self._sec_gen += 1
         params, model, full = self._section_args
