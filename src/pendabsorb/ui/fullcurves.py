@@ -297,6 +297,22 @@ class FullCurves:
         self.section = ColumnDataSource({k: np.zeros(0) for k in ("k", "phi", "dphi", "v", "dv")},
                                         name="poincare")
         self.spec = ColumnDataSource({k: np.zeros(0) for k in ("omega", "phi", "u")}, name="spectrum")
+        self.opts.param.watch(lambda e: self._recompute_section(), ["periods", "skip"])
+        # collapsed and empty until opened: its figures are built then, so a page load has three
+        # figures fewer to build, send and lay out, and no run integrates a section nobody looks at
+        self.section_panel = pn.Card(title="Poincaré section and spectrum (full equations)", collapsed=True,
+                                     sizing_mode="stretch_width", header_background="#eef3f8",
+                                     css_classes=["poincare-card"])
+        self.section_panel.param.watch(self._on_section_card, ["collapsed"])
+
+    def _on_section_card(self, event):
+        if event.new:
+            return
+        if not self.section_panel.objects:
+            self.section_panel.objects = self._build_section_body()
+        self._recompute_section()
+
+    def _build_section_body(self) -> list:
         self.fig_sec_phi = _fig("Poincaré section of the pendulum: (φ, φ′) at t = kT", "φ (rad)", "φ′ (rad/s)")
         self.fig_sec_phi.scatter("phi", "dphi", source=self.section, size=4, color=PHI_COLOR, alpha=0.7)
         self.fig_sec_u = _fig("Poincaré section of the absorber: (u − u_s, u′) at t = kT", "u − u_s (m)",
@@ -319,7 +335,6 @@ class FullCurves:
         o = self.opts
         self.w_periods = pn.widgets.IntInput.from_param(o.param.periods, css_classes=["ctl-sec-periods"], width=120)
         self.w_skip = pn.widgets.IntInput.from_param(o.param.skip, css_classes=["ctl-sec-skip"], width=120)
-        o.param.watch(lambda e: self._recompute_section(), ["periods", "skip"])
         self.section_kind = pn.pane.Markdown("", css_classes=["section-kind"], styles={"font-size": "13px"},
                                              sizing_mode="stretch_width")
         caption = pn.pane.Markdown(
@@ -329,23 +344,9 @@ class FullCurves:
             "grey dotted ω₂ (linear natural frequencies of the model).", styles={"font-size": "12px"},
             sizing_mode="stretch_width")
         bk = lambda f: pn.pane.Bokeh(f, sizing_mode="stretch_width")
-        self._section_body = [
-            pn.Row(self.w_periods, self.w_skip, self.section_kind, sizing_mode="stretch_width"),
-            pn.Row(bk(self.fig_sec_phi), bk(self.fig_sec_u), bk(self.fig_spec), sizing_mode="stretch_width"),
-            caption]
-        # collapsed and empty until opened: three figures fewer to build, send and lay out per page
-        # load, and no section integrated after every run for a card nobody looks at
-        self.section_panel = pn.Card(title="Poincaré section and spectrum (full equations)", collapsed=True,
-                                     sizing_mode="stretch_width", header_background="#eef3f8",
-                                     css_classes=["poincare-card"])
-        self.section_panel.param.watch(self._on_section_card, ["collapsed"])
-
-    def _on_section_card(self, event):
-        if event.new:
-            return
-        if not self.section_panel.objects:
-            self.section_panel.objects = self._section_body
-        self._recompute_section()
+        return [pn.Row(self.w_periods, self.w_skip, self.section_kind, sizing_mode="stretch_width"),
+                pn.Row(bk(self.fig_sec_phi), bk(self.fig_sec_u), bk(self.fig_spec), sizing_mode="stretch_width"),
+                caption]
 
     # ------------------------------------------------------------------------------------
     # thread plumbing
