@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import importlib
 import json
 import os
 import random
@@ -142,87 +141,114 @@ _DATA_KINDS = frozenset({"ColumnDataChanged", "ColumnsStreamed", "ColumnsPatched
 
 
 # ---- one simulated student ----------------------------------------------------------------------
+_DATA_KINDS = frozenset({"ColumnDataChanged", "ColumnsStreamed", "ColumnsPatched"})
+
+
 def _session_class():
-    import panel.models  # noqa: F401 - registers Panel's model types for deserialization
     from bokeh.client.session import ClientSession
     from bokeh.util.token import get_session_id
 
     class TokenSession(ClientSession):
-        """Joins the session the served page created, with the page's signed token.
+        """A light Bokeh protocol client on the session the served page created (the page's token).
 
-        Plot-data patches (column replaced / streamed / patched, nothing else) are timed when they
-        have been read from the socket in full and then *not* decoded: the Python client decodes a
-        500-row x 17-column replace in ~90 ms of pure Python (measured; BokehJS maps the same
-        binary buffers as typed arrays), and N client threads share one GIL on the machine that
-        also runs the server -- decoding would measure the load generator, not the server.  The
-        student never reads plot data, so its document needs none of it.
+        It speaks the same protocol as the browser -- pulls the document (PULL-DOC-REQ, so the
+        server serializes the whole page as it does for a browser), sends ``document_ready`` and
+        ``ModelChanged`` patches, reads every message in full -- but *decodes* nothing: it keeps the
+        pulled document as JSON and times incoming patches when they are read from the socket.
+        Bokeh's Python client decodes a 500-row x 17-column replace in ~90 ms and the dashboard's
+        816-model document in ~2.8 s of pure Python (measured; BokehJS maps the same binary buffers
+        as typed arrays), and N client threads share one GIL on the machine that also runs the
+        server -- decoding would measure the load generator, not the server.
         """
 
         def __init__(self, token: str, websocket_url: str):
             self._page_token = token
-            self.on_data_message = None  # fn(set of model ids) for each plot-data patch
+            self.on_patch = None  # fn(message) for every PATCH-DOC from the server
             self.data_bytes = 0
             super().__init__(session_id=get_session_id(token), websocket_url=websocket_url)
-
-        def _handle_patch(self, message) -> None:
-            events = message.content.get("events", []) if isinstance(message.content, dict) else []
-            if events and all(e.get("kind") in _DATA_KINDS for e in events):
-                self.data_bytes += sum(memoryview(b.data).nbytes for b in message.buffers)
-                if self.on_data_message is not None:
-                    self.on_data_message({e.get("model", {}).get("id") for e in events})
-                return
-            super()._handle_patch(message)
 
         @property
         def token(self) -> str:
             return self._page_token
 
+        def _handle_patch(self, message) -> None:
+            self.data_bytes += sum(memoryview(b.data).nbytes for b in message.buffers)
+            if self.on_patch is not None:
+                self.on_patch(message)
+
+        def pull_json(self) -> dict:
+            conn = self._connection
+            reply = conn._send_message_wait_for_reply(conn._protocol.create("PULL-DOC-REQ"))
+            if reply is None:
+                raise RuntimeError("connection lost while pulling the document")
+            if reply.header["msgtype"] == "ERROR":
+                raise RuntimeError("pull refused: " + str(reply.content.get("text")))
+            return reply.content["doc"]
+
+        def send_patch(self, event) -> None:
+            self._connection._send_patch_document(self.id, event)
+
     return TokenSession
 
 
-def _pull(sess) -> None:
-    from bokeh.core.serialization import DeserializationError
-
-    for _ in range(20):
-        try:
-            sess.pull()
-            return
-        except DeserializationError as exc:  # a Panel extension model (katex, ...) not imported yet
-            m = re.search(r"can't resolve type '([\w.]+)\.\w+'", str(exc))
-            if not m:
-                raise
-            importlib.import_module(m.group(1))
-    sess.pull()
-
-
-def _document_ready(sess) -> None:
-    """Tell the server the page is rendered, as BokehJS does once the document is idle.
-
-    Panel marks the session connected on this event (``state._on_load``); before it, events
-    collected by ``pn.io.hold`` are dropped on the assumption that the full document is still
-    to be serialized -- true for a browser, not for a client that pulled the document already.
-    """
-    from bokeh.events import DocumentReady
-
-    sess.document.callbacks.send_event(DocumentReady())
+def _index(doc_json: dict) -> dict:
+    """id -> object representation of every model in a pulled document's JSON."""
+    out, todo = {}, [doc_json]
+    while todo:
+        x = todo.pop()
+        if isinstance(x, dict):
+            if x.get("type") == "object" and "id" in x and "name" in x:
+                out.setdefault(x["id"], x)
+            todo.extend(x.values())
+        elif isinstance(x, list):
+            todo.extend(x)
+    return out
 
 
-def _find_slider(doc, control: str | None):
-    sliders = []
-    for m in doc.models:
-        cc = getattr(m, "css_classes", None) or []
-        if control and f"ctl-{control}" in cc:
-            sliders = [r for r in m.references() if type(r).__name__ == "Slider"]
-            break
-    if not sliders:
-        sliders = [m for m in doc.models if type(m).__name__ == "Slider"]
-    if not sliders:
+def _subtree_ids(obj, index: dict) -> list[str]:
+    seen, order, todo = set(), [], [obj]
+    while todo:
+        x = todo.pop()
+        if isinstance(x, dict):
+            i = x.get("id")
+            if i is not None and set(x) <= {"id"}:  # a reference: follow it
+                x = index.get(i, {})
+            if x.get("type") == "object":
+                if x.get("id") in seen:  # models reference each other (parents, ranges): visit once
+                    continue
+                seen.add(x["id"])
+                order.append(x["id"])
+            todo.extend(v for k, v in x.items() if k != "id")
+        elif isinstance(x, list):
+            todo.extend(x)
+    return order
+
+
+def _find_models(doc_json: dict, control: str | None) -> tuple[dict, str | None]:
+    """The slider to move (the ``ctl-CONTROL`` widget's, else the first) and the ``run`` source's id."""
+    index = _index(doc_json)
+    slider = None
+    if control:
+        for obj in index.values():
+            cc = obj.get("attributes", {}).get("css_classes") or []
+            if isinstance(cc, list) and f"ctl-{control}" in cc:
+                kids = [index[i] for i in _subtree_ids(obj, index) if index.get(i, {}).get("name") == "Slider"]
+                if kids:
+                    slider = kids[0]
+                    break
+    if slider is None:
+        slider = next((o for o in index.values() if o.get("name") == "Slider"), None)
+    if slider is None:
         raise RuntimeError("no slider in the page")
-    return sliders[0]
+    run = next((i for i, o in index.items() if o.get("name") == "ColumnDataSource"
+                and o.get("attributes", {}).get("name") == "run"), None)
+    if run is None:  # another --app: time any data source
+        run = "*"
+    return slider, run
 
 
 class Student(threading.Thread):
-    """Moves one slider back and forth for ``duration`` s, recording update latencies."""
+    """Moves one slider for ``duration`` s, one move per ``period`` s, recording update latencies."""
 
     def __init__(self, url: str, control: str | None, duration: float, period: float, timeout: float,
                  start_at: float, seed: int = 0):
@@ -256,58 +282,69 @@ class Student(threading.Thread):
                 c = sess._connection
                 raise RuntimeError(f"websocket refused ({getattr(c, 'error_reason', '')}: "
                                    f"{getattr(c, 'error_detail', '')})")
-            _pull(sess)
-            _document_ready(sess)
+            doc_json = sess.pull_json()
+            slider, run_id = _find_models(doc_json, self.control)
             self.open_s = time.perf_counter() - t_open
             self.connected.set()
-            self._drive(sess)
+            self._drive(sess, slider, run_id)
         except Exception as exc:  # noqa: BLE001 - every failure is a counted error, not a crash
             self.errors.append(f"{type(exc).__name__}: {exc}")
         finally:
             self.connected.set()
             if sess is not None:
-                self.data_bytes = getattr(sess, "data_bytes", 0)
+                self.data_bytes = sess.data_bytes
                 try:
                     sess.close()
                 except Exception:  # noqa: BLE001
                     pass
             self.done.set()
 
-    def _drive(self, sess):
-        doc = sess.document
-        slider = _find_slider(doc, self.control)
-        lo, hi = float(slider.start), float(slider.end)
-        step = float(slider.step or (hi - lo) / 100.0)
+    def _drive(self, sess, slider_json: dict, run_id: str):
+        from bokeh.document import Document
+        from bokeh.document.events import MessageSentEvent, ModelChangedEvent
+        from bokeh.events import DocumentReady
+        from bokeh.models import Slider
+
+        a = slider_json.get("attributes", {})
+        lo, hi = float(a.get("start", 0.0)), float(a.get("end", 1.0))
+        step = float(a.get("step") or (hi - lo) / 100.0)
+        v0 = a.get("value")
+        # a stand-in for the page's slider with the page's id, in a document of its own (not the
+        # session's, so creating it sends nothing): the patches it makes name the server's model
+        local = Document()
+        slider = Slider(start=lo, end=hi, step=step, value=float(v0 if v0 is not None else lo))
+        slider._id = slider_json["id"]  # bokeh takes an explicit id only for deferred initialization
+        local.add_root(slider)
+        # Panel treats a session as unconnected -- and drops every change made under pn.io.hold,
+        # i.e. all plot data -- until the page reports it rendered, as BokehJS does once idle
+        sess.send_patch(MessageSentEvent(local, "bokeh_event", DocumentReady()))
+
         # slider steps between 20 % and 80 % of the range, in a random order: no value repeats,
         # so no move is answered from the session's cache (as a student exploring would not)
         grid = [round(lo + k * step, 10) for k in range(int(0.2 * (hi - lo) / step), int(0.8 * (hi - lo) / step) + 1)]
-        grid = [v for v in grid if v != slider.value] or [lo + 0.5 * (hi - lo)]
-        self.rng.shuffle(grid)
-        values = grid
-        # the plots' data: the dashboard's `run` source (any source for another --app)
-        sources = [m for m in doc.models if type(m).__name__ == "ColumnDataSource" and m.name == "run"]
-        sources = sources or [m for m in doc.models if type(m).__name__ == "ColumnDataSource"]
+        values = [v for v in grid if v != slider.value] or [lo + 0.5 * (hi - lo)]
+        self.rng.shuffle(values)
         # the client connection runs its own IOLoop (not this thread's current one); incoming
         # messages are read only while the connection loops, so drive from inside that loop
         loop = sess._connection.io_loop
         state = {"sent": None, "hit": asyncio.Event(), "any": None}
 
-        def on_any(event):  # the server's first reaction of any kind (status text, busy flag, ...)
-            if state["any"] is not None:
-                self.first_reply.append(time.perf_counter() - state["any"])
+        def on_patch(message):
+            now = time.perf_counter()
+            events = message.content.get("events", []) if isinstance(message.content, dict) else []
+            if state["any"] is not None:  # the server's first reaction of any kind (status, busy flag)
+                self.first_reply.append(now - state["any"])
                 state["any"] = None
+            if state["sent"] is None:
+                return
+            for e in events:  # the plots' data source replaced or streamed
+                if e.get("kind") in _DATA_KINDS and (run_id == "*" or e.get("model", {}).get("id") == run_id):
+                    self.latencies.append(now - state["sent"])
+                    state["sent"] = None
+                    state["hit"].set()
+                    return
 
-        doc.on_change(on_any)
-
-        watched = {s.id for s in sources}
-
-        def on_data(ids):
-            if state["sent"] is not None and ids & watched:
-                self.latencies.append(time.perf_counter() - state["sent"])
-                state["sent"] = None
-                state["hit"].set()
-
-        sess.on_data_message = on_data
+        sess.on_patch = on_patch
 
         async def drive():
             try:
@@ -324,15 +361,16 @@ class Student(threading.Thread):
             while time.monotonic() < end:
                 t_move = time.monotonic()
                 state["hit"].clear()
-                state["sent"] = time.perf_counter()
                 v = values[i % len(values)]
                 i += 1
-                slider.value = v
+                # what a browser sends when a drag ends: the value, then value_throttled (the
+                # dashboard recomputes on the latter); the property is read-only in Python, so the
+                # event is built by hand
+                state["sent"] = time.perf_counter()
+                state["any"] = state["sent"]
+                sess.send_patch(ModelChangedEvent(local, slider, "value", v))
+                sess.send_patch(ModelChangedEvent(local, slider, "value_throttled", v))
                 self.updates_sent += 1
-                # the dashboard recomputes on release (value_throttled), as a browser drag ends;
-                # the property is read-only in Python, so set it the way a client message would
-                slider.set_from_json("value_throttled", v)
-                state["any"] = state["sent"]  # armed after our own local change events fired
                 try:
                     await asyncio.wait_for(state["hit"].wait(), self.timeout)
                 except TimeoutError:
