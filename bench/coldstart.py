@@ -7,7 +7,9 @@ running, and times the phases a student waits through:
 * port open (the server accepts connections),
 * page HTML received (the session was created on the server: app module run, ``App`` built),
 * Bokeh document in the browser (JS parsed, websocket connected, document pulled),
-* first data in the plots (the ``run`` source holds samples).
+* first data in the plots (the ``run`` source holds samples): the first screen, with data;
+* every view drawn (eight plot-sized canvases): the views below the first screen are added once
+  the browser reports the first screen rendered (progressive load).
 
 Baseline, side by side in the same rounds: the same server command serving a one-line Panel app
 (``pn.pane.Markdown``), so the printed ratio says how much of the wait is ours rather than
@@ -33,6 +35,12 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
 READY = ("() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].get_model_by_name('run') "
          "&& Bokeh.documents[0].get_model_by_name('run').data.t.length > 0")
 DOC = "() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].roots().length > 0"
+# every figure of the page drawn: eight canvases of plot size, found through the shadow roots
+ALL_VIEWS = """() => { let n = 0;
+  const walk = (root) => { for (const el of root.querySelectorAll('*')) {
+    if (el.tagName === 'CANVAS' && el.clientWidth > 150 && el.clientHeight > 150) n++;
+    if (el.shadowRoot) walk(el.shadowRoot); } };
+  walk(document); return n >= 8; }"""
 TRIVIAL = 'import panel as pn\npn.extension(inline=True)\npn.pane.Markdown("hello").servable()\n'
 
 
@@ -73,6 +81,9 @@ def _round(browser, app: str | None, ready: str) -> dict:
         out["doc"] = time.perf_counter() - t0
         page.wait_for_function(ready, timeout=120_000, polling=20)
         out["ready"] = time.perf_counter() - t0
+        if app is None:
+            page.wait_for_function(ALL_VIEWS, timeout=120_000, polling=50)
+            out["all"] = time.perf_counter() - t0
     finally:
         page.close()
         proc.terminate()
@@ -85,8 +96,9 @@ def _round(browser, app: str | None, ready: str) -> dict:
 
 def _fmt(rs: list[dict]) -> str:
     med = {k: statistics.median(r[k] for r in rs) for k in rs[0]}
+    extra = f", every view drawn {med['all']:.2f}" if "all" in med else ""
     return (f"{med['ready']:.2f} s  [port {med['port']:.2f}, HTML {med['html']:.2f}, "
-            f"document {med['doc']:.2f}]"), med
+            f"document {med['doc']:.2f}{extra}]"), med
 
 
 def main(argv=None):

@@ -108,6 +108,9 @@ class App(pn.viewable.Viewer):
         Apply every chunk synchronously (default: when there is no Bokeh server session).
     doc : bokeh.document.Document, optional
         The session's document (default ``pn.state.curdoc``); later chunks are scheduled on it.
+    progressive : bool
+        In a server session, add the views below the first screen once the page reports itself
+        loaded (:meth:`show_below`); ``False`` leaves the call to the caller.
     **values
         Initial control values (names of :class:`LabState`).
 
@@ -124,8 +127,9 @@ class App(pn.viewable.Viewer):
         ``recomputes``, ``chunks_applied``, ``stale_dropped``, ``errors`` (for tests and bench).
     """
 
-    def __init__(self, sync: bool | None = None, doc=None, **values):
+    def __init__(self, sync: bool | None = None, doc=None, progressive: bool = True, **values):
         super().__init__()
+        self._progressive = progressive
         self.state = LabState(**values)
         self.views = Views()
         self.service = svc.SimulationService()
@@ -286,14 +290,26 @@ class App(pn.viewable.Viewer):
                          pn.pane.Markdown("### Modulation equations and stability", margin=(0, 10)), self.latex,
                          pn.pane.Markdown("### Parameters and linear frequencies", margin=(0, 10)), self.info,
                          sizing_mode="stretch_width")
+        below = [pn.Row(bk(v.fig_pp1), bk(v.fig_pp2), sizing_mode="stretch_width"),
+                 pn.Row(anim, curve, sizing_mode="stretch_width"), self.full.section_panel, info]
+        # Progressive load: the first screen (controls, time histories, difference, amplitudes) is
+        # the initial document; the views below it are added once the browser reports the page
+        # rendered (Panel's onload), so a student sees data about half the page's layout work sooner.
+        self._below = pn.Column(*(below if self.sync else []), sizing_mode="stretch_width")
+        self._below_views = below
+        if not self.sync and self._progressive:
+            pn.state.onload(self.show_below)
         main = pn.Column(
             header, self.error,
             pn.Row(bk(v.fig_phi), bk(v.fig_u), sizing_mode="stretch_width"),
             pn.Row(bk(v.fig_err), bk(v.fig_amp), sizing_mode="stretch_width"),
-            pn.Row(bk(v.fig_pp1), bk(v.fig_pp2), sizing_mode="stretch_width"),
-            pn.Row(anim, curve, sizing_mode="stretch_width"),
-            self.full.section_panel, info, sizing_mode="stretch_width")
+            self._below, sizing_mode="stretch_width")
         return pn.Row(controls, main, sizing_mode="stretch_width")
+
+    def show_below(self):
+        """Add the views below the first screen (progressive load; idempotent)."""
+        if not self._below.objects:
+            self._below.objects = self._below_views
 
     # ------------------------------------------------------------------------------------
     # control plumbing
