@@ -251,11 +251,12 @@ class Student(threading.Thread):
     """Moves one slider for ``duration`` s, one move per ``period`` s, recording update latencies."""
 
     def __init__(self, url: str, control: str | None, duration: float, period: float, timeout: float,
-                 start_at: float, seed: int = 0):
+                 go: dict, seed: int = 0):
         super().__init__(daemon=True)
         self.url, self.control, self.duration, self.period, self.timeout = url, control, duration, period, timeout
         self.rng = random.Random(seed)
-        self.start_at = start_at + self.rng.uniform(0.0, period)  # each student its own phase
+        self.go = go  # {"event": threading.Event, "at": monotonic start}, set once every student joined
+        self.phase = self.rng.uniform(0.0, period)  # each student its own phase
         self.latencies: list[float] = []
         self.first_reply: list[float] = []
         self.open_s: float | None = None
@@ -355,7 +356,9 @@ class Student(threading.Thread):
                 sess.close()  # closing ends loop_until_closed below
 
         async def _drive():
-            await asyncio.sleep(max(0.0, self.start_at - time.monotonic()))
+            while not self.go["event"].is_set():  # the class is still arriving
+                await asyncio.sleep(0.05)
+            await asyncio.sleep(max(0.0, self.go["at"] + self.phase - time.monotonic()))
             end = time.monotonic() + self.duration
             i = 0
             while time.monotonic() < end:
@@ -394,14 +397,23 @@ def _pct(xs, q):
 def run_load(server: Server, n: int, duration: float, control: str | None, period: float, timeout: float,
              arrival: float = 0.5, seed: int = 0) -> dict:
     # every session joins before anyone moves: students arrive `arrival` s apart, then all work
-    start_at = time.monotonic() + 10.0 + (arrival + 1.0) * n
-    students = [Student(server.url, control, duration, period, timeout, start_at, seed=1000 * seed + i)
+    # (a barrier, not a guess: building a session costs seconds of server CPU, so a fixed start
+    # time let early students move while later sessions were still being built; the time from
+    # page request to a usable session is reported separately as "page open -> session ready")
+    go = {"event": threading.Event(), "at": 0.0}
+    students = [Student(server.url, control, duration, period, timeout, go, seed=1000 * seed + i)
                 for i in range(n)]
     peak = server.rss_mb()
     cpu0, wall0 = time.process_time(), time.monotonic()
     for s in students:
         s.start()
         time.sleep(arrival)  # a class arriving, not one packet
+    join_end = time.monotonic() + 300.0
+    while time.monotonic() < join_end and not all(s.connected.is_set() for s in students):
+        peak = max(peak, server.rss_mb())
+        time.sleep(0.25)
+    go["at"] = time.monotonic() + 2.0
+    go["event"].set()
     end = time.monotonic() + duration + 120 + 0.5 * n
     while time.monotonic() < end and not all(s.done.is_set() for s in students):
         peak = max(peak, server.rss_mb())
