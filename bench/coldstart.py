@@ -62,7 +62,7 @@ def wait_for_port(port: int, t0: float, timeout: float = 120.0) -> float:
             time.sleep(0.02)
 
 
-def _round(browser, app: str | None, ready: str) -> dict:
+def _round(browser, app: str | None, ready: str, all_views: bool = False) -> dict:
     port = free_port()
     cmd = [sys.executable, "-c", "import sys; from pendabsorb.cli import main; sys.exit(main())",
            "serve", "--port", str(port), "--no-show"]
@@ -81,7 +81,7 @@ def _round(browser, app: str | None, ready: str) -> dict:
         out["doc"] = time.perf_counter() - t0
         page.wait_for_function(ready, timeout=120_000, polling=20)
         out["ready"] = time.perf_counter() - t0
-        if app is None:
+        if app is None or all_views:
             page.wait_for_function(ALL_VIEWS, timeout=120_000, polling=50)
             out["all"] = time.perf_counter() - t0
     finally:
@@ -104,6 +104,7 @@ def _fmt(rs: list[dict]) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--compare", metavar="APP.py", help="also time this app file, side by side")
     args = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
@@ -111,11 +112,13 @@ def main(argv=None):
         trivial = Path(tmp) / "trivial.py"
         trivial.write_text(TRIVIAL)
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
-        ours, base = [], []
+        ours, base, other = [], [], []
         try:
             for _ in range(args.rounds):  # interleaved, so drift hits both alike
                 base.append(_round(browser, str(trivial), DOC))
                 ours.append(_round(browser, None, READY))
+                if args.compare:
+                    other.append(_round(browser, args.compare, READY, all_views=True))
         finally:
             browser.close()
     so, mo = _fmt(ours)
@@ -123,6 +126,9 @@ def main(argv=None):
     print(f"pendabsorb serve -> first dashboard page with data, median of {args.rounds}: {so}")
     print(f"baseline: same server, one-line Panel app -> first rendered page:    {sb}")
     print(f"ratio dashboard / baseline: {mo['ready'] / mb['ready']:.2f}  (target: dashboard <= 5 s)")
+    if other:
+        sc, mc = _fmt(other)
+        print(f"{args.compare}: {sc}  ratio to the dashboard {mc['ready'] / mo['ready']:.2f}")
     print("rounds (s): " + ", ".join(f"{r['ready']:.2f}" for r in ours))
 
 

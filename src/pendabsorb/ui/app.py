@@ -108,9 +108,6 @@ class App(pn.viewable.Viewer):
         Apply every chunk synchronously (default: when there is no Bokeh server session).
     doc : bokeh.document.Document, optional
         The session's document (default ``pn.state.curdoc``); later chunks are scheduled on it.
-    progressive : bool
-        In a server session, add the views below the first screen once the page reports itself
-        loaded (:meth:`show_below`); ``False`` leaves the call to the caller.
     **values
         Initial control values (names of :class:`LabState`).
 
@@ -127,9 +124,8 @@ class App(pn.viewable.Viewer):
         ``recomputes``, ``chunks_applied``, ``stale_dropped``, ``errors`` (for tests and bench).
     """
 
-    def __init__(self, sync: bool | None = None, doc=None, progressive: bool = True, **values):
+    def __init__(self, sync: bool | None = None, doc=None, **values):
         super().__init__()
-        self._progressive = progressive
         self.state = LabState(**values)
         self.views = Views()
         self.service = svc.SimulationService()
@@ -297,7 +293,7 @@ class App(pn.viewable.Viewer):
         # rendered (Panel's onload), so a student sees data about half the page's layout work sooner.
         self._below = pn.Column(*(below if self.sync else []), sizing_mode="stretch_width")
         self._below_views = below
-        if not self.sync and self._progressive:
+        if not self.sync:
             pn.state.onload(self.show_below)
         main = pn.Column(
             header, self.error,
