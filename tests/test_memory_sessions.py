@@ -110,14 +110,6 @@ def _alive(refs):
     return [r for r in refs if r() is not None]
 
 
-_RETAINED = pytest.mark.xfail(strict=True, reason=(
-    "found by this test, root not yet found: after Bokeh discards the sessions (destroy hooks run, "
-    "Panel's views and state entries gone, no timer or task left) their App objects stay reachable, "
-    "not from a module global within 25 referrer levels; matches bench/load.py's memory not "
-    "returning after a class leaves (issue 6)"))
-
-
-@_RETAINED
 def test_discarded_sessions_leave_no_document_or_app_alive(app_file):
     docs, apps = _run(_open_and_discard(app_file, 3))
     assert len(docs) == 3 and len(apps) == 3  # one App per session, built by the app file
@@ -125,7 +117,6 @@ def test_discarded_sessions_leave_no_document_or_app_alive(app_file):
     assert _alive(docs) == [], "a destroyed session's Document is still referenced"
 
 
-@_RETAINED
 def test_sessions_that_moved_a_control_leave_nothing_alive(app_file):
     """A session that ran a recompute (worker thread, helper-pool futures, caches) is freed too."""
 

@@ -24,12 +24,15 @@ import os
 import sys
 import threading
 import time
+import weakref
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from functools import partial
 
 import numpy as np
 import panel as pn
+from bokeh.core.validation import silence
+from bokeh.core.validation.warnings import EMPTY_LAYOUT
 from bokeh.events import Tap
 from panel.io.state import set_curdoc
 
@@ -55,6 +58,9 @@ def _trace(msg):
 
 
 MECHANISM = ("M", "m", "ell", "ell0", "k1", "k2")
+# the hidden entry form, the collapsed cards and the views below the first screen are empty
+# columns until first shown: by design, not the mistake Bokeh's W-1002 warns of (once per session)
+silence(EMPTY_LAYOUT, True)
 _VARY_LABEL = {"Omega1": "Ω₁ (rad/s)", "Omega": "Ω (rad/s)", "F": "F* (N m)", "a": "a (m)", "b": "b (m)"}
 _SPEEDS = {"×1": 1, "×5": 5, "×25": 25}
 
@@ -294,7 +300,10 @@ class App(pn.viewable.Viewer):
         self._below = pn.Column(*(below if self.sync else []), sizing_mode="stretch_width")
         self._below_views = below
         if not self.sync:
-            pn.state.onload(self.show_below)
+            # by weak reference: Panel keeps onload callbacks in a dict keyed weakly by the document,
+            # and a callback holding this App (which holds the document) would keep a session that
+            # never loaded alive for good
+            pn.state.onload(partial(_show_below, weakref.ref(self)))
         main = pn.Column(
             header, self.error,
             pn.Row(bk(v.fig_phi), bk(v.fig_u), sizing_mode="stretch_width"),
@@ -523,6 +532,8 @@ class App(pn.viewable.Viewer):
             self._executor.shutdown(wait=False, cancel_futures=True)
         for fut in list(self._futures):  # the shared helpers are the server's: drop only our queued work
             fut.cancel()
+        _forget_links(self)
+
 
     def _in_doc(self, apply, out):
         with set_curdoc(self._doc):
@@ -874,6 +885,29 @@ def _latex_job(key):
 # ------------------------------------------------------------------------------------------
 # pure helpers (tested without a server)
 # ------------------------------------------------------------------------------------------
+
+
+def _forget_links(app) -> None:
+    """Drop this session's widgets from Panel's class-wide registry of JS links.
+
+    ``panel.links.Callback.registry`` is keyed weakly by the link's source, but its values hold
+    the link's targets: an EditableFloatSlider links its text box to its own slider, so the value
+    keeps the key alive and every such widget -- and, through its watchers, the whole App and its
+    document -- stayed in memory after the session ended (tests/test_memory_sessions.py).
+    """
+    from panel.links import Callback
+
+    objs = list(app._layout.select()) + list(app._below.select())
+    for w in app.widgets.values():
+        objs.extend(w.select())
+    for obj in objs:
+        Callback.registry.pop(obj, None)
+
+
+def _show_below(ref):
+    app = ref()
+    if app is not None:
+        app.show_below()
 
 
 class _LazyWidgets(dict):
