@@ -62,6 +62,15 @@ def wait_for_port(port: int, t0: float, timeout: float = 120.0) -> float:
             time.sleep(0.02)
 
 
+def stop(proc: subprocess.Popen, grace: float = 30.0) -> None:
+    """Terminate a server subprocess, killing it if it has not exited after ``grace`` seconds."""
+    proc.terminate()
+    try:
+        proc.wait(grace)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
 def _round(browser, app: str | None, ready: str, all_views: bool = False) -> dict:
     port = free_port()
     cmd = [sys.executable, "-c", "import sys; from pendabsorb.cli import main; sys.exit(main())",
@@ -86,11 +95,7 @@ def _round(browser, app: str | None, ready: str, all_views: bool = False) -> dic
             out["all"] = time.perf_counter() - t0
     finally:
         page.close()
-        proc.terminate()
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop(proc)
     return out
 
 

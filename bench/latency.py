@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from coldstart import ARGS, READY, free_port, wait_for_port  # bench/ is on sys.path when run as a script
+from coldstart import ARGS, READY, free_port, stop, wait_for_port  # bench/ is on sys.path when run as a script
 
 ROOT = Path(__file__).resolve().parents[1]
 # records the time of the last keydown/click anywhere (events from shadow roots are composed)
@@ -119,11 +119,7 @@ def main(argv=None):
                 print(f"server-side compute of the last update (service, numerical + MST + chunks): {m.group(2)} ms")
         finally:
             browser.close()
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+            stop(proc, 10.0)
     ip = _in_process(args.changes)
     print(f"in-process App control change (no server: compute + source update), n = {len(ip)}: "
           f"median {statistics.median(ip):.0f} ms, p95 {_pct(ip, 0.95):.0f} ms")
