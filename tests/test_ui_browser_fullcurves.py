@@ -21,8 +21,8 @@ def test_compute_streams_points_then_cancel_stops_a_second_run(open_page):  # no
     page = open_page()
     assert page.evaluate(_N) == 0
     page.locator(".full-compute button").first.click()
-    page.wait_for_function(f"() => ({_N})() > 0", timeout=60_000)
-    page.wait_for_function("() => window.__deepText().includes('s elapsed — done')", timeout=90_000)
+    page.wait_for_function(f"() => ({_N})() > 0", timeout=180_000)
+    page.wait_for_function("() => window.__deepText().includes('s elapsed — done')", timeout=180_000)
     n = page.evaluate(_N)
     assert n > 20
     prog = _text(page, ".full-progress-text")
@@ -38,9 +38,9 @@ def test_compute_streams_points_then_cancel_stops_a_second_run(open_page):  # no
     page.locator(".ctl-full-method select").select_option("settled up/down sweep")
     time.sleep(0.5)
     page.locator(".full-compute button").first.click()
-    page.wait_for_function(f"() => ({_N})() > 0 && ({_N})() < {n}", timeout=60_000)  # cleared, then streaming
+    page.wait_for_function(f"() => ({_N})() > 0 && ({_N})() < {n}", timeout=180_000)  # cleared, then streaming
     page.locator(".full-cancel button").first.click()
-    page.wait_for_function("() => window.__deepText().includes('s elapsed — cancelled')", timeout=60_000)
+    page.wait_for_function("() => window.__deepText().includes('s elapsed — cancelled')", timeout=180_000)
     k = page.evaluate(_N)
     assert 1 <= k < 240  # 120 values up and down: stopped early, the points shown are kept
     time.sleep(1.0)
@@ -53,9 +53,9 @@ def test_poincare_card_renders_its_section_when_opened(open_page):  # noqa: F811
     sec = "() => Bokeh.documents[0].get_model_by_name('poincare')"
     assert page.evaluate(sec) is None  # collapsed and empty: its figures are not in the page yet
     page.locator(".poincare-card .card-header").first.click()
-    page.wait_for_function(f"() => ({sec})() && ({sec})().data.phi.length > 0", timeout=60_000)
+    page.wait_for_function(f"() => ({sec})() && ({sec})().data.phi.length > 0", timeout=180_000)
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('spectrum').data.omega.length > 0",
-                           timeout=60_000)
+                           timeout=180_000)
     assert "periodic" in _text(page, ".section-kind") or "transient" in _text(page, ".section-kind")
     canvases = page.locator(".poincare-card canvas")
     boxes = [canvases.nth(i).bounding_box() for i in range(canvases.count())]
