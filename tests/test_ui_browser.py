@@ -27,6 +27,7 @@ ARTIFACTS = ROOT / "artifacts"
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+BELOW = "() => Bokeh.documents[0].get_model_by_name('full_points') != null"
 READY = ("() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].get_model_by_name('run') "
          "&& Bokeh.documents[0].get_model_by_name('run').data.t.length > 0")
 LOCAL_SCHEMES = ("data", "blob", "about")
@@ -129,6 +130,9 @@ def open_page(browser, server):
         contexts.append(ctx)
         page.goto(url or server, timeout=180_000)
         page.wait_for_function(READY, timeout=180_000)
+        # the views below the first screen (resonance curve and its overlay, ...) follow once
+        # the page has reported itself rendered (progressive load)
+        page.wait_for_function(BELOW, timeout=180_000)
         _wait_idle(page)
         return page
 
