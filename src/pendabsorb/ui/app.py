@@ -143,7 +143,6 @@ class App(pn.viewable.Viewer):
         self.curve = None
         self.counts = {"recomputes": 0, "chunks_applied": 0, "stale_dropped": 0, "errors": 0, "curves": 0}
         self.compute_seconds: list[float] = []
-        self.overlay_providers: list = []  # hook for issue 5: fn(params, model, vary, start, stop) -> (x, y)
         self._guard = False
         self._executor = None
         self._closed = False
@@ -233,6 +232,10 @@ class App(pn.viewable.Viewer):
         if not column.objects:
             column.objects = [self._rows[k] for k in names]
 
+    def _show_entry_form(self):
+        scaled = self.state.entry == "scaled"
+        self._show_lazy(self._scaled_col if scaled else self._physical_col, SCALED if scaled else PHYSICAL)
+
     def _build_panes(self):
         self.error = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["error-box"],
                                    sizing_mode="stretch_width")
@@ -253,8 +256,7 @@ class App(pn.viewable.Viewer):
                                                   header_background="#eef3f8", **kw)
         self._scaled_col = pn.Column(sizing_mode="stretch_width")
         self._physical_col = pn.Column(sizing_mode="stretch_width")
-        self._show_lazy(self._scaled_col if self.state.entry == "scaled" else self._physical_col,
-                        SCALED if self.state.entry == "scaled" else PHYSICAL)
+        self._show_entry_form()
         self._mechanism = pn.Column(sizing_mode="stretch_width")
         mechanism = card("4. Mechanism", self._mechanism, collapsed=True)
         mechanism.param.watch(lambda e: e.new or self._show_lazy(self._mechanism, MECHANISM), ["collapsed"])
@@ -534,7 +536,6 @@ class App(pn.viewable.Viewer):
             fut.cancel()
         _forget_links(self)
 
-
     def _in_doc(self, apply, out):
         with set_curdoc(self._doc):
             try:
@@ -636,8 +637,7 @@ class App(pn.viewable.Viewer):
         _set(self.preset_note, st.preset_note())
         self._scaled_col.visible = st.entry == "scaled"
         self._physical_col.visible = st.entry == "physical"
-        self._show_lazy(self._scaled_col if st.entry == "scaled" else self._physical_col,
-                        SCALED if st.entry == "scaled" else PHYSICAL)
+        self._show_entry_form()
         s = p.scaled
         if st.entry == "scaled":
             other = (
@@ -807,13 +807,6 @@ class App(pn.viewable.Viewer):
         self.curve_msg.object = ("Solid: stable steady states, dashed: unstable; diamonds: folds (jumps); "
                                  "star: numerical amplitude over the last quarter of the run. " + msg)
         self.full.curve_changed()
-        _p, model, _r, vary, start, stop = key
-        for fn in self.overlay_providers:  # issue 5 hook: full-equation points
-            try:
-                x, y = fn(key[0], model, vary, start, stop)
-                v.overlay.data = {"x": np.asarray(x, float), "y": np.asarray(y, float)}
-            except Exception as exc:
-                self.curve_msg.object += f" (overlay failed: {exc})"
 
     # ------------------------------------------------------------------------------------
     # downloads

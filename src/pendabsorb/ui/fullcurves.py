@@ -266,8 +266,6 @@ class FullCurves:
                               text_font_size="11px", text_font_style="bold"))
         self.renderers = [r_phi, r_u, r_lab]
         for leg in f.legend:
-            # the figure's placeholder "full equations" entry (an empty hook source) gives way
-            leg.items = [it for it in leg.items if "full equations" not in str(getattr(it.label, "value", ""))]
             leg.items.extend([LegendItem(label="full eqs φ (● stable, ○ unstable)", renderers=[r_phi]),
                               LegendItem(label="full eqs u (■ stable, □ unstable)", renderers=[r_u]),
                               LegendItem(label="fold / PD / NS (full eqs)", renderers=[r_lab])])

@@ -11,7 +11,7 @@ Sources
             amplitudes ``A1, A2`` (physical units); locked-absorber ``phi_l, v_l``.
 ``frame``   the mechanism at the scrubber's time; ``rod`` its rod; ``ellipse`` the pivot's path.
 ``curve_s`` / ``curve_u``  stable / unstable resonance-curve points (NaN-separated);
-``folds``, ``operating``, ``overlay`` (hook for full-equation points, issue 5).
+``folds``, ``operating``.
 """
 
 from __future__ import annotations
@@ -67,7 +67,6 @@ class Views:
         self.curve_u2 = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="curve_u2")
         self.folds = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0), "label": []}, name="folds")
         self.operating = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="operating")
-        self.overlay = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="overlay")
 
         src = self.run
         cursor = dict(location=0.0, dimension="height", line_color="#2ca02c", line_width=1.5, line_dash="dotted")
@@ -124,11 +123,9 @@ class Views:
         r4 = self.fig_curve.line("x", "y", source=self.curve_u2, color=MST_COLOR, line_width=2, line_dash="dashed")
         r5 = self.fig_curve.scatter("x", "y", source=self.folds, marker="diamond", size=11, color="black")
         r6 = self.fig_curve.scatter("x", "y", source=self.operating, marker="star", size=16, color=ERR_COLOR)
-        r7 = self.fig_curve.scatter("x", "y", source=self.overlay, marker="circle", size=6, color="#2ca02c")
         _legend(self.fig_curve, [("φ amplitude, stable", [r1]), ("φ amplitude, unstable", [r2]),
                                  ("u amplitude, stable", [r3]), ("u amplitude, unstable", [r4]),
-                                 ("fold (jump)", [r5]), ("operating point (numerical)", [r6]),
-                                 ("full equations", [r7])])
+                                 ("fold (jump)", [r5]), ("operating point (numerical)", [r6])])
         self.fig_curve.add_tools(HoverTool(renderers=[r1, r2, r3, r4], tooltips=[("x", "@x"), ("amp", "@y")]))
 
         self.fig_anim = figure(title="Mechanism at the green time line",
