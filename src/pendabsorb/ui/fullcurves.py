@@ -46,13 +46,13 @@ import panel as pn
 import param
 from bokeh.document import Document
 from bokeh.models import ColumnDataSource, LabelSet, LegendItem, Range1d, Span
-from bokeh.plotting import figure
 from panel.io.state import set_curdoc
 
 from .. import limits
 from ..errors import ParameterError
 from ..orbits import compare_with_mst, follow_orbits
 from ..sweeps import SweepOptions, poincare, spectrum, strobe_period, sweep
+from .views import _fig
 
 __all__ = ["FullCurves", "FullOptions", "Target", "classify_section", "ABBREV"]
 
@@ -61,7 +61,6 @@ U_COLOR = "#ff7f0e"    # ... and of the u amplitude
 ABBREV = {"fold": "fold", "period-doubling": "PD", "neimark-sacker": "NS"}
 METHODS = {"periodic orbits + Floquet stability": "orbits", "settled up/down sweep": "sweep"}
 _POINT_KEYS = ("x", "phi", "u", "fill", "stable", "branch")
-_TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 
 
 class _Cancelled(Exception):
@@ -157,14 +156,6 @@ def classify_section(X: np.ndarray, scale: np.ndarray, periodic_forcing: bool = 
 def _empty_points() -> dict:
     return {"x": np.zeros(0), "phi": np.zeros(0), "u": np.zeros(0), "fill": np.zeros(0), "stable": np.zeros(0),
             "branch": np.zeros(0)}
-
-
-def _fig(title, x_label, y_label, **kw):
-    f = figure(title=title, x_axis_label=x_label, y_axis_label=y_label, tools=_TOOLS, height=280,
-               sizing_mode="stretch_width", output_backend="canvas", **kw)
-    f.toolbar.logo = None
-    f.title.text_font_size = "13px"
-    return f
 
 
 class _SweepAsBranch:
@@ -311,13 +302,15 @@ class FullCurves:
         self._recompute_section()
 
     def _build_section_body(self) -> list:
-        self.fig_sec_phi = _fig("Poincaré section of the pendulum: (φ, φ′) at t = kT", "φ (rad)", "φ′ (rad/s)")
+        self.fig_sec_phi = _fig("Poincaré section of the pendulum: (φ, φ′) at t = kT", "φ (rad)", "φ′ (rad/s)",
+                                height=280)
         self.fig_sec_phi.scatter("phi", "dphi", source=self.section, size=4, color=PHI_COLOR, alpha=0.7)
         self.fig_sec_u = _fig("Poincaré section of the absorber: (u − u_s, u′) at t = kT", "u − u_s (m)",
-                              "u′ (m/s)")
+                              "u′ (m/s)", height=280)
         self.fig_sec_u.scatter("v", "dv", source=self.section, size=4, color=U_COLOR, alpha=0.7)
         self.fig_spec = _fig("Amplitude spectrum of the run (Hann window)", "ω (rad/s)",
-                             "amplitude (rad for φ, m for u)", y_axis_type="log", x_range=Range1d(0, 10))
+                             "amplitude (rad for φ, m for u)", y_axis_type="log", x_range=Range1d(0, 10),
+                             height=280)
         r1 = self.fig_spec.line("omega", "phi", source=self.spec, color=PHI_COLOR, line_width=1.3)
         r2 = self.fig_spec.line("omega", "u", source=self.spec, color=U_COLOR, line_width=1.3)
         from bokeh.models import Legend
