@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pw(z, k):
     r = 1.0 + 0.0j
     for _ in range(k):
@@ -23,12 +23,12 @@ def _pw(z, k):
     return r
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _mono(z, mono, k):
     return (_pw(z[0], mono[k, 0]) * _pw(z[1], mono[k, 1]) * _pw(z[2], mono[k, 2]) * _pw(z[3], mono[k, 3]))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _m4(z0, z1, z2, z3, mono, k):
     return _pw(z0, mono[k, 0]) * _pw(z1, mono[k, 1]) * _pw(z2, mono[k, 2]) * _pw(z3, mono[k, 3])
 
@@ -145,7 +145,7 @@ def integrate_rk4(tgrid, x0, modc, amp, mono, lam, hmax, out):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _powers(z, out, row):
     out[row, 0] = 1.0
     for e in range(1, out.shape[1]):
