@@ -207,6 +207,199 @@ def reconstruct(t, xB, lam, serc, var, mono, freq, w, out):
 
 
 @njit(cache=True)
+def reconstruct_tables(t, xB, lam, serc, var, umono, mi, ufreq, fi, w, out, polar):
+    """Like :func:`reconstruct`, over tables of the distinct monomials and frequency vectors.
+
+    ``umono``/``ufreq`` hold the distinct rows of the terms' monomials and frequency vectors,
+    ``mi``/``fi`` each term's row in them: per time every distinct monomial and exponential
+    product is formed once and each term costs one complex product and a real part; samples
+    are processed in blocks, real and imaginary parts in separate arrays (vectorised loops).  Factors
+    that are exactly 1 are not formed: ``exp(i lam_j t)`` when ``lam_j == 0`` and
+    ``exp(i w_b t)`` when ``w_b == 0`` (a base frequency equal to an earlier one reuses its
+    exponential).  Pointwise in ``t``: any slice of the grid gives the same values as the whole.
+
+    ``polar`` of shape (4, len(t)) also receives ``2|A_1|, 2|A_2|, arg A_1, arg A_2`` (the
+    phases wrapped, see :func:`unwrap_rows`); of shape (2, len(t)) only the amplitudes; of
+    shape (0, 0) nothing.
+    """
+    nt = t.shape[0]
+    nk = serc.shape[0]
+    nm = umono.shape[0]
+    nf = ufreq.shape[0]
+    NB = max(1, min(256, nt))  # a block of samples: the tables of one block stay in L1
+    pmax = 1
+    fmax = 1
+    for u in range(nm):
+        for q in range(4):
+            pmax = max(pmax, umono[u, q])
+    for u in range(nf):
+        for q in range(4):
+            fmax = max(fmax, abs(ufreq[u, q]))
+    used = np.zeros(4, dtype=np.bool_)
+    for u in range(nf):
+        for q in range(4):
+            if ufreq[u, q] != 0:
+                used[q] = True
+    same = np.empty(4, dtype=np.int64)  # -1: own exponential; -2: w == 0 (all ones); else an earlier base
+    for b in range(4):
+        same[b] = -1
+        if w[b] == 0.0:
+            same[b] = -2
+        else:
+            for c in range(b):
+                if w[c] == w[b] and used[c]:
+                    same[b] = c
+                    break
+    ne = 2 * fmax + 1
+    # real and imaginary parts apart, samples last: the loops over a block vectorise
+    Pr = np.ones((4, pmax + 1, NB))  # powers of A1, conj A1, A2, conj A2
+    Pi = np.zeros((4, pmax + 1, NB))
+    Er = np.ones((4, ne, NB))  # exp(i e w_b t), e = -fmax..fmax
+    Ei = np.zeros((4, ne, NB))
+    Mr = np.empty((nm, NB))  # distinct monomials
+    Mi = np.empty((nm, NB))
+    Fr = np.empty((nf, NB))  # distinct frequency products
+    Fi = np.empty((nf, NB))
+    acc = np.empty((4, NB))
+    npol = polar.shape[0]
+    for b0 in range(0, nt, NB):
+        nb = min(NB, nt - b0)
+        for i in range(nb):
+            ti = t[b0 + i]
+            A1 = complex(xB[b0 + i, 0], xB[b0 + i, 1])
+            if lam[0] != 0.0:
+                A1 = A1 * np.exp(1j * lam[0] * ti)
+            A2 = complex(xB[b0 + i, 2], xB[b0 + i, 3])
+            if lam[1] != 0.0:
+                A2 = A2 * np.exp(1j * lam[1] * ti)
+            if npol >= 2:
+                polar[0, b0 + i] = 2.0 * abs(A1)
+                polar[1, b0 + i] = 2.0 * abs(A2)
+                if npol >= 4:
+                    polar[2, b0 + i] = np.arctan2(A1.imag, A1.real)
+                    polar[3, b0 + i] = np.arctan2(A2.imag, A2.real)
+            Pr[0, 1, i] = A1.real
+            Pi[0, 1, i] = A1.imag
+            Pr[1, 1, i] = A1.real
+            Pi[1, 1, i] = -A1.imag
+            Pr[2, 1, i] = A2.real
+            Pi[2, 1, i] = A2.imag
+            Pr[3, 1, i] = A2.real
+            Pi[3, 1, i] = -A2.imag
+            for b in range(4):
+                if not used[b] or same[b] != -1:
+                    continue
+                eb = np.exp(1j * w[b] * ti)
+                Er[b, fmax + 1, i] = eb.real
+                Ei[b, fmax + 1, i] = eb.imag
+        for q in range(4):
+            for e in range(2, pmax + 1):
+                for i in range(nb):
+                    ar = Pr[q, e - 1, i]
+                    ai = Pi[q, e - 1, i]
+                    br = Pr[q, 1, i]
+                    bi = Pi[q, 1, i]
+                    Pr[q, e, i] = ar * br - ai * bi
+                    Pi[q, e, i] = ar * bi + ai * br
+        for b in range(4):
+            if not used[b] or same[b] == -2:
+                continue
+            if same[b] >= 0:
+                for e in range(ne):
+                    for i in range(nb):
+                        Er[b, e, i] = Er[same[b], e, i]
+                        Ei[b, e, i] = Ei[same[b], e, i]
+                continue
+            for e in range(1, fmax + 1):
+                for i in range(nb):
+                    if e > 1:
+                        ar = Er[b, fmax + e - 1, i]
+                        ai = Ei[b, fmax + e - 1, i]
+                        br = Er[b, fmax + 1, i]
+                        bi = Ei[b, fmax + 1, i]
+                        Er[b, fmax + e, i] = ar * br - ai * bi
+                        Ei[b, fmax + e, i] = ar * bi + ai * br
+                    Er[b, fmax - e, i] = Er[b, fmax + e, i]
+                    Ei[b, fmax - e, i] = -Ei[b, fmax + e, i]
+        for u in range(nm):
+            m0 = umono[u, 0]
+            m1 = umono[u, 1]
+            m2 = umono[u, 2]
+            m3 = umono[u, 3]
+            for i in range(nb):
+                ar = Pr[0, m0, i]
+                ai = Pi[0, m0, i]
+                br = Pr[1, m1, i]
+                bi = Pi[1, m1, i]
+                xr = ar * br - ai * bi
+                xi = ar * bi + ai * br
+                ar = Pr[2, m2, i]
+                ai = Pi[2, m2, i]
+                br = Pr[3, m3, i]
+                bi = Pi[3, m3, i]
+                yr = ar * br - ai * bi
+                yi = ar * bi + ai * br
+                Mr[u, i] = xr * yr - xi * yi
+                Mi[u, i] = xr * yi + xi * yr
+        for u in range(nf):
+            m0 = fmax + ufreq[u, 0]
+            m1 = fmax + ufreq[u, 1]
+            m2 = fmax + ufreq[u, 2]
+            m3 = fmax + ufreq[u, 3]
+            for i in range(nb):
+                ar = Er[0, m0, i]
+                ai = Ei[0, m0, i]
+                br = Er[1, m1, i]
+                bi = Ei[1, m1, i]
+                xr = ar * br - ai * bi
+                xi = ar * bi + ai * br
+                ar = Er[2, m2, i]
+                ai = Ei[2, m2, i]
+                br = Er[3, m3, i]
+                bi = Ei[3, m3, i]
+                yr = ar * br - ai * bi
+                yi = ar * bi + ai * br
+                Fr[u, i] = xr * yr - xi * yi
+                Fi[u, i] = xr * yi + xi * yr
+        for v in range(4):
+            for i in range(nb):
+                acc[v, i] = 0.0
+        for k in range(nk):
+            sr = serc[k].real
+            si = serc[k].imag
+            m = mi[k]
+            f = fi[k]
+            v = var[k]
+            for i in range(nb):
+                cr = sr * Mr[m, i] - si * Mi[m, i]
+                ci = sr * Mi[m, i] + si * Mr[m, i]
+                acc[v, i] += cr * Fr[f, i] - ci * Fi[f, i]
+        for v in range(4):
+            for i in range(nb):
+                out[v, b0 + i] = acc[v, i]
+
+
+@njit(cache=True)
+def unwrap_rows(ph, r0, r1):
+    """``numpy.unwrap`` (period 2 pi) of rows ``r0:r1`` of ``ph``, in place."""
+    n = ph.shape[1]
+    pi = np.pi
+    for r in range(r0, r1):
+        corr = 0.0
+        prev = ph[r, 0] if n else 0.0
+        for i in range(1, n):
+            cur = ph[r, i]
+            dd = cur - prev
+            prev = cur
+            ddmod = (dd + pi) % (2.0 * pi) - pi
+            if ddmod == -pi and dd > 0:
+                ddmod = pi
+            if abs(dd) >= pi:
+                corr += ddmod - dd
+            ph[r, i] = cur + corr
+
+
+@njit(cache=True)
 def newton_starts(starts, modc, amp, mono, lam, tol, maxit, out, ok):
     """Newton from each row of ``starts`` on dB/dt = 0; converged roots in ``out``, flags in ``ok``."""
     r = np.empty(4)

@@ -79,34 +79,65 @@ def fold_series(fold, serc: np.ndarray) -> np.ndarray:
     return np.add.reduceat(serc[..., order], starts, axis=-1) * fac
 
 
-def series_at(ev: Evaluated, t: np.ndarray, xB: np.ndarray) -> np.ndarray:
-    """gamma, dgamma/dt, xi, dxi/dt (rows) at times t with rotating-frame amplitudes xB (rows of t)."""
+@cache
+def _series_tables(case: Case):
+    """The folded series as tables of distinct monomials and frequency vectors (for the kernel).
+
+    Returns ``(fold, var, umono, mi, ufreq, fi)``: term ``k`` of the half series is
+    ``umono[mi[k]]`` times ``exp(i ufreq[fi[k]] . w t)``; see :func:`numeric.reconstruct_tables`.
+    """
+    fold, var, mono, freq = _half_series(case)
+    umono, mi = np.unique(mono, axis=0, return_inverse=True)
+    ufreq, fi = np.unique(freq, axis=0, return_inverse=True)
+    return (fold, var, np.ascontiguousarray(umono, dtype=np.int64), np.ascontiguousarray(mi.ravel(), dtype=np.int64),
+            np.ascontiguousarray(ufreq, dtype=np.int64), np.ascontiguousarray(fi.ravel(), dtype=np.int64))
+
+
+_NO_POLAR = np.empty((0, 0))
+
+
+def _series(ev: Evaluated, half: np.ndarray, t: np.ndarray, xB: np.ndarray, polar=_NO_POLAR) -> np.ndarray:
+    """:func:`series_at` with the half-series coefficients ``half`` already folded (``polar``: see the kernel)."""
+    _, var, umono, mi, ufreq, fi = _series_tables(ev.case)
     out = np.empty((4, len(t)))
-    fold, var, mono, freq = _half_series(ev.case)
-    N.reconstruct(np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(xB), ev.lam, fold_series(fold, ev.serc),
-                  var, mono, freq, ev.omega, out)
+    N.reconstruct_tables(t, xB, ev.lam, half, var, umono, mi, ufreq, fi, ev.omega, out, polar)
     return out
 
 
-def _initial_amplitudes(ev: Evaluated, target: np.ndarray):
-    """Newton on A(0) = B(0) so that (gamma, dgamma, xi, dxi)(0) of the series meet ``target``."""
+def series_at(ev: Evaluated, t: np.ndarray, xB: np.ndarray) -> np.ndarray:
+    """gamma, dgamma/dt, xi, dxi/dt (rows) at times t with rotating-frame amplitudes xB (rows of t)."""
+    fold = _series_tables(ev.case)[0]
+    return _series(ev, fold_series(fold, ev.serc), np.ascontiguousarray(t, dtype=float),
+                   np.ascontiguousarray(xB, dtype=float))
+
+
+def _initial_amplitudes(ev: Evaluated, target: np.ndarray, half: np.ndarray | None = None):
+    """Newton on A(0) = B(0) so that (gamma, dgamma, xi, dxi)(0) of the series meet ``target``.
+
+    Each iteration evaluates the series at x and at its four forward-difference neighbours in
+    one kernel call (the kernel is pointwise: the same values as five separate calls).
+    """
+    if half is None:
+        half = fold_series(_series_tables(ev.case)[0], ev.serc)
     w1, w2 = ev.omega[0], ev.omega[1]
     x = np.array([target[0] / 2, -target[1] / (2 * w1), target[2] / 2, -target[3] / (2 * w2)])
-    t0 = np.zeros(1)
+    t0 = np.zeros(5)
+    X = np.empty((5, 4))
+    hs = np.empty(4)
     scale = max(1.0, float(np.max(np.abs(target))))
     it = 0
     ok = False
     for it in range(1, 31):  # noqa: B007 (it is the count reported)
-        f = series_at(ev, t0, x[None, :])[:, 0] - target
+        X[:] = x
+        for q in range(4):
+            hs[q] = 1e-7 * max(1.0, abs(x[q]))
+            X[q + 1, q] += hs[q]
+        S = _series(ev, half, t0, X)
+        f = S[:, 0] - target
         if np.max(np.abs(f)) < 1e-13 * scale:
             ok = True
             break
-        J = np.empty((4, 4))
-        for q in range(4):
-            h = 1e-7 * max(1.0, abs(x[q]))
-            xp = x.copy()
-            xp[q] += h
-            J[:, q] = (series_at(ev, t0, xp[None, :])[:, 0] - target - f) / h
+        J = ((S[:, 1:] - target[:, None]) - f[:, None]) / hs
         try:
             dx = np.linalg.solve(J, -f)
         except np.linalg.LinAlgError:
@@ -242,17 +273,122 @@ def solve(params: Parameters, *, model: str = "centered", resonance: str = "prim
             raise ParameterError("t_end", t_end, "t_end > 0 s")
         t = np.linspace(0.0, float(t_end), int(points))
     else:
-        t = np.ascontiguousarray(t, dtype=float)
-        if t.ndim != 1 or t.size < 1 or not np.all(np.isfinite(t)) or t[0] < 0 or np.any(np.diff(t) < 0):
-            raise ParameterError("t", "<array>", "a 1-D ascending array of finite times >= 0 s")
+        t = _check_grid(t)
     return _solve_impl(case, params, t)
 
 
-def _solve_impl(case: Case, params: Parameters, t: np.ndarray) -> MSTSolution:
+def _check_grid(t) -> np.ndarray:
+    t = np.ascontiguousarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 1 or not np.all(np.isfinite(t)) or t[0] < 0 or np.any(np.diff(t) < 0):
+        raise ParameterError("t", "<array>", "a 1-D ascending array of finite times >= 0 s")
+    return t
+
+
+def modulate(params: Parameters, *, model: str = "centered", resonance: str = "primary", t) -> Modulation:
+    """The solved modulation equations of ``model`` under ``resonance`` on the grid ``t``.
+
+    The part of :func:`solve` that does not depend on which output samples are wanted:
+    coefficients, initial amplitudes and the slow flow ``B(t)`` on the whole grid.  The series
+    is then evaluated on any slice with :meth:`Modulation.columns` (pointwise in t: consecutive
+    slices give exactly the values of the whole grid), and :meth:`Modulation.solution` is
+    ``solve(params, model=model, resonance=resonance, t=t)``.  For a consumer that streams a
+    run in chunks (the dashboard's service) and pays for the solution once.
+
+    Raises
+    ------
+    ParameterError
+        Bad params, model, resonance set or grid.
+    """
+    if not isinstance(params, Parameters):
+        raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
+    return _modulate_impl(get_case(model, resonance), params, _check_grid(t))
+
+
+@dataclass(frozen=True)
+class Modulation:
+    """Solved slow flow of one case and parameter set on a time grid (see :func:`modulate`).
+
+    Attributes
+    ----------
+    case : Case
+    params : Parameters
+    ev : Evaluated
+        The numeric coefficients.
+    t : ndarray
+        The grid (s).
+    xB : ndarray, shape (len(t), 4)
+        Rotating-frame amplitudes ``(Re B1, Im B1, Re B2, Im B2)`` at ``t``.
+    half : ndarray
+        Folded series coefficients (one per conjugate pair).
+    converged : bool
+        The initial amplitudes meet the initial state.
+    newton_iterations, rk4_steps : int
+    """
+
+    case: Case
+    params: Parameters
+    ev: Evaluated
+    t: np.ndarray
+    xB: np.ndarray
+    half: np.ndarray
+    converged: bool
+    newton_iterations: int
+    rk4_steps: int
+
+    def columns(self, start: int = 0, stop: int | None = None, phases: bool = False) -> dict:
+        """``phi, dphi, u, du, gamma, xi, a1, a2`` on samples ``[start, stop)`` of the grid.
+
+        ``phases`` adds ``arg1, arg2``: the phases of ``A_1, A_2`` wrapped to (-pi, pi] (unwrapped
+        over the whole grid they are :meth:`solution`'s ``theta1, theta2``).
+        """
+        sl = slice(start, stop)
+        t = self.t[sl]
+        pol = np.empty((4 if phases else 2, t.shape[0]))
+        ser = _series(self.ev, self.half, t, self.xB[sl], pol)
+        e = self.params.eps
+        us = float(self.ev.inputs[7])
+        out = {"phi": e * ser[0], "dphi": e * ser[1], "u": us + e * ser[2], "du": e * ser[3], "gamma": ser[0],
+               "xi": ser[2], "a1": pol[0], "a2": pol[1]}
+        if phases:
+            out["arg1"], out["arg2"] = pol[2], pol[3]
+        return out
+
+    def assess(self, cols: dict) -> tuple[str, str, list]:
+        """``(status, message, validity)`` from the whole grid's columns ``cols`` (:meth:`columns`).
+
+        Finite ``phi, dphi, u, du`` is finite series (``eps <= 0.5``, ``u_s`` finite).
+        """
+        finite = all(bool(np.all(np.isfinite(cols[k]))) for k in ("phi", "dphi", "u", "du"))
+        amps = (float(np.max(cols["a1"])), float(np.max(cols["a2"]))) if finite else None
+        warn = validity_warnings(self.params, self.ev, amps)
+        if not self.converged:
+            warn.insert(0, "the initial amplitudes could not be solved to meet the initial state exactly")
+        status = "failed" if not finite else ("warning" if warn else "ok")
+        msg = {"ok": "third-order solution within its assumptions", "warning": f"{len(warn)} validity warning(s)",
+               "failed": "the modulation equations blew up (amplitudes not finite)"}[status]
+        return status, msg, warn
+
+    def solution(self) -> MSTSolution:
+        """The :class:`MSTSolution` on the whole grid."""
+        c = self.columns(phases=True)
+        status, msg, warn = self.assess(c)
+        th = np.stack([c["arg1"], c["arg2"]])
+        N.unwrap_rows(th, 0, 2)
+        case, ev = self.case, self.ev
+        return MSTSolution(t=self.t, phi=c["phi"], dphi=c["dphi"], u=c["u"], du=c["du"], gamma=c["gamma"],
+                           xi=c["xi"], a1=c["a1"], a2=c["a2"], theta1=th[0], theta2=th[1], status=status,
+                           message=msg, validity=warn, params=self.params, model=case.model,
+                           resonance=case.resonance,
+                           counts={"newton_iterations": self.newton_iterations, "rk4_steps": self.rk4_steps,
+                                   "terms_modulation": int(len(ev.modc)), "terms_series": int(len(ev.serc))})
+
+
+def _modulate_impl(case: Case, params: Parameters, t: np.ndarray) -> Modulation:
     ev = evaluate(case, params)
+    half = fold_series(_series_tables(case)[0], ev.serc)
     e = params.eps
     target = np.array([params.phi0 / e, params.dphi0 / e, params.u0 / e, params.du0 / e])
-    x0, ok, it = _initial_amplitudes(ev, target)
+    x0, ok, it = _initial_amplitudes(ev, target, half)
     xB = np.empty((len(t), 4))
     J = np.empty((4, 4))
     N.mod_jac(x0, ev.modc, case.MOD_AMP, case.MOD_MONO, ev.lam, J)
@@ -260,22 +396,8 @@ def _solve_impl(case: Case, params: Parameters, t: np.ndarray) -> MSTSolution:
     # h * rate <= 0.002: RK4 and its Hermite output stay well below the O(eps^3) truncation error
     hmax = 0.002 / rate
     steps = N.integrate_rk4(t, x0, ev.modc, case.MOD_AMP, case.MOD_MONO, ev.lam, hmax, xB)
-    ser = series_at(ev, t, xB)
-    e = params.eps
-    A1 = (xB[:, 0] + 1j * xB[:, 1]) * np.exp(1j * ev.lam[0] * t)
-    A2 = (xB[:, 2] + 1j * xB[:, 3]) * np.exp(1j * ev.lam[1] * t)
-    a1, a2 = 2 * np.abs(A1), 2 * np.abs(A2)
-    th1, th2 = np.unwrap(np.angle(A1)), np.unwrap(np.angle(A2))
-    finite = bool(np.all(np.isfinite(ser)))
-    warn = validity_warnings(params, ev, (float(np.max(a1)), float(np.max(a2))) if finite else None)
-    if not ok:
-        warn.insert(0, "the initial amplitudes could not be solved to meet the initial state exactly")
-    status = "failed" if not finite else ("warning" if warn else "ok")
-    msg = {"ok": "third-order solution within its assumptions", "warning": f"{len(warn)} validity warning(s)",
-           "failed": "the modulation equations blew up (amplitudes not finite)"}[status]
-    us = float(ev.inputs[7])
-    return MSTSolution(t=t, phi=e * ser[0], dphi=e * ser[1], u=us + e * ser[2], du=e * ser[3], gamma=ser[0],
-                       xi=ser[2], a1=a1, a2=a2, theta1=th1, theta2=th2, status=status, message=msg, validity=warn,
-                       params=params, model=case.model, resonance=case.resonance,
-                       counts={"newton_iterations": it, "rk4_steps": int(steps), "terms_modulation": int(len(ev.modc)),
-                               "terms_series": int(len(ev.serc))})
+    return Modulation(case, params, ev, t, xB, half, bool(ok), int(it), int(steps))
+
+
+def _solve_impl(case: Case, params: Parameters, t: np.ndarray) -> MSTSolution:
+    return _modulate_impl(case, params, t).solution()
