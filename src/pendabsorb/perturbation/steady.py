@@ -15,7 +15,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .. import continuation as C
 from ..errors import ParameterError
@@ -254,6 +253,9 @@ def _inputs_along(case: Case, params: Parameters, vary: str, values: np.ndarray)
         rel = [n for n in sets.parse(case.resonance) if sets.RELATIONS[n][2] == "sigma2"][0]
         inp[13] = (w1 if rel == "pivot-pendulum" else w2) + e**2 * values
     elif vary == "sigma3":
+        # scipy.optimize costs ~0.35 s to import: only this branch needs it, not a server's start
+        from scipy.optimize import brentq
+
         from . import sets
 
         rel = [n for n in sets.parse(case.resonance) if sets.RELATIONS[n][2] == "sigma3"][0]
