@@ -1,14 +1,15 @@
 """Third-order multiple scales for the elliptic-pivot pendulum with a sliding absorber.
 
-Public API: :func:`solve` (time solution), :func:`modulation_equations` (LaTeX/text),
+Public API: :func:`solve` (time solution), :func:`modulate` (its slow flow, solved once, for a
+consumer that evaluates the series chunk by chunk), :func:`modulation_equations` (LaTeX/text),
 :func:`steady_states`, :func:`resonance_curve`, :data:`RESONANCES`.
 This package imports numpy, scipy, numba and sympy only (sympy only when deriving).
 """
 
 from .sets import RESONANCES
-from .solution import MSTSolution, solve
+from .solution import Modulation, MSTSolution, modulate, solve
 
-__all__ = ["RESONANCES", "MSTSolution", "solve"]
+__all__ = ["RESONANCES", "MSTSolution", "Modulation", "modulate", "solve"]
 from .steady import ResonanceBranch, ResonanceCurve, SteadyState, resonance_curve, steady_states  # noqa: E402
 
 __all__ += ["ResonanceBranch", "ResonanceCurve", "SteadyState", "resonance_curve", "steady_states"]
