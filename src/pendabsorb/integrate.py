@@ -614,6 +614,53 @@ class Trajectory:
         }
 
 
+def samples(params: Parameters, model: str, t_eval, y0=None, *, rtol: float = 1e-9, atol: float = 1e-11,
+            max_steps: int = MAX_STEPS_DEFAULT):
+    """The full equations of ``model`` sampled at ``t_eval``: the lean twin of :func:`simulate`.
+
+    For a consumer that streams a run in chunks (the dashboard's service): the output times are
+    taken as given (a slice of the run's grid, not a ``linspace`` rebuilt from its ends) and
+    no :class:`Trajectory` is built -- no energy, no Cartesian positions, no copies of the
+    columns.  The same kernel, tolerances, checks and messages as :func:`simulate`.
+
+    Parameters
+    ----------
+    params : Parameters
+    model : str
+        One of :data:`pendabsorb.parameters.MODELS`.
+    t_eval : array_like
+        Non-decreasing output times (s), at least 2, ``t_eval[-1] > t_eval[0]``; the run starts
+        at ``t_eval[0]``.
+    y0 : array_like of 4 floats, optional
+        State at ``t_eval[0]``; default :func:`pendabsorb.models.initial_state`.
+    rtol, atol, max_steps
+        As for :func:`simulate`.
+
+    Returns
+    -------
+    Y : ndarray, shape (n_out, 4)
+        ``[phi, dphi, u, du]`` at ``t_eval[:n_out]`` (fewer rows when the run stopped early).
+    status : str
+        As ``Trajectory.status``.
+    message : str
+        As ``Trajectory.message``.
+    """
+    if not isinstance(params, Parameters):
+        raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
+    _check_model(model)
+    if y0 is None:
+        y0 = models.initial_state(params, model)
+    else:
+        y0 = np.array(y0, dtype=np.float64).ravel()
+        if y0.shape != (4,) or not np.all(np.isfinite(y0)):
+            raise ParameterError("y0", y0.tolist(), "4 finite values [phi, dphi, u, du]")
+    Y, n_out, status, _, n_acc, n_rej, n_rhs, t_reached = _integrate_checked(
+        models.MODEL_ID[model], y0, models.pack(params, model), t_eval, rtol, atol, max_steps, PHI_MAX, Y_MAX, None)
+    t_end = float(t_eval[-1])
+    return (Y[:n_out], STATUS_NAMES[status],
+            _message(status, t_reached, t_end, n_acc, n_rej, n_rhs, int(max_steps), PHI_MAX))
+
+
 def simulate(params: Parameters, *, model: str = "centered", t_end: float = 100.0, points: int = 2001,
              rtol: float = 1e-9, atol: float = 1e-11, max_steps: int = MAX_STEPS_DEFAULT, y0=None,
              t_start: float = 0.0) -> Trajectory:
