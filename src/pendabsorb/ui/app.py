@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import html
 import io
 import json
 import math
@@ -41,6 +42,7 @@ from ..errors import ParameterError
 from ..parameters import MODEL_NOTES, MODELS, export_dict
 from ..presets import PRESETS
 from ..presets import preset as make_preset
+from . import bokeh_patches
 from .fullcurves import FullCurves, Target
 from .state import NUMERIC, PHYSICAL, RUN, SCALED, LabState, doc, label
 from .views import RUN_COLUMNS, Views
@@ -61,6 +63,9 @@ MECHANISM = ("M", "m", "ell", "ell0", "k1", "k2")
 # the hidden entry form, the collapsed cards and the views below the first screen are empty
 # columns until first shown: by design, not the mistake Bokeh's W-1002 warns of (once per session)
 silence(EMPTY_LAYOUT, True)
+
+
+bokeh_patches.install()  # one cached model-reference map per document for every PATCH-DOC message
 _VARY_LABEL = {"Omega1": "Ω₁ (rad/s)", "Omega": "Ω (rad/s)", "F": "F* (N m)", "a": "a (m)", "b": "b (m)"}
 _SPEEDS = {"×1": 1, "×5": 5, "×25": 25}
 
@@ -243,12 +248,15 @@ class App(pn.viewable.Viewer):
         self.status = pn.pane.HTML("", css_classes=["status-line"], margin=(10, 10))
         self.model_note = pn.pane.Markdown("", css_classes=["model-note"], styles={"font-size": "12px"})
         self.preset_note = pn.pane.Markdown("", css_classes=["preset-note"], styles={"font-size": "12px"})
-        self.other_form = pn.pane.Markdown("", css_classes=["other-form"], styles={"font-size": "12px"})
+        # HTML, not Markdown, for the panes rewritten on every move: markdown-it parsing them was ~5 %
+        # of a loaded server's CPU per move (py-spy, bench/load.py)
+        self.other_form = pn.pane.HTML("", css_classes=["other-form"], styles={"font-size": "12px"})
         self.validity = pn.pane.Alert("", alert_type="success", css_classes=["validity"], sizing_mode="stretch_width")
-        self.info = pn.pane.Markdown("", css_classes=["info-table"], sizing_mode="stretch_width")
+        self.info = pn.pane.HTML("", css_classes=["info-table"], sizing_mode="stretch_width",
+                                 stylesheets=[_TABLE_CSS])
         self.latex = pn.pane.LaTeX("", css_classes=["equations"], sizing_mode="stretch_width",
                                    styles={"font-size": "12px", "overflow-x": "auto", "max-width": "100%"})
-        self.curve_msg = pn.pane.Markdown("", css_classes=["curve-msg"], styles={"font-size": "12px"})
+        self.curve_msg = pn.pane.HTML("", css_classes=["curve-msg"], styles={"font-size": "12px"})
 
     def _build_layout(self):
         w = self._rows = _LazyWidgets(self._make_row)
@@ -537,7 +545,9 @@ class App(pn.viewable.Viewer):
         _forget_links(self)
 
     def _in_doc(self, apply, out):
-        with set_curdoc(self._doc):
+        # one held batch per callback: Panel sends a held batch as one PATCH-DOC message, and each
+        # message costs a serializer over every synced model (bokeh's patch_doc.create)
+        with set_curdoc(self._doc), pn.io.hold(self._doc):
             try:
                 apply(out)
             except Exception as exc:  # never leave the page dead: report and keep the last plots
@@ -545,7 +555,7 @@ class App(pn.viewable.Viewer):
                 self._show_error(f"internal error: {type(exc).__name__}: {exc}")
 
     def _pump_in_doc(self, job):
-        with set_curdoc(self._doc):
+        with set_curdoc(self._doc), pn.io.hold(self._doc):
             self._pump(job)
 
     def _pump(self, job):
@@ -621,7 +631,7 @@ class App(pn.viewable.Viewer):
 
     def _after_pause(self, generation):
         if self.service.is_current(generation):
-            with set_curdoc(self._doc):
+            with set_curdoc(self._doc), pn.io.hold(self._doc):
                 # the Poincare section integrates in a thread (holding the GIL): after the pause too
                 self.full.trajectory_changed(self.params, self.state.model, self.result.full)
                 self._update_curve()
@@ -641,13 +651,13 @@ class App(pn.viewable.Viewer):
         s = p.scaled
         if st.entry == "scaled":
             other = (
-                "**Physical values (follow from ε and the hatted values):** "
+                "<b>Physical values (follow from ε and the hatted values):</b> "
                 f"C₁ = {p.C1:.4g} N m s, C₂ = {p.C2:.4g} N s/m, F* = {p.F:.4g} N m, a = {p.a:.4g} m, b = {p.b:.4g} m, "
                 f"φ(0) = {p.phi0:.4g} rad, φ′(0) = {p.dphi0:.4g} rad/s, u(0) − u_s = {p.u0:.4g} m, "
                 f"u′(0) = {p.du0:.4g} m/s")
         else:
             other = (
-                "**Scaled values (at this ε):** "
+                "<b>Scaled values (at this ε):</b> "
                 f"ĉ₁ = {s.c1_hat:.4g}, ĉ₂ = {s.c2_hat:.4g}, f̂ = {s.f_hat:.4g}, â = {s.a_hat:.4g}, b̂ = {s.b_hat:.4g}, "
                 f"γ(0) = {s.gamma0:.4g}, γ′(0) = {s.dgamma0:.4g}, ξ(0) = {s.xi0:.4g}, ξ′(0) = {s.dxi0:.4g}")
         for r in self.views.locked_renderers:
@@ -660,7 +670,7 @@ class App(pn.viewable.Viewer):
         fa.x_range.start, fa.x_range.end = -L, L
         fa.y_range.start, fa.y_range.end = -L - 0.1, 0.25 * L
         _set(self.other_form, other)
-        _set(self.info, _info_markdown(p, model))
+        _set(self.info, _info_html(p, model))
 
     def _update_frame(self, i):
         res = self.result
@@ -770,7 +780,7 @@ class App(pn.viewable.Viewer):
             v.operating.data = {"x": [getattr(p, vary)], "y": [amp]}
         eng = svc.perturbation_engine()
         if eng is None or not hasattr(eng, "resonance_curve"):
-            self.curve_msg.object = ("**Resonance curve:** perturbation engine not available yet; the star is "
+            self.curve_msg.object = ("<b>Resonance curve:</b> perturbation engine not available yet; the star is "
                                      "the numerical amplitude over the last quarter of the run.")
             self._apply_curve(None, None)
             return
@@ -791,7 +801,7 @@ class App(pn.viewable.Viewer):
                 s.data = {"x": np.zeros(0), "y": np.zeros(0)}
             v.folds.data = {"x": np.zeros(0), "y": np.zeros(0), "label": []}
             if curve is not None:
-                self.curve_msg.object = f"**Resonance curve not available:** {curve}"
+                self.curve_msg.object = f"<b>Resonance curve not available:</b> {html.escape(str(curve))}"
             return
         self._curve_cache[key] = curve
         if key[0] != self.params:  # a newer parameter set arrived meanwhile: its own curve follows
@@ -803,7 +813,7 @@ class App(pn.viewable.Viewer):
             v.curve_s.data, v.curve_u.data = d["phi_s"], d["phi_u"]
             v.curve_s2.data, v.curve_u2.data = d["u_s"], d["u_u"]
             v.folds.data = d["folds"]
-        msg = str(getattr(curve, "message", "") or "")
+        msg = html.escape(str(getattr(curve, "message", "") or ""))
         self.curve_msg.object = ("Solid: stable steady states, dashed: unstable; diamonds: folds (jumps); "
                                  "star: numerical amplitude over the last quarter of the run. " + msg)
         self.full.curve_changed()
@@ -1004,26 +1014,39 @@ def _curve_data(curve) -> dict:
     return out
 
 
-def _info_markdown(p, model) -> str:
+_TABLE_CSS = """
+table { border-collapse: collapse; margin: 2px 0 12px 0; font-size: 13px; }
+th, td { border-bottom: 1px solid #dde3ea; padding: 3px 10px; text-align: left; }
+th { background: #f3f6f9; font-weight: 600; }
+"""
+
+
+def _html_table(head, rows) -> str:
+    cell = lambda tag, x: f"<{tag}>{html.escape(str(x))}</{tag}>"
+    out = ["<table><thead><tr>", *(cell("th", h) for h in head), "</tr></thead><tbody>"]
+    for r in rows:
+        out += ["<tr>", *(cell("td", x) for x in r), "</tr>"]
+    return "".join(out + ["</tbody></table>"])
+
+
+def _info_html(p, model) -> str:
     r = p.reduced
-    rows = [
+    reduced = [
         ("β = m/(ℓ²(m+M))", f"{r.beta:.5g} 1/m²"), ("ℓc (equivalent length)", f"{r.ellc:.5g} m"),
         ("W₁ = √(g/ℓc)", f"{r.W1:.5g} rad/s"), ("c₁ = C₁/(ℓ²(m+M))", f"{r.c1:.5g} 1/s"),
         ("c₂ = C₂/m", f"{r.c2:.5g} 1/s"), ("f = F*/(ℓ²(m+M))", f"{r.f:.5g} 1/s²"),
         ("ω₂ = √(k₁/m)", f"{r.omega2:.5g} rad/s"), ("α = k₂/m", f"{r.alpha:.5g} 1/(m² s²)"),
     ]
-    lines = ["| reduced parameter (Eq. 5) | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows]
-    lines += ["", "| model | u_s (m) | ω₁ (rad/s) | ω₂ (rad/s) |", "|---|---|---|---|",
-              f"| Eq. (5) | 0 | {r.omega1_eq5:.6g} | {r.omega2:.6g} |"]
+    freqs = [("Eq. (5)", "0", f"{r.omega1_eq5:.6g}", f"{r.omega2:.6g}")]
     for mo in MODELS:
         mark = " ← in use" if mo == model else ""
-        lines.append(f"| {mo}{mark} | {r.u_s[mo]:.4g} | {r.omega1_lin[mo]:.6g} | {r.omega2_lin[mo]:.6g} |")
-    lines += ["", "| resonance | relation | detuning σ |", "|---|---|---|"]
+        freqs.append((f"{mo}{mark}", f"{r.u_s[mo]:.4g}", f"{r.omega1_lin[mo]:.6g}", f"{r.omega2_lin[mo]:.6g}"))
     rel = {"primary": "Ω₁ = ω₁ + ε²σ₁", "pivot-pendulum": "Ω = ω₁ + ε²σ₂", "pivot-absorber": "Ω = ω₂ + ε²σ₂",
            "internal-1to1": "ω₂ = ω₁ + ε²σ₃", "internal-2to1": "ω₂ = 2ω₁ + εσ₃"}
-    for k, (sig, _tex) in svc.detunings(p, model).items():
-        lines.append(f"| {k} | {rel[k]} | {sig:.4g} |")
-    return "\n".join(lines)
+    detunings = [(k, rel[k], f"{sig:.4g}") for k, (sig, _tex) in svc.detunings(p, model).items()]
+    return (_html_table(("reduced parameter (Eq. 5)", "value"), reduced)
+            + _html_table(("model", "u_s (m)", "ω₁ (rad/s)", "ω₂ (rad/s)"), freqs)
+            + _html_table(("resonance", "relation", "detuning σ"), detunings))
 
 
 __all__ = ["App"]
