@@ -52,7 +52,7 @@ from .. import limits
 from ..errors import ParameterError
 from ..orbits import compare_with_mst, follow_orbits
 from ..sweeps import SweepOptions, poincare, spectrum, strobe_period, sweep
-from .views import _fig
+from .views import _fig, lean
 
 __all__ = ["FullCurves", "FullOptions", "Target", "classify_section", "ABBREV"]
 
@@ -256,6 +256,7 @@ class FullCurves:
         f.add_layout(LabelSet(x="x", y="y", text="text", source=self.labels, x_offset=6, y_offset=6,
                               text_font_size="11px", text_font_style="bold"))
         self.renderers = [r_phi, r_u, r_lab]
+        lean(f)
         for leg in f.legend:
             leg.items.extend([LegendItem(label="full eqs φ (● stable, ○ unstable)", renderers=[r_phi]),
                               LegendItem(label="full eqs u (■ stable, □ unstable)", renderers=[r_u]),
@@ -323,6 +324,8 @@ class FullCurves:
                       "omega1": span("#2ca02c", "dotted"), "omega2": span("#7f7f7f", "dotted")}
         for s in self.marks.values():
             self.fig_spec.add_layout(s)
+        for fig in (self.fig_sec_phi, self.fig_sec_u, self.fig_spec):
+            lean(fig)
         o = self.opts
         self.w_periods = pn.widgets.IntInput.from_param(o.param.periods, css_classes=["ctl-sec-periods"], width=120)
         self.w_skip = pn.widgets.IntInput.from_param(o.param.skip, css_classes=["ctl-sec-skip"], width=120)

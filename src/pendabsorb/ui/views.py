@@ -141,3 +141,18 @@ class Views:
 
         self.time_figures = [self.fig_phi, self.fig_u, self.fig_err, self.fig_amp]
         self.all_figures = self.time_figures + [self.fig_pp1, self.fig_pp2, self.fig_curve, self.fig_anim]
+        for f in self.all_figures:
+            lean(f)
+
+
+def lean(fig) -> None:
+    """Let BokehJS derive the non-selection and muted glyphs of ``fig``'s renderers.
+
+    ``figure.line`` creates both as explicit models (two per renderer, ~60 per session); nothing
+    here selects (no select tools) or mutes (legends hide), so they are dead weight in every
+    session build, page serialization and PATCH-DOC serializer.  "auto" draws the same defaults.
+    """
+    for r in fig.renderers:
+        if hasattr(r, "nonselection_glyph"):
+            r.nonselection_glyph = "auto"
+            r.muted_glyph = "auto"
