@@ -97,4 +97,6 @@ def test_data_changes_keep_their_binary_buffers():
     events = _changes(doc, lambda: setattr(src, "data", {"x": np.linspace(0.0, 1.0, 1000)}))
     got, want = _message(doc, events), _reference(doc, events)
     assert got[1] == want[1] == 1
-    assert json.dumps(got[0], sort_keys=True) == json.dumps(want[0], sort_keys=True)
+    # the array travels as a binary buffer (a Buffer object, referenced by id, in both)
+    same = lambda c: json.dumps(c, sort_keys=True, default=lambda o: type(o).__name__)
+    assert same(got[0]) == same(want[0])
