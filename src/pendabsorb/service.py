@@ -429,7 +429,8 @@ class SimulationService:
             bounds.append(min(n, bounds[-1] + self.options.chunk))
         full = {k: np.full(n, np.nan) for k in _FULL_KEYS}
         full["t"] = t_all
-        mst_all, mst_msg, validity = None, "", []
+        pos_all = None  # the mechanism's positions, filled chunk by chunk (pointwise in the samples)
+        mst = None
         locked_all = None
         status, message = "ok", ""
         y = None
@@ -455,22 +456,18 @@ class SimulationService:
                     status, message = st, msg
                 else:
                     rows = y
-                    full_seg = {k: rows[:, c] for c, k in enumerate(_FULL_KEYS[1:])}
-                    for k, v in full_seg.items():
-                        full[k][j0:i1] = v
+                    for c, k in enumerate(_FULL_KEYS[1:]):
+                        full[k][j0:j0 + rows.shape[0]] = rows[:, c]
                     if st != "ok":
                         stopped, status, message = True, st, msg
-                    y = rows[-1].copy()
+                    y = _state_at(full, i1 - 1)
                     if not np.all(np.isfinite(y)):
                         stopped = True
-            if idx == 0 and len(bounds) > 2:
-                # first chunk: the MST solution on the first samples only (it starts at t = 0, so
-                # these values are those of the full grid) -- keeps the first update quick
-                mst_all, mst_msg, validity = _mst(req, t_all[:i1])
-                if mst_all is not None:
-                    mst_all = {k: np.concatenate([v, np.full(n - i1, np.nan)]) for k, v in mst_all.items()}
-            elif idx <= 1:
-                mst_all, mst_msg, validity = _mst(req, t_all)
+            # the MST solution: its modulation equations are solved once (first chunk, whole grid),
+            # its series evaluated on this chunk's samples only -- the first update stays quick
+            if mst is None:
+                mst = _MSTStream(req, t_all)
+            mchunk = mst.chunk(i0, i1)
             if req.locked:
                 if ylock is None:
                     locked_all = {"phi": np.full(n, np.nan), "u": np.full(n, np.nan)}
@@ -483,17 +480,20 @@ class SimulationService:
             total += dt
             sl = slice(i0, i1)
             fchunk = {k: full[k][sl] for k in _FULL_KEYS}
-            fchunk.update({k: v for k, v in models.positions(
-                fchunk["t"], np.nan_to_num(fchunk["phi"]), np.nan_to_num(fchunk["u"]), req.params,
-                req.model).items()})
-            mchunk = {k: v[sl] for k, v in mst_all.items()} if mst_all is not None else None
+            pos = models.positions(fchunk["t"], np.nan_to_num(fchunk["phi"]), np.nan_to_num(fchunk["u"]), req.params,
+                                   req.model)
+            if pos_all is None:
+                pos_all = {k: np.empty(n) for k in pos}
+            for k, v in pos.items():
+                pos_all[k][sl] = v
+            fchunk.update({k: pos_all[k][sl] for k in pos})
             lchunk = {k: v[sl] for k, v in locked_all.items()} if locked_all is not None else None
             done = idx == len(bounds) - 2
             self.chunks += 1
             if done:
+                mst_all, mst_msg, validity = mst.finish()
                 full_pos = dict(full)
-                full_pos.update(models.positions(t_all, np.nan_to_num(full["phi"]), np.nan_to_num(full["u"]),
-                                                 req.params, req.model))
+                full_pos.update(pos_all)
                 res = RunResult(req, full_pos, mst_all, locked_all, status, message, mst_msg, validity,
                                 len(bounds) - 1, total)
                 job.result = res
@@ -501,38 +501,49 @@ class SimulationService:
                 if status != "budget_exceeded":  # a cut-short run must not answer the next request
                     self._store(res)
             yield Chunk(job.generation, idx, i0, i1, fchunk, mchunk, lchunk, done, status,
-                        message or mst_msg, dt)
+                        message or mst.message, dt)
+
+
+def _state_at(full: dict, i: int) -> np.ndarray:
+    """The state ``[phi, dphi, u, du]`` at sample ``i`` of the run's columns (the next chunk's start)."""
+    return np.array([full[k][i] for k in _FULL_KEYS[1:]])
 
 
 def _integrate(req: RunRequest, seg: np.ndarray, y_prev):
     """Integrate the full equations over the sample times ``seg``; rows = [phi, dphi, u, du].
 
-    Returns ``(rows or None, status, message)``.  Uses ``pendabsorb.simulate`` (adaptive DOP853
-    with dense output) when it exists, else the service's fixed-step RK4 (stated in the message).
+    Returns ``(rows or None, status, message)``; rows stop early (fewer than ``len(seg)``) when
+    the run did.  Uses ``pendabsorb.integrate`` (adaptive DOP853 with dense output) when it
+    exists -- its lean ``samples`` entry point, on the run's own sample times -- else the
+    service's fixed-step RK4 (stated in the message).
     """
     eng = integrate_engine()
     p = req.params
     if eng is not None:
-        kw = dict(model=req.model, t_end=float(seg[-1]), points=int(seg.shape[0]), rtol=req.rtol, atol=req.atol)
-        if y_prev is not None:
-            kw.update(y0=np.asarray(y_prev, dtype=float), t_start=float(seg[0]))
         if seg.shape[0] < 2:
             return np.asarray([y_prev if y_prev is not None else models.initial_state(p, req.model)]), "ok", ""
-        tr = eng.simulate(p, **kw)
-        rows = np.column_stack([np.asarray(tr.phi), np.asarray(tr.dphi), np.asarray(tr.u), np.asarray(tr.du)])
-        status = str(getattr(tr, "status", "ok"))
-        ok = bool(getattr(tr, "success", True))
-        msg = str(getattr(tr, "message", ""))
-        if rows.shape[0] != seg.shape[0]:  # stopped early (divergence): pad with NaN
-            pad = np.full((seg.shape[0], 4), np.nan)
-            pad[: rows.shape[0]] = rows
-            rows = pad
+        lean = getattr(eng, "samples", None)
+        if lean is not None:
+            rows, status, msg = lean(p, req.model, seg, y_prev, rtol=req.rtol, atol=req.atol)
+            ok = status == "success"
+        else:  # an engine without it: the public simulate on the same grid
+            kw = dict(model=req.model, t_end=float(seg[-1]), points=int(seg.shape[0]), rtol=req.rtol, atol=req.atol)
+            if y_prev is not None:
+                kw.update(y0=np.asarray(y_prev, dtype=float), t_start=float(seg[0]))
+            tr = eng.simulate(p, **kw)
+            rows = np.column_stack([np.asarray(tr.phi), np.asarray(tr.dphi), np.asarray(tr.u), np.asarray(tr.du)])
+            status = str(getattr(tr, "status", "ok"))
+            ok = bool(getattr(tr, "success", True))
+            msg = str(getattr(tr, "message", ""))
         return rows, ("ok" if ok else (status if status != "ok" else "failed")), ("" if ok else msg)
     y0 = None if y_prev is None else np.asarray(y_prev, dtype=float)
     rows = rk4_response(p, req.model, seg, y0)
     if not np.all(np.isfinite(rows)):
         return rows, "diverged", "the numerical solution diverged (|phi| > 20 rad)"
     return rows, "ok", ""
+
+
+_MST_KEYS = ("phi", "dphi", "u", "du", "a1", "a2")
 
 
 def _mst(req: RunRequest, t: np.ndarray):
@@ -547,7 +558,7 @@ def _mst(req: RunRequest, t: np.ndarray):
     except Exception as exc:  # the engine's own failure must not take the page down
         return None, f"perturbation engine failed: {type(exc).__name__}: {exc}", []
     out = {}
-    for k in ("phi", "dphi", "u", "du", "a1", "a2"):
+    for k in _MST_KEYS:
         v = getattr(sol, k, None)
         if v is not None:
             out[k] = np.asarray(v, dtype=float)
@@ -555,6 +566,61 @@ def _mst(req: RunRequest, t: np.ndarray):
     msg = str(getattr(sol, "message", "") or "")
     failed = getattr(sol, "status", "ok") == "failed"
     return out, (f"perturbation solution failed: {msg}" if failed else ""), validity
+
+
+class _MSTStream:
+    """The MST columns of one run, chunk by chunk, paying for the solution once.
+
+    With the engine's ``modulate`` the modulation equations are solved once on the whole grid
+    and each chunk evaluates the series on its own samples (pointwise in t: the assembled
+    columns are those of one ``solve`` on the whole grid); status, message and validity come
+    from the assembled columns in :meth:`finish`.  An engine without ``modulate`` is solved
+    once on the whole grid up front.
+    """
+
+    def __init__(self, req: RunRequest, t: np.ndarray):
+        self.all, self.message, self.validity = None, "", []
+        self._mod = None
+        eng = perturbation_engine()
+        modulate = getattr(eng, "modulate", None) if eng is not None else None
+        if modulate is None:
+            self.all, self.message, self.validity = _mst(req, t)
+            return
+        try:
+            self._mod = modulate(req.params, model=req.model, resonance=req.resonance, t=t)
+        except ParameterError as exc:
+            self.message = f"perturbation: {exc}"
+            return
+        except Exception as exc:  # the engine's own failure must not take the page down
+            self.message = f"perturbation engine failed: {type(exc).__name__}: {exc}"
+            return
+        self.all = {k: np.full(t.shape[0], np.nan) for k in _MST_KEYS}
+
+    def chunk(self, i0: int, i1: int) -> dict | None:
+        """The columns on samples ``[i0, i1)`` (views of the run's columns), or None."""
+        if self._mod is not None:
+            try:
+                cols = self._mod.columns(i0, i1)
+            except Exception as exc:  # the engine's own failure must not take the page down
+                self._mod, self.all = None, None
+                self.message = f"perturbation engine failed: {type(exc).__name__}: {exc}"
+                return None
+            finite = True
+            for k in _MST_KEYS:
+                v = cols[k]
+                self.all[k][i0:i1] = v
+                if k in ("phi", "dphi", "u", "du") and finite and not np.all(np.isfinite(v)):
+                    finite = False
+            if not finite:
+                self.message = "perturbation solution failed: the modulation equations blew up (amplitudes not finite)"
+        return {k: v[i0:i1] for k, v in self.all.items()} if self.all is not None else None
+
+    def finish(self):
+        """``(columns or None, message, validity)`` of the whole run (after its last chunk)."""
+        if self._mod is not None:
+            status, msg, self.validity = self._mod.assess(self.all)
+            self.message = f"perturbation solution failed: {msg}" if status == "failed" else ""
+        return self.all, self.message, self.validity
 
 
 # ------------------------------------------------------------------------------------------
