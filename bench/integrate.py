@@ -37,7 +37,8 @@ from numba import njit
 from scipy.integrate import solve_ivp
 
 from pendabsorb import Parameters, models, simulate
-from pendabsorb.integrate import guard_numba_cache
+from pendabsorb.integrate import (MAX_STEPS_DEFAULT, PHI_MAX, Y_MAX, _dop853_impl, guard_numba_cache,
+                                 samples)
 
 
 @njit(cache=True)
@@ -103,6 +104,53 @@ def fresh_process(cmd: list[str], repeats: int = 3) -> list[tuple[float, float, 
     """:func:`run_child` ``repeats`` times after one warm-up run (which fills the numba cache)."""
     run_child(cmd)
     return [run_child(cmd) for _ in range(repeats)]
+
+
+def chunked_overhead(params, model, args, first_chunk: int = 500, chunk: int = 2500, rounds: int = 7):
+    """The service's chunked run (t = 0..200 s, 5000 samples, chunks of 500 + 2500 + 2000) through
+    ``simulate`` per chunk (the baseline: what the service did) and through ``integrate.samples``
+    (what it does), against the bare kernel on the same chunks (the floor)."""
+    t_all = np.linspace(0.0, 200.0, 5000)
+    bounds = [0, first_chunk]
+    while bounds[-1] < t_all.size:
+        bounds.append(min(t_all.size, bounds[-1] + chunk))
+    segs = [t_all[max(a - 1, 0):b] for a, b in zip(bounds[:-1], bounds[1:])]
+    mid, pk = models.MODEL_ID[model], models.pack(params, model)
+
+    def via_simulate():
+        y = None
+        for seg in segs:
+            kw = dict(model=model, t_end=float(seg[-1]), points=int(seg.size), rtol=args.rtol, atol=args.atol)
+            if y is not None:
+                kw.update(y0=y, t_start=float(seg[0]))
+            tr = simulate(params, **kw)
+            y = np.column_stack([tr.phi, tr.dphi, tr.u, tr.du])[-1].copy()
+
+    def via_samples():
+        y = None
+        for seg in segs:
+            Y, _, _ = samples(params, model, seg, y, rtol=args.rtol, atol=args.atol)
+            y = Y[-1].copy()
+
+    def kernel():
+        y = models.initial_state(params, model)
+        for seg in segs:
+            Y = np.full((seg.size, 4), np.nan)
+            _dop853_impl(mid, y, pk, seg, args.rtol, args.atol, MAX_STEPS_DEFAULT, PHI_MAX, Y_MAX, 0.0, Y)
+            y = Y[-1].copy()
+
+    fns = {"simulate per chunk": via_simulate, "samples per chunk": via_samples, "kernel only": kernel}
+    best = {k: np.inf for k in fns}
+    for _ in range(rounds):  # interleaved, best of all: the machine is shared
+        for k, f in fns.items():
+            b, _ = best_of(f, 5)
+            best[k] = min(best[k], b)
+    floor = best["kernel only"]
+    print(f"service-style chunked run ({len(segs)} chunks, t = 0..200 s, 5000 samples), best of {5 * rounds}:")
+    for k in ("simulate per chunk", "samples per chunk"):
+        print(f"  {k:20s} {1e3 * best[k]:7.3f} ms = kernel + {1e3 * (best[k] - floor):6.3f} ms of Python")
+    print(f"  {'kernel only':20s} {1e3 * floor:7.3f} ms;  ratio simulate/samples = "
+          f"{best['simulate per chunk'] / best['samples per chunk']:.3f}")
 
 
 def main(argv=None) -> int:
@@ -174,6 +222,9 @@ def main(argv=None) -> int:
           f"(per round {', '.join(f'{r:.2f}x' for r in floor_ratios)})")
     print(f"       (chained evaluations, as RK stages are: {cost_chained * 1e9:.1f} ns each -> "
           f"{traj.n_rhs * cost_chained * 1e3:.3f} ms, ours = {t_ours / (traj.n_rhs * cost_chained):.2f}x)")
+
+    print()
+    chunked_overhead(params, model, args)
 
     print()
     code = ("import time; t0 = time.perf_counter(); import pendabsorb; t1 = time.perf_counter(); "
