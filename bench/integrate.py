@@ -37,8 +37,7 @@ from numba import njit
 from scipy.integrate import solve_ivp
 
 from pendabsorb import Parameters, models, simulate
-from pendabsorb.integrate import (MAX_STEPS_DEFAULT, PHI_MAX, Y_MAX, _dop853_impl, guard_numba_cache,
-                                 samples)
+from pendabsorb.integrate import MAX_STEPS_DEFAULT, PHI_MAX, Y_MAX, _dop853_impl, guard_numba_cache, samples
 
 
 @njit(cache=True)

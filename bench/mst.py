@@ -209,7 +209,7 @@ def _old_initial_amplitudes(ev, target):
     t0 = np.zeros(1)
     scale = max(1.0, float(np.max(np.abs(target))))
     ok = False
-    for it in range(1, 31):
+    for it in range(1, 31):  # noqa: B007 (it is the count returned)
         f = _old_series_at(ev, t0, x[None, :])[:, 0] - target
         if np.max(np.abs(f)) < 1e-13 * scale:
             ok = True
