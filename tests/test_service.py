@@ -172,8 +172,8 @@ def test_mst_columns_or_clear_message():
         assert res.mst is None and "not available" in res.mst_message
         assert all(c.mst is None for c in chunks)
         return
-    # streamed MST pieces (first chunk solved on its own samples) equal one solve on the full grid
-    # (to round-off: the engine's kernels may vectorise differently over grids of other lengths)
+    # streamed MST pieces (the modulation solved once on the whole grid, the series per chunk) equal
+    # one solve on the full grid (to round-off; tests/test_service_chunks.py checks it on the default view)
     ref = eng.solve(p, model="centered", resonance="internal-2to1", t=req.t)
     phi = np.concatenate([c.mst["phi"] for c in chunks])
     np.testing.assert_allclose(phi, ref.phi, rtol=0, atol=1e-13)
