@@ -35,6 +35,7 @@ import panel as pn
 from bokeh.core.validation import silence
 from bokeh.core.validation.warnings import EMPTY_LAYOUT
 from bokeh.events import Tap
+from bokeh.models import Div
 from panel.io.state import set_curdoc
 
 from .. import service as svc
@@ -245,18 +246,18 @@ class App(pn.viewable.Viewer):
         self.error = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["error-box"],
                                    sizing_mode="stretch_width")
         self.busy = pn.indicators.LoadingSpinner(value=False, size=22, css_classes=["busy"])
-        self.status = pn.pane.HTML("", css_classes=["status-line"], margin=(10, 10))
+        self.status = _Text("status-line", margin=(10, 10))
         self.model_note = pn.pane.Markdown("", css_classes=["model-note"], styles={"font-size": "12px"})
         self.preset_note = pn.pane.Markdown("", css_classes=["preset-note"], styles={"font-size": "12px"})
-        # HTML, not Markdown, for the panes rewritten on every move: markdown-it parsing them was ~5 %
-        # of a loaded server's CPU per move (py-spy, bench/load.py)
-        self.other_form = pn.pane.HTML("", css_classes=["other-form"], styles={"font-size": "12px"})
+        # the texts rewritten on every move are plain Bokeh Divs (_Text), not Panel panes: a pane
+        # update re-resolves the pane's whole styling (and markdown-it parsed Markdown) -- ~15 % of
+        # a loaded server's CPU per move went there (py-spy, bench/load.py)
+        self.other_form = _Text("other-form", styles={"font-size": "12px"})
         self.validity = pn.pane.Alert("", alert_type="success", css_classes=["validity"], sizing_mode="stretch_width")
-        self.info = pn.pane.HTML("", css_classes=["info-table"], sizing_mode="stretch_width",
-                                 stylesheets=[_TABLE_CSS])
+        self.info = _Text("info-table", stylesheets=[_TABLE_CSS], sizing_mode="stretch_width")
         self.latex = pn.pane.LaTeX("", css_classes=["equations"], sizing_mode="stretch_width",
                                    styles={"font-size": "12px", "overflow-x": "auto", "max-width": "100%"})
-        self.curve_msg = pn.pane.HTML("", css_classes=["curve-msg"], styles={"font-size": "12px"})
+        self.curve_msg = _Text("curve-msg", styles={"font-size": "12px"})
 
     def _build_layout(self):
         w = self._rows = _LazyWidgets(self._make_row)
@@ -911,6 +912,31 @@ def _show_below(ref):
     app = ref()
     if app is not None:
         app.show_below()
+
+
+class _Text(pn.viewable.Viewer):
+    """HTML text in a plain Bokeh ``Div``; setting ``object`` sets the Div's text and nothing else.
+
+    For texts rewritten on every slider move (status line, tables, notes): a Panel pane update
+    recomputes the pane's properties and stylesheets before sending the text.
+    """
+
+    def __init__(self, css_class: str, styles=None, stylesheets=(), **layout):
+        super().__init__()
+        self.div = Div(text="", css_classes=[css_class], styles=dict(styles or {}),
+                       stylesheets=list(stylesheets), sizing_mode=layout.get("sizing_mode"))
+        self._pane = pn.pane.Bokeh(self.div, **layout)
+
+    @property
+    def object(self) -> str:
+        return self.div.text
+
+    @object.setter
+    def object(self, text: str) -> None:
+        self.div.text = text
+
+    def __panel__(self):
+        return self._pane
 
 
 class _LazyWidgets(dict):
