@@ -4,6 +4,7 @@ Servers run as subprocesses on 127.0.0.1 with ``--port 0`` against a minimal fix
 (tests/fixtures/serve_app.py), so these tests do not depend on the dashboard's code.
 """
 
+import asyncio
 import json
 import subprocess
 import sys
@@ -164,3 +165,41 @@ def test_oauth_needs_a_cookie_secret_and_then_guards_the_page():
         st, headers, _ = serving.get(s.url, follow=False)
         assert st == 302 and "/login" in headers["Location"]  # no page, no session, before login
         assert serving.get(s.url + "liveness")[0] == 200  # the health check needs no login
+
+
+def test_sessions_are_frozen_out_of_the_collector_and_closed_ones_collected():
+    """New sessions' objects move to the frozen generation; closing sessions collects their cycles."""
+    import gc
+    import weakref
+
+    from tornado.ioloop import IOLoop
+
+    from pendabsorb import serve as S
+
+    class Node:  # a cycle the reference counts alone never free
+        pass
+
+    async def scenario():
+        gc.collect()
+        gc.unfreeze()
+        a = Node()
+        a.me = a
+        dead = weakref.ref(a)
+        S._sessions_grew(interval_s=0.05)  # a session was built: its objects get frozen
+        await asyncio.sleep(0.2)
+        assert gc.get_freeze_count() > 0 and dead() is not None
+        del a
+        gc.collect()  # frozen: an ordinary full collection leaves the dead cycle alone
+        assert dead() is not None
+        S._trim_soon(delay_s=0.05)  # a session closed: unfreeze, collect, freeze again
+        await asyncio.sleep(0.3)
+        assert dead() is None and gc.get_freeze_count() > 0
+
+    try:
+        IOLoop.current().run_sync(scenario, timeout=10)
+    finally:
+        timer = S._gc_state["timer"]
+        if timer is not None:
+            timer.stop()
+        S._gc_state.update(timer=None, dirty=False)
+        gc.unfreeze()

@@ -345,6 +345,40 @@ def _make_full_handler():
 
 
 _trim_pending = [False]
+_gc_state = {"timer": None, "dirty": False}
+
+
+def _freeze_sessions() -> None:
+    """Move every object alive now out of the cyclic collector's reach (``gc.freeze``).
+
+    A server holding a class's sessions has a few million tracked objects, nearly all of them
+    long-lived Bokeh models and Panel/param objects of open sessions.  CPython's automatic full
+    collections scan them all: bench/load.py (N = 20) logged full collections every 1-2 s of
+    150-800 ms each -- the event loop stops, and every student's update waits behind it (they were
+    the p95 and max latency).  Frozen objects are skipped by automatic collections; they are
+    still freed by reference counting, and cyclic garbage among them is collected when sessions
+    close (:func:`_trim_soon` unfreezes, collects and freezes again).
+    """
+    import gc
+
+    if _gc_state["dirty"]:
+        _gc_state["dirty"] = False
+        gc.freeze()
+
+
+def _sessions_grew(interval_s: float = 5.0) -> None:
+    """A session was created: freeze what it built at the next tick of a per-process timer."""
+    _gc_state["dirty"] = True
+    if _gc_state["timer"] is not None:
+        return
+    try:
+        from tornado.ioloop import IOLoop, PeriodicCallback
+
+        IOLoop.current()
+    except RuntimeError:
+        return
+    _gc_state["timer"] = PeriodicCallback(_freeze_sessions, interval_s * 1000.0)
+    _gc_state["timer"].start()
 
 
 def _trim_soon(delay_s: float = 2.0) -> None:
@@ -352,7 +386,8 @@ def _trim_soon(delay_s: float = 2.0) -> None:
 
     CPython frees a closed session's objects into malloc's arenas, which glibc keeps; without
     ``malloc_trim`` the server's RSS stays at its peak after a class leaves.  Debounced: one trim
-    per ``delay_s`` however many sessions close together.
+    per ``delay_s`` however many sessions close together.  The frozen generation (see
+    :func:`_freeze_sessions`) is unfrozen for the collection, so closed sessions' cycles go too.
     """
     if _trim_pending[0]:
         return
@@ -368,7 +403,9 @@ def _trim_soon(delay_s: float = 2.0) -> None:
         import gc
 
         _trim_pending[0] = False
+        gc.unfreeze()
         gc.collect()
+        gc.freeze()
         try:
             ctypes.CDLL("libc.so.6").malloc_trim(0)
         except (OSError, AttributeError):
@@ -383,6 +420,7 @@ def _install_session_gate(opts: ServeOptions, gauge: SessionGauge) -> None:
 
     def created(session_context):
         gauge.add(1)
+        _sessions_grew()
 
     def destroyed(session_context):
         gauge.add(-1)
