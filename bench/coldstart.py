@@ -7,7 +7,8 @@ running, and times the phases a student waits through:
 * port open (the server accepts connections),
 * page HTML received (the session was created on the server: app module run, ``App`` built),
 * Bokeh document in the browser (JS parsed, websocket connected, document pulled),
-* first data in the plots (the ``run`` source holds samples): the first screen, with data;
+* first screen drawn with data (every root view rendered -- BokehJS reports the document idle --
+  and the ``run`` source holds samples);
 * every view drawn (eight plot-sized canvases): the views below the first screen are added once
   the browser reports the first screen rendered (progressive load).
 
@@ -32,7 +33,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-READY = ("() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].get_model_by_name('run') "
+# the first screen drawn with data: every root view rendered (BokehJS's document idle, the moment
+# it sends document_ready) and the plots' source holding samples -- not merely the document created
+READY = ("() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].is_idle "
+         "&& Bokeh.documents[0].get_model_by_name('run') "
          "&& Bokeh.documents[0].get_model_by_name('run').data.t.length > 0")
 DOC = "() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].roots().length > 0"
 # every figure of the page drawn: eight canvases of plot size, found through the shadow roots

@@ -154,6 +154,7 @@ class App(pn.viewable.Viewer):
         self._closed = False
         self._futures: set = set()
         self._curve_future = None
+        self._building = True  # the page is being built: no browser holds this document yet
         if not self.sync:
             self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pendabsorb-session")
             if has_session:
@@ -174,6 +175,7 @@ class App(pn.viewable.Viewer):
         if pn.state.location is not None and has_session:
             pn.state.location.sync(self.state, {k: k for k in URL_KEYS})
         self._recompute()
+        self._building = False
 
     def __panel__(self):
         return self._layout
@@ -439,7 +441,10 @@ class App(pn.viewable.Viewer):
         self.params = req.params
         self.full.target_changed()  # a full-equation run for other parameters is cancelled and cleared
         job = self.service.submit(req)
-        if self.sync:
+        if self.sync or self._building:
+            # while the page is built, the first chunk and the panes go into the document itself:
+            # the browser gets them with the page (drawn at first paint) rather than in a patch
+            # sent after it reports the page rendered (bench/coldstart.py)
             self._update_static(req)
             self._sync_inactive_form(req.params)
             self._pump(job)
