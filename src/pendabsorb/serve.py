@@ -386,18 +386,19 @@ def _trim_soon(delay_s: float = 2.0) -> None:
 
     CPython frees a closed session's objects into malloc's arenas, which glibc keeps; without
     ``malloc_trim`` the server's RSS stays at its peak after a class leaves.  Debounced: one trim
-    per ``delay_s`` however many sessions close together.  The frozen generation (see
+    ``delay_s`` after the last of the sessions closing one after the other.  The frozen generation (see
     :func:`_freeze_sessions`) is unfrozen for the collection, so closed sessions' cycles go too.
     """
-    if _trim_pending[0]:
-        return
     try:
         from tornado.ioloop import IOLoop
 
         loop = IOLoop.current()
     except RuntimeError:
         return
-    _trim_pending[0] = True
+    # trailing debounce: each close pushes the trim back, so a class leaving over a minute costs
+    # one full collection (a pause of ~0.5-0.9 s for everyone still working), not one per close
+    if _trim_pending[0]:
+        loop.remove_timeout(_trim_pending[0])
 
     def trim():
         import gc
@@ -411,7 +412,7 @@ def _trim_soon(delay_s: float = 2.0) -> None:
         except (OSError, AttributeError):
             pass
 
-    loop.call_later(delay_s, trim)
+    _trim_pending[0] = loop.call_later(delay_s, trim)
 
 
 def _install_session_gate(opts: ServeOptions, gauge: SessionGauge) -> None:
