@@ -6,6 +6,7 @@ FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
+    PYTHONMALLOC=malloc \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     NUMBA_CACHE_DIR=/var/cache/pendabsorb/numba \
@@ -15,6 +16,9 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PENDABSORB_NUM_PROCS=1 \
     PENDABSORB_MAX_SESSIONS=40
 
+# PYTHONMALLOC=malloc: small objects from glibc malloc rather than pymalloc's arenas, which stay
+# mapped while any object in them lives -- after a class leaves, the server's memory came back to
+# +5 % of idle instead of +15-17 % (bench/load.py, N = 20, 2 processes)
 WORKDIR /opt/pendabsorb
 
 # dependencies first (their layer survives source edits), then the package

@@ -117,6 +117,13 @@ def main(argv=None):
     args = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
+    # bytecode as any install has it: pip compiles on install and Python writes .pyc on first
+    # import -- unless PYTHONDONTWRITEBYTECODE is set, as it is on the development machines, where
+    # an editable install would otherwise recompile the package (~0.2 s) at every start
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "src"), str(ROOT / "app")], env=env,
+                   check=False, stdout=subprocess.DEVNULL)
+
     with tempfile.TemporaryDirectory() as tmp, sync_playwright() as p:
         trivial = Path(tmp) / "trivial.py"
         trivial.write_text(TRIVIAL)

@@ -15,7 +15,10 @@ second (the dashboard recomputes on ``value_throttled``, i.e. on release), so ea
 student moves every ``--period`` s (default 1.0 s, the top of that range; if the reply is later,
 the next move follows it after 0.1 s), at a random phase (seeded) so the class is not in
 lock-step, and always to a value it has not asked for yet (a grid of slider steps in a random
-order), so every move is a real computation, never a replay from the session's cache.
+order), so every move is a real computation, never a replay from the session's cache.  Students
+start moving once the whole class has joined, each with its page settled (what the server sends
+after ``document_ready`` -- the views below the first screen, the resonance curve -- has arrived:
+0.5 s without a message), as a student cannot move a slider in a page still being drawn.
 
 Printed: p50/p95/max update latency (and their ratio to a one-session baseline measured in the
 same run), errors, server RSS (all processes) idle / peak / after the sessions closed and the
@@ -88,12 +91,15 @@ def _get(url: str, timeout: float = 60.0):
 
 
 class Server:
-    def __init__(self, app: str, num_procs: int, max_sessions: int, lifetime_ms: int, check_ms: int):
+    def __init__(self, app: str, num_procs: int, max_sessions: int, lifetime_ms: int, check_ms: int,
+                 pymalloc: bool = False):
         self.log = tempfile.NamedTemporaryFile("w+", suffix=".log", delete=False)
+        # the Docker image's allocator (Dockerfile: PYTHONMALLOC=malloc), unless asked for pymalloc
+        env = dict(os.environ, PYTHONMALLOC="pymalloc" if pymalloc else "malloc")
         cmd = [sys.executable, "-m", "pendabsorb.cli", "serve", "--app", app, "--port", "0",
                "--address", "127.0.0.1", "--num-procs", str(num_procs), "--max-sessions", str(max_sessions),
                "--unused-session-lifetime", str(lifetime_ms), "--check-unused-sessions", str(check_ms)]
-        self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT, env=env)
         end = time.monotonic() + 120
         self.url = None
         while time.monotonic() < end and self.url is None:
@@ -259,7 +265,8 @@ class Student(threading.Thread):
         self.phase = self.rng.uniform(0.0, period)  # each student its own phase
         self.latencies: list[float] = []
         self.first_reply: list[float] = []
-        self.open_s: float | None = None
+        self.open_s: float | None = None  # page request -> page settled (usable)
+        self.pulled_s: float | None = None  # page request -> document pulled
         self.errors: list[str] = []
         self.updates_sent = 0
         self.data_bytes = 0
@@ -269,7 +276,7 @@ class Student(threading.Thread):
     def run(self):
         asyncio.set_event_loop(asyncio.new_event_loop())
         sess = None
-        t_open = time.perf_counter()
+        t_open = self.t_open = time.perf_counter()
         try:
             status, page = _get(self.url, timeout=120)
             if status != 200:
@@ -285,8 +292,7 @@ class Student(threading.Thread):
                                    f"{getattr(c, 'error_detail', '')})")
             doc_json = sess.pull_json()
             slider, run_id = _find_models(doc_json, self.control)
-            self.open_s = time.perf_counter() - t_open
-            self.connected.set()
+            self.pulled_s = time.perf_counter() - t_open
             self._drive(sess, slider, run_id)
         except Exception as exc:  # noqa: BLE001 - every failure is a counted error, not a crash
             self.errors.append(f"{type(exc).__name__}: {exc}")
@@ -328,10 +334,11 @@ class Student(threading.Thread):
         # the client connection runs its own IOLoop (not this thread's current one); incoming
         # messages are read only while the connection loops, so drive from inside that loop
         loop = sess._connection.io_loop
-        state = {"sent": None, "hit": asyncio.Event(), "any": None}
+        state = {"sent": None, "hit": asyncio.Event(), "any": None, "last": time.monotonic()}
 
         def on_patch(message):
             now = time.perf_counter()
+            state["last"] = time.monotonic()
             events = message.content.get("events", []) if isinstance(message.content, dict) else []
             if state["any"] is not None:  # the server's first reaction of any kind (status, busy flag)
                 self.first_reply.append(now - state["any"])
@@ -356,6 +363,14 @@ class Student(threading.Thread):
                 sess.close()  # closing ends loop_until_closed below
 
         async def _drive():
+            # the page is usable once it has settled: what the server sends after document_ready
+            # (the views below the first screen, the resonance curve, the equations) has arrived
+            # -- 0.5 s without a message, as a browser would be drawing until then
+            settle_end = time.monotonic() + 30.0
+            while time.monotonic() < settle_end and time.monotonic() - state["last"] < 0.5:
+                await asyncio.sleep(0.05)
+            self.open_s = time.perf_counter() - self.t_open
+            self.connected.set()
             while not self.go["event"].is_set():  # the class is still arriving
                 await asyncio.sleep(0.05)
             await asyncio.sleep(max(0.0, self.go["at"] + self.phase - time.monotonic()))
@@ -399,7 +414,7 @@ def run_load(server: Server, n: int, duration: float, control: str | None, perio
     # every session joins before anyone moves: students arrive `arrival` s apart, then all work
     # (a barrier, not a guess: building a session costs seconds of server CPU, so a fixed start
     # time let early students move while later sessions were still being built; the time from
-    # page request to a usable session is reported separately as "page open -> session ready")
+    # page request to a usable page is reported separately as "page open -> page settled")
     go = {"event": threading.Event(), "at": 0.0}
     students = [Student(server.url, control, duration, period, timeout, go, seed=1000 * seed + i)
                 for i in range(n)]
@@ -458,10 +473,13 @@ def main(argv=None) -> int:
     ap.add_argument("--control", default="eps", help="dashboard control to move (its ctl-NAME class)")
     ap.add_argument("--lifetime-ms", type=int, default=5000, help="server's --unused-session-lifetime")
     ap.add_argument("--check-ms", type=int, default=1000, help="server's --check-unused-sessions")
+    ap.add_argument("--pymalloc", action="store_true",
+                    help="serve with CPython's pymalloc (default: glibc malloc, as the Docker image does)")
     ap.add_argument("--json", action="store_true", help="print one JSON document instead of text")
     args = ap.parse_args(argv)
 
-    server = Server(args.app, args.num_procs, max(args.sessions) + 10, args.lifetime_ms, args.check_ms)
+    server = Server(args.app, args.num_procs, max(args.sessions) + 10, args.lifetime_ms, args.check_ms,
+                    pymalloc=args.pymalloc)
     cleanup_s = (args.lifetime_ms + 2 * args.check_ms) / 1000.0 + 3.0
     out = {"load_average_start": os.getloadavg(), "app": args.app,
            "num_procs": args.num_procs, "duration_s": args.duration, "period_s": args.period,
@@ -492,14 +510,16 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    print(f"app {out['app']}, {args.num_procs} server processes, {args.duration:g} s per run, "
+    print(f"app {out['app']}, {args.num_procs} server processes "
+          f"({'pymalloc' if args.pymalloc else 'PYTHONMALLOC=malloc, as the Docker image'}), "
+          f"{args.duration:g} s per run, "
           f"one move per student every {args.period:g} s, students {args.arrival:g} s apart")
     la0, la1 = out["load_average_start"][0], out["load_average_end"][0]
     print(f"machine: {os.cpu_count()} cores, 1-min load average {la0:.1f} at start, {la1:.1f} at end "
           "(other work on the machine inflates every latency below)")
     b = out["baseline"]
     print(f"baseline (1 session): {b['updates']} updates, p50 {b['p50_ms']:.0f} ms, p95 {b['p95_ms']:.0f} ms, "
-          f"first server reaction p50 {b['first_reply_p50_ms']:.0f} ms, session ready in {b['open_p50_s']:.1f} s, "
+          f"first server reaction p50 {b['first_reply_p50_ms']:.0f} ms, page settled in {b['open_p50_s']:.1f} s, "
           f"errors {b['errors']}")
     print(f"server RSS: cold {out['rss_cold_mb']:.0f} MB, idle after warm-up {out['rss_idle_mb']:.0f} MB")
     for r in out["runs"]:
@@ -508,7 +528,7 @@ def main(argv=None) -> int:
               f"max {r['max_ms']:.0f} ms, errors {r['errors']} {r['error_kinds'] or ''}")
         print(f"        first server reaction p50 {r['first_reply_p50_ms']:.0f} ms, "
               f"p95 {r['first_reply_p95_ms']:.0f} ms; "
-              f"page open -> session ready p50 {r['open_p50_s']:.1f} s, p95 {r['open_p95_s']:.1f} s; "
+              f"page open -> page settled p50 {r['open_p50_s']:.1f} s, p95 {r['open_p95_s']:.1f} s; "
               f"load client CPU {r['client_cpu_per_s']:.2f} s/s; "
               f"plot data received {r['plot_data_mb_per_move']:.2f} MB per move")
         print(f"        RSS idle {r['rss_idle_before_mb']:.0f} MB -> peak {r['peak_rss_mb']:.0f} MB "
