@@ -614,6 +614,16 @@ class Trajectory:
         }
 
 
+def _start_state(params: Parameters, model: str, y0) -> np.ndarray:
+    """``y0`` checked as 4 finite floats, or the model's initial state (``u = u_s + u0``) when None."""
+    if y0 is None:
+        return models.initial_state(params, model)
+    y0 = np.array(y0, dtype=np.float64).ravel()
+    if y0.shape != (4,) or not np.all(np.isfinite(y0)):
+        raise ParameterError("y0", y0.tolist(), "4 finite values [phi, dphi, u, du]")
+    return y0
+
+
 def samples(params: Parameters, model: str, t_eval, y0=None, *, rtol: float = 1e-9, atol: float = 1e-11,
             max_steps: int = MAX_STEPS_DEFAULT):
     """The full equations of ``model`` sampled at ``t_eval``: the lean twin of :func:`simulate`.
@@ -648,12 +658,7 @@ def samples(params: Parameters, model: str, t_eval, y0=None, *, rtol: float = 1e
     if not isinstance(params, Parameters):
         raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
     _check_model(model)
-    if y0 is None:
-        y0 = models.initial_state(params, model)
-    else:
-        y0 = np.array(y0, dtype=np.float64).ravel()
-        if y0.shape != (4,) or not np.all(np.isfinite(y0)):
-            raise ParameterError("y0", y0.tolist(), "4 finite values [phi, dphi, u, du]")
+    y0 = _start_state(params, model, y0)
     Y, n_out, status, _, n_acc, n_rej, n_rhs, t_reached = _integrate_checked(
         models.MODEL_ID[model], y0, models.pack(params, model), t_eval, rtol, atol, max_steps, PHI_MAX, Y_MAX, None)
     t_end = float(t_eval[-1])
@@ -694,12 +699,7 @@ def simulate(params: Parameters, *, model: str = "centered", t_end: float = 100.
     _check_model(model)
     opts = SimulationOptions(t_end=t_end, points=points, rtol=rtol, atol=atol, max_steps=max_steps,
                              t_start=t_start)
-    if y0 is None:
-        y0 = models.initial_state(params, model)
-    else:
-        y0 = np.array(y0, dtype=np.float64).ravel()
-        if y0.shape != (4,) or not np.all(np.isfinite(y0)):
-            raise ParameterError("y0", y0.tolist(), "4 finite values [phi, dphi, u, du]")
+    y0 = _start_state(params, model, y0)
     p = models.pack(params, model)
     t_eval = opts.t_eval()
     Y, n_out, status, n_steps, n_acc, n_rej, n_rhs, t_reached = _integrate_checked(
