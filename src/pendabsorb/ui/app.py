@@ -551,9 +551,9 @@ class App(pn.viewable.Viewer):
         _forget_links(self)
 
     def _in_doc(self, apply, out):
-        # one held batch per callback: Panel sends a held batch as one PATCH-DOC message, and each
-        # message costs a serializer over every synced model (bokeh's patch_doc.create)
-        with set_curdoc(self._doc), pn.io.hold(self._doc):
+        # the apply functions batch their own changes under pn.io.hold (one PATCH-DOC message each);
+        # not here: a chunk's message must leave before the next chunk starts in the worker thread
+        with set_curdoc(self._doc):
             try:
                 apply(out)
             except Exception as exc:  # never leave the page dead: report and keep the last plots
@@ -561,15 +561,12 @@ class App(pn.viewable.Viewer):
                 self._show_error(f"internal error: {type(exc).__name__}: {exc}")
 
     def _pump_in_doc(self, job):
-        with set_curdoc(self._doc), pn.io.hold(self._doc):
+        with set_curdoc(self._doc):
             self._pump(job)
 
     def _pump(self, job):
         """Compute and apply the first chunk now; later chunks one at a time in the worker thread."""
-        chunk = self._next_chunk(job)
-        self._step(job, chunk)
-        if chunk is not None and not isinstance(chunk, Exception) and not chunk.done:
-            self.busy.value = True
+        self._step(job, self._next_chunk(job), first=True)
 
     @staticmethod
     def _next_chunk(job):
@@ -578,7 +575,7 @@ class App(pn.viewable.Viewer):
         except StopIteration:
             return None
 
-    def _step(self, job, chunk):
+    def _step(self, job, chunk, first=False):
         if isinstance(chunk, Exception):
             if job.current:
                 self.busy.value = False
@@ -590,12 +587,17 @@ class App(pn.viewable.Viewer):
         if chunk is None or not job.current:
             self.counts["stale_dropped"] += 1
             return
-        self._apply_chunk(job, chunk)
-        _trace(f"applied chunk {chunk.index} gen {chunk.generation} compute {1000 * chunk.compute_seconds:.1f} ms")
-        if chunk.done:
-            self._finish(job)
-            return
-        self._background(partial(self._next_chunk, job), partial(self._step, job))
+        # one message for the chunk and what goes with it (status, busy flag, finish), and it is
+        # written when the hold ends -- before the next chunk starts competing for the GIL
+        with pn.io.hold(self._doc):
+            self._apply_chunk(job, chunk)
+            _trace(f"applied chunk {chunk.index} gen {chunk.generation} compute {1000 * chunk.compute_seconds:.1f} ms")
+            if chunk.done:
+                self._finish(job)
+            elif first:
+                self.busy.value = True
+        if not chunk.done:
+            self._background(partial(self._next_chunk, job), partial(self._step, job))
 
     def _apply_chunk(self, job, chunk):
         if not self.service.is_current(chunk.generation):
@@ -815,14 +817,14 @@ class App(pn.viewable.Viewer):
         self.curve = curve
         self.counts["curves"] += 1
         d = _curve_data(curve)
+        msg = html.escape(str(getattr(curve, "message", "") or ""))
         with pn.io.hold(self._doc):
             v.curve_s.data, v.curve_u.data = d["phi_s"], d["phi_u"]
             v.curve_s2.data, v.curve_u2.data = d["u_s"], d["u_u"]
             v.folds.data = d["folds"]
-        msg = html.escape(str(getattr(curve, "message", "") or ""))
-        self.curve_msg.object = ("Solid: stable steady states, dashed: unstable; diamonds: folds (jumps); "
-                                 "star: numerical amplitude over the last quarter of the run. " + msg)
-        self.full.curve_changed()
+            self.curve_msg.object = ("Solid: stable steady states, dashed: unstable; diamonds: folds (jumps); "
+                                     "star: numerical amplitude over the last quarter of the run. " + msg)
+            self.full.curve_changed()
 
     # ------------------------------------------------------------------------------------
     # downloads
