@@ -197,9 +197,11 @@ def _drain(app, doc, done):
 def test_stale_chunks_are_never_applied():
     doc = Document()  # later chunks are computed in the session's worker thread and posted to doc
     a = App(sync=False, doc=doc, t_end=100.0, points=3001)
+    # first samples at once: the page is built with the first chunk in it (later chunks are only
+    # posted to the doc by the worker, so this count does not race with them)
+    assert len(a.views.run.data["t"]) == svc.ServiceOptions().first_chunk
     done = set()
-    _run_pending(doc, done)  # the next tick: the first chunk, then the panes
-    assert len(a.views.run.data["t"]) == svc.ServiceOptions().first_chunk  # first samples at once
+    _run_pending(doc, done)
     a.state.eps = 0.05  # supersedes the run in flight
     _drain(a, doc, done)
     assert a.counts["stale_dropped"] >= 1  # the old run's next chunk arrived and was dropped
