@@ -201,5 +201,5 @@ def test_sessions_are_frozen_out_of_the_collector_and_closed_ones_collected():
         timer = S._gc_state["timer"]
         if timer is not None:
             timer.stop()
-        S._gc_state.update(timer=None, dirty=False)
+        S._gc_state.update(timer=None, dirty=False, trim=None)
         gc.unfreeze()

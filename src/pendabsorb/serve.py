@@ -344,8 +344,8 @@ def _make_full_handler():
     return FullHandler
 
 
-_trim_pending = [False]
-_gc_state = {"timer": None, "dirty": False}
+# per process: the freeze timer, whether sessions were built since the last freeze, the pending trim
+_gc_state = {"timer": None, "dirty": False, "trim": None}
 
 
 def _freeze_sessions() -> None:
@@ -397,13 +397,13 @@ def _trim_soon(delay_s: float = 2.0) -> None:
         return
     # trailing debounce: each close pushes the trim back, so a class leaving over a minute costs
     # one full collection (a pause of ~0.5-0.9 s for everyone still working), not one per close
-    if _trim_pending[0]:
-        loop.remove_timeout(_trim_pending[0])
+    if _gc_state["trim"] is not None:
+        loop.remove_timeout(_gc_state["trim"])
 
     def trim():
         import gc
 
-        _trim_pending[0] = False
+        _gc_state["trim"] = None
         gc.unfreeze()
         gc.collect()
         gc.freeze()
@@ -412,7 +412,7 @@ def _trim_soon(delay_s: float = 2.0) -> None:
         except (OSError, AttributeError):
             pass
 
-    _trim_pending[0] = loop.call_later(delay_s, trim)
+    _gc_state["trim"] = loop.call_later(delay_s, trim)
 
 
 def _install_session_gate(opts: ServeOptions, gauge: SessionGauge) -> None:

@@ -460,8 +460,9 @@ class App(pn.viewable.Viewer):
         if not job.current:
             return
         # one held batch: Panel writes each change outside a hold as its own PATCH-DOC message, and
-        # Bokeh builds a serializer over every synced model (~800) per message -- this tick's ~20
-        # pane/widget changes were ~8 % of a loaded server's event loop (py-spy, bench/load.py)
+        # every message has a fixed cost (a serializer over the ~600 synced models, see
+        # bokeh_patches) -- this tick's ~20 pane/widget changes were ~8 % of a loaded server's event
+        # loop as separate messages (py-spy, bench/load.py)
         with set_curdoc(self._doc), pn.io.hold(self._doc):
             self._update_static(job.request)
             self._sync_inactive_form(job.request.params)
