@@ -100,3 +100,68 @@ def test_data_changes_keep_their_binary_buffers():
     # the array travels as a binary buffer (a Buffer object, referenced by id, in both)
     same = lambda c: json.dumps(c, sort_keys=True, default=lambda o: type(o).__name__)
     assert same(got[0]) == same(want[0])
+
+
+# --- the property-default memo -------------------------------------------------------------
+
+_DUMP = r"""
+import hashlib, json, sys
+from bokeh.document import Document
+from bokeh.themes import Theme
+from panel.io.state import set_curdoc
+from pendabsorb.ui import bokeh_patches
+from pendabsorb.ui.app import App
+
+installed = bokeh_patches._INSTALLED
+doc = Document()
+doc.theme = Theme(json={"attrs": {"Title": {"text_font_size": "21px"}, "Div": {"text": "themed"}}})
+with set_curdoc(doc):
+    app = App(sync=True, doc=doc)
+    app.__panel__().server_doc(doc)
+dump = lambda: json.dumps(doc.to_json(), sort_keys=True, default=lambda o: type(o).__name__)
+text = dump()
+text += dump()  # a second serialization too: Bokeh's own kept what the first one read
+print(installed, len(doc.models), hashlib.sha256(text.encode()).hexdigest())
+"""
+
+
+def _dump(patches: str) -> list[str]:
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PENDABSORB_BOKEH_PATCHES": patches, "PYTHONHASHSEED": "0"}
+    out = subprocess.run([sys.executable, "-c", _DUMP], env=env, capture_output=True, text=True, check=True)
+    return out.stdout.split()
+
+
+def test_whole_page_serializes_identically_with_and_without_the_memos():
+    """The dashboard's document (every view shown, under a theme) is byte for byte Bokeh's own."""
+    on, off = _dump("1"), _dump("0")
+    assert on[0] == "True" and off[0] == "False"
+    assert int(on[1]) > 600  # the whole page, views below the first screen included
+    assert on[1:] == off[1:]
+
+
+def test_immutable_defaults_are_shared_and_set_values_win():
+    a, b = Div(), Div()
+    assert a.text == b.text == "" and a.disabled is b.disabled is False
+    a.text = "set"
+    assert a.text == "set" and b.text == ""
+    # a mutable default stays per model
+    a.css_classes.append("only-a")
+    assert list(b.css_classes) == [] and list(Div().css_classes) == []
+
+
+def test_a_theme_overrides_a_memoized_default():
+    from bokeh.themes import Theme
+
+    plain = Div()
+    assert plain.text == ""  # memoized for (Div.text, Div)
+    doc = Document()
+    doc.theme = Theme(json={"attrs": {"Div": {"text": "themed"}}})
+    themed = Div()
+    doc.add_root(themed)
+    assert themed.text == "themed" and plain.text == ""
+    doc.remove_root(themed)
+    assert themed.text == ""

@@ -632,6 +632,10 @@ def serve(opts: ServeOptions) -> int:
         print(f"pendabsorb serve: warning: {w}", file=sys.stderr)
     if opts.dask_scheduler:
         os.environ["PENDABSORB_DASK_SCHEDULER"] = opts.dask_scheduler
+    # Bokeh's "expensive error diagnostics" check every callback's signature with inspect at each
+    # on_change -- ~680 per session, ~9 % of building one (bench/session_build.py); the tests run
+    # the callbacks with them on.  An operator debugging a changed app can set it back to true.
+    os.environ.setdefault("BOKEH_PERFORM_ERROR_DIAGNOSTICS", "false")
     # one secret for every worker (created before the fork), unless the operator pins one so that
     # tokens survive restarts; signed sessions refuse session ids the server did not issue.
     secret = os.environ.get("BOKEH_SECRET_KEY") or secrets.token_urlsafe(32)
