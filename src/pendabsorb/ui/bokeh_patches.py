@@ -1,7 +1,8 @@
 """Cheaper Bokeh bookkeeping for a server of many sessions (Bokeh 3.x internals, guarded).
 
-Memoizations of pure functions and one skipped no-op, each checked by ``tests/test_ui_bokeh_patches.py`` to leave
-Bokeh's output byte for byte as it was; ``PENDABSORB_BOKEH_PATCHES=0`` leaves Bokeh untouched.
+Memoizations of pure functions and one skipped no-op, each checked by
+``tests/test_ui_bokeh_patches.py`` to leave Bokeh's output byte for byte as it was;
+``PENDABSORB_BOKEH_PATCHES=0`` leaves Bokeh untouched.
 
 **Property defaults.**  Every read of a property never set on a model recomputes its default:
 the class's overridden defaults merged over its MRO, the default copied, then validated and
@@ -12,13 +13,13 @@ of a model with no theme override the answer depends only on (descriptor, class)
 computed once per process.  Mutable defaults keep Bokeh's per-model handling.
 
 **Serialization.**  ``to_json`` reads every property of every model before dropping the ones
-never set; reading a mutable default creates and keeps a container on the model.  The patched
-query skips those reads (see ``_install_lean_serialization``).
+never set.  The patched query skips those reads (see ``_install_lean_serialization``).
 
-**PATCH-DOC references.**  Each message Bokeh writes begins with ``Serializer(references=doc.models.synced_references)``,
-which builds ``{id(model): model.ref}`` over every model of the document: ~600 Python-level
-property reads and dict constructions for this dashboard, per message, ~9 messages per slider
-move -- about 10 % of a loaded server's CPU per move (py-spy on ``bench/load.py``).
+**PATCH-DOC references.**  Each message Bokeh writes begins with
+``Serializer(references=doc.models.synced_references)``, which builds ``{id(model): model.ref}``
+over every model of the document: ~600 Python-level property reads and dict constructions for
+this dashboard, per message, ~9 messages per slider move -- about 10 % of a loaded server's CPU
+per move (py-spy on ``bench/load.py``).
 
 The map only changes when the document's model graph does, and Bokeh replaces
 ``DocumentModelManager._models`` by a new dict on every ``recompute()`` (or grows it in place on
@@ -111,10 +112,9 @@ def _install_lean_serialization(HasProps) -> bool:
     def query_properties_with_values(self, query, *, include_defaults=True, include_undefined=False):
         if include_defaults:
             return original(self, query, include_defaults=True, include_undefined=include_undefined)
-        # Bokeh's loop reads every property, then drops those never set: each read of a mutable
-        # default (tags, styles, css_classes, ...) makes and keeps a container on the model just
-        # to be dropped -- ~3 MB and ~40 % of to_json per session.  Same selection, without the
-        # reads; a property with no default at all is still read, so an unset one still raises.
+        # Bokeh's loop reads every property, then drops those never set -- ~60 % of to_json per
+        # session (bench/session_build.py).  Same selection without the reads; a property with
+        # no default at all is still read, so an unset required one still raises.
         themed_keys: set = set()
         selected = set(self._property_values) | set(self._unstable_default_values)
         themed = self.themed_values()
