@@ -325,7 +325,7 @@ class FullCurves:
         for s in self.marks.values():
             self.fig_spec.add_layout(s)
         for fig in (self.fig_sec_phi, self.fig_sec_u, self.fig_spec):
-            lean(fig)
+            lean(fig, like=self.fig_curve)
         o = self.opts
         self.w_periods = pn.widgets.IntInput.from_param(o.param.periods, css_classes=["ctl-sec-periods"], width=120)
         self.w_skip = pn.widgets.IntInput.from_param(o.param.skip, css_classes=["ctl-sec-skip"], width=120)

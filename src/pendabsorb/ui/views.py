@@ -17,7 +17,7 @@ Sources
 from __future__ import annotations
 
 import numpy as np
-from bokeh.models import ColumnDataSource, HoverTool, Legend, Range1d, Span
+from bokeh.models import AllIndices, AllLabels, ColumnDataSource, HoverTool, Legend, Range1d, Span, UnionRenderers
 from bokeh.plotting import figure
 
 RUN_COLUMNS = ("t", "phi", "dphi", "v", "dv", "phi_m", "dphi_m", "v_m", "dv_m", "phi_e", "v_e", "env1",
@@ -142,17 +142,37 @@ class Views:
         self.time_figures = [self.fig_phi, self.fig_u, self.fig_err, self.fig_amp]
         self.all_figures = self.time_figures + [self.fig_pp1, self.fig_pp2, self.fig_curve, self.fig_anim]
         for f in self.all_figures:
-            lean(f)
+            lean(f, like=self.fig_phi)
 
 
-def lean(fig) -> None:
-    """Let BokehJS derive the non-selection and muted glyphs of ``fig``'s renderers.
+def lean(fig, like=None) -> None:
+    """Drop the models of ``fig`` that draw nothing of their own.
 
-    ``figure.line`` creates both as explicit models (two per renderer, ~60 per session); nothing
-    here selects (no select tools) or mutes (legends hide), so they are dead weight in every
-    session build, page serialization and PATCH-DOC serializer.  "auto" draws the same defaults.
+    * The non-selection and muted glyphs of its renderers: ``figure.line`` creates both as
+      explicit models (two per renderer, ~60 per session); nothing here selects (no select
+      tools) or mutes (legends hide).  "auto" lets BokehJS derive the same defaults.
+    * One stateless helper model per renderer, axis or source -- the ``AllIndices`` filter of each
+      renderer's view, the ``AllLabels`` policy of each axis, the ``UnionRenderers`` selection
+      policy of each source: one of each serves every figure lean()ed ``like`` a figure of the
+      same session (~55 models fewer; a model belongs to one document, so never across sessions).
+
+    Every dropped model is a Python object per session on the server and a model for the browser
+    to build: fewer make the session cheaper to build, hold, serialize and draw.
     """
+    shared = getattr(like if like is not None else fig, "_lean_shared", None)
+    if shared is None:
+        shared = {"filter": AllIndices(), "labels": AllLabels(), "policy": UnionRenderers()}
+    fig._lean_shared = shared
     for r in fig.renderers:
         if hasattr(r, "nonselection_glyph"):
             r.nonselection_glyph = "auto"
             r.muted_glyph = "auto"
+        view = getattr(r, "view", None)
+        if view is not None and type(view.filter) is AllIndices:
+            view.filter = shared["filter"]
+        source = getattr(r, "data_source", None)
+        if source is not None and type(source.selection_policy) is UnionRenderers:
+            source.selection_policy = shared["policy"]
+    for axis in fig.axis:
+        if type(axis.major_label_policy) is AllLabels:
+            axis.major_label_policy = shared["labels"]
