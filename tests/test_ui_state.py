@@ -119,11 +119,19 @@ def test_hidden_controls_are_built_when_first_shown():
     from pendabsorb.ui.state import PHYSICAL, SCALED
 
     app = App(t_end=20.0, points=201)
-    # the inactive entry form and the collapsed card carry no widgets until shown
-    assert _shown_controls(app._scaled_col) == list(SCALED) and app._physical_col.objects == []
-    assert app._mechanism.objects == [] and not set(PHYSICAL + MECHANISM) & set(app.widgets)
+    effects, initial = SCALED[:5], SCALED[5:]
+    assert initial == ("gamma0", "dgamma0", "xi0", "dxi0")
+    # the inactive entry form and the collapsed cards carry no widgets until shown
+    assert _shown_controls(app._scaled_col) == list(effects) and app._physical_col.objects == []
+    assert app._scaled_init.objects == [] and app._physical_init.objects == []
+    assert app._mechanism.objects == [] and not set(PHYSICAL + MECHANISM + initial) & set(app.widgets)
+    app._initial_card.collapsed = False  # opened: the active form's initial state is built
+    assert _shown_controls(app._scaled_init) == list(initial) and app._physical_init.objects == []
+    assert [app.widgets[k].value for k in initial] == pytest.approx([getattr(app.state, k) for k in initial])
     app.state.entry = "physical"
-    assert _shown_controls(app._physical_col) == list(PHYSICAL) and app._physical_col.visible
+    assert _shown_controls(app._physical_col) == list(PHYSICAL[:5]) and app._physical_col.visible
+    assert _shown_controls(app._physical_init) == list(PHYSICAL[5:]) and app._physical_init.visible
+    assert not app._scaled_init.visible
     w = app.widgets["C1"]
     assert [app.widgets[k].value for k in PHYSICAL] == pytest.approx([getattr(app.state, k) for k in PHYSICAL])
     with param.edit_constant(w):  # what a slider release does: the late-built widget drives the state
@@ -132,7 +140,8 @@ def test_hidden_controls_are_built_when_first_shown():
     app.state.C1 = 4.0
     assert w.value == 4.0
     app.state.M = 25.0  # beyond the slider's soft range (0.1..10 kg), set while the slider does not exist
-    card = app._layout[0][3]
+    card = app._layout[0][4]
+    assert card.title == "5. Mechanism"
     card.collapsed = False
     assert _shown_controls(app._mechanism) == list(MECHANISM)
     assert app.widgets["M"].end >= 25.0

@@ -61,6 +61,7 @@ def _trace(msg):
 
 
 MECHANISM = ("M", "m", "ell", "ell0", "k1", "k2")
+_N_EFFECTS = 5  # SCALED / PHYSICAL: damping, forcing and ellipse first, then the initial state
 # the hidden entry form, the collapsed cards and the views below the first screen are empty
 # columns until first shown: by design, not the mistake Bokeh's W-1002 warns of (once per session)
 silence(EMPTY_LAYOUT, True)
@@ -241,8 +242,14 @@ class App(pn.viewable.Viewer):
             column.objects = [self._rows[k] for k in names]
 
     def _show_entry_form(self):
+        """Build the active form's rows on first use: its small effects, and its initial state once
+        the "Initial state" card is opened (collapsed at start: ~40 Bokeh models fewer to build,
+        send and lay out in every new session; the other-form text shows those values meanwhile)."""
         scaled = self.state.entry == "scaled"
-        self._show_lazy(self._scaled_col if scaled else self._physical_col, SCALED if scaled else PHYSICAL)
+        names = SCALED if scaled else PHYSICAL
+        self._show_lazy(self._scaled_col if scaled else self._physical_col, names[:_N_EFFECTS])
+        if not self._initial_card.collapsed:
+            self._show_lazy(self._scaled_init if scaled else self._physical_init, names[_N_EFFECTS:])
 
     def _build_panes(self):
         self.error = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["error-box"],
@@ -267,18 +274,24 @@ class App(pn.viewable.Viewer):
                                                   header_background="#eef3f8", **kw)
         self._scaled_col = pn.Column(sizing_mode="stretch_width")
         self._physical_col = pn.Column(sizing_mode="stretch_width")
+        self._scaled_init = pn.Column(sizing_mode="stretch_width", visible=self.state.entry == "scaled")
+        self._physical_init = pn.Column(sizing_mode="stretch_width", visible=self.state.entry == "physical")
+        self._initial_card = card("3. Initial state", self._scaled_init, self._physical_init, collapsed=True,
+                                  css_classes=["card-initial"])
+        self._initial_card.param.watch(lambda e: e.new or self._show_entry_form(), ["collapsed"])
         self._show_entry_form()
         self._mechanism = pn.Column(sizing_mode="stretch_width")
-        mechanism = card("4. Mechanism", self._mechanism, collapsed=True)
+        mechanism = card("5. Mechanism", self._mechanism, collapsed=True, css_classes=["card-mechanism"])
         mechanism.param.watch(lambda e: e.new or self._show_lazy(self._mechanism, MECHANISM), ["collapsed"])
         controls = pn.Column(
             card("1. Start from a preset", self.w_preset, self.preset_note, self.w_model, self.model_note,
                  self.w_resonance),
-            card("2. Small effects and initial state", self.w_entry, w["eps"], self._scaled_col, self._physical_col,
+            card("2. Small effects", self.w_entry, w["eps"], self._scaled_col, self._physical_col,
                  self.other_form),
-            card("3. Forcing frequencies", w["Omega1"], w["Omega"]),
+            self._initial_card,
+            card("4. Forcing frequencies", w["Omega1"], w["Omega"]),
             mechanism,
-            card("5. Time window", w["t_end"], w["points"], self.w_locked),
+            card("6. Time window", w["t_end"], w["points"], self.w_locked),
             card("Share and export", pn.pane.Markdown("The page address holds the full state: copy it to share.",
                                                       styles={"font-size": "12px"}),
                  self.dl_csv, self.dl_json, self.dl_png),
@@ -654,8 +667,8 @@ class App(pn.viewable.Viewer):
         st = self.state
         _set(self.model_note, f"*{MODEL_NOTES[model]}*")
         _set(self.preset_note, st.preset_note())
-        self._scaled_col.visible = st.entry == "scaled"
-        self._physical_col.visible = st.entry == "physical"
+        self._scaled_col.visible = self._scaled_init.visible = st.entry == "scaled"
+        self._physical_col.visible = self._physical_init.visible = st.entry == "physical"
         self._show_entry_form()
         s = p.scaled
         if st.entry == "scaled":
