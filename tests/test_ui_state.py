@@ -221,3 +221,19 @@ def test_stale_chunks_are_never_applied():
     if svc.perturbation_engine() is not None:
         assert a.counts["curves"] >= 1 and len(a.views.curve_s.data["x"]) > 0
     a._shutdown()
+
+
+def test_resonance_curves_kept_per_session_are_bounded():
+    from pendabsorb.ui.app import _CURVES_KEPT
+
+    app = App(t_end=20.0, points=201)
+    for k in range(_CURVES_KEPT + 3):
+        app.state.eps = 0.05 + 0.002 * k
+    assert app.counts["curves"] >= _CURVES_KEPT + 3  # each move drew its own curve
+    assert len(app._curve_cache) == _CURVES_KEPT
+    assert list(app._curve_cache)[-1][0] == app.params  # the newest is kept, the oldest went first
+    recent = 0.05 + 0.002 * (_CURVES_KEPT + 1)
+    kept = next(c for k, c in app._curve_cache.items() if k[0].eps == recent)
+    app.state.eps = recent  # a recent value again: drawn from the cache, not recomputed
+    assert app.curve is kept and len(app._curve_cache) == _CURVES_KEPT
+    assert list(app._curve_cache)[-1][0].eps == recent

@@ -272,12 +272,13 @@ class ServiceOptions:
         Completed runs kept (LRU).  Each is ~0.7 MB for the default view (5000 samples: 11
         numerical columns with the mechanism's positions, 6 MST columns, float64), and the cache
         is per session: 24 runs made ~16 MB of a session's ~27 MB on a shared server (bench/load.py),
-        so keep a few -- enough to replay going back and forth between recent values.
+        and four still ~2.8 MB of a session's ~12 MB live, so keep two -- enough to replay going back
+        and forth between two values.
     """
 
     first_chunk: int = 500
     chunk: int = 2500
-    cache_size: int = 4
+    cache_size: int = 2
 
 
 @dataclass

@@ -26,6 +26,7 @@ import sys
 import threading
 import time
 import weakref
+from collections import OrderedDict
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from functools import partial
@@ -61,6 +62,7 @@ def _trace(msg):
 
 
 MECHANISM = ("M", "m", "ell", "ell0", "k1", "k2")
+_CURVES_KEPT = 6  # resonance curves remembered per session (going back and forth between values)
 _N_EFFECTS = 5  # SCALED / PHYSICAL: damping, forcing and ellipse first, then the initial state
 # the hidden entry form, the collapsed cards and the views below the first screen are empty
 # columns until first shown: by design, not the mistake Bokeh's W-1002 warns of (once per session)
@@ -160,8 +162,10 @@ class App(pn.viewable.Viewer):
             self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pendabsorb-session")
             if has_session:
                 self._doc.on_session_destroyed(self._shutdown)
-        self._curve_cache: dict = {}
-        self._latex_cache: dict = {}
+        # bounded: a class moves sliders for an hour, and each curve is a continuation result
+        # (~0.1 MB); 30 moves left 31 curves in an unbounded cache, +2.8 MB per session
+        self._curve_cache: OrderedDict = OrderedDict()
+        self._latex_cache: dict = {}  # one entry per (model, resonance set): bounded by the menus
         self._build_widgets()
         self._build_panes()
         # issue 5 item 7: full-equation overlay on the resonance figure + Poincare/spectrum card
@@ -808,7 +812,7 @@ class App(pn.viewable.Viewer):
             return
         key = (p, self.state.model, self.state.resonance, vary, start, stop)
         if key in self._curve_cache:
-            self._apply_curve(key, self._curve_cache[key])
+            self._apply_curve(key, self._curve_cache[key])  # (moves it to the recent end)
             return
         self.curve_msg.object = "Resonance curve: computing steady states…"
         if self._curve_future is not None:
@@ -826,6 +830,9 @@ class App(pn.viewable.Viewer):
                 self.curve_msg.object = f"<b>Resonance curve not available:</b> {html.escape(str(curve))}"
             return
         self._curve_cache[key] = curve
+        self._curve_cache.move_to_end(key)
+        while len(self._curve_cache) > _CURVES_KEPT:
+            self._curve_cache.popitem(last=False)
         if key[0] != self.params:  # a newer parameter set arrived meanwhile: its own curve follows
             return
         self.curve = curve
