@@ -427,6 +427,8 @@ def run_load(server: Server, n: int, duration: float, control: str | None, perio
     while time.monotonic() < join_end and not all(s.connected.is_set() for s in students):
         peak = max(peak, server.rss_mb())
         time.sleep(0.25)
+    peak_joining = peak
+    joined = server.rss_mb()  # every page settled, nobody moving yet: what the open sessions hold
     go["at"] = time.monotonic() + 2.0
     go["event"].set()
     end = time.monotonic() + duration + 120 + 0.5 * n
@@ -444,7 +446,8 @@ def run_load(server: Server, n: int, duration: float, control: str | None, perio
     return {"sessions": n, "updates": len(lat), "p50_ms": 1e3 * _pct(lat, 50), "p95_ms": 1e3 * _pct(lat, 95),
             "max_ms": 1e3 * max(lat) if lat else float("nan"),
             "mean_ms": 1e3 * statistics.fmean(lat) if lat else float("nan"), "errors": len(errors),
-            "error_kinds": sorted(set(errors))[:5], "peak_rss_mb": peak,
+            "error_kinds": sorted(set(errors))[:5], "peak_rss_mb": peak, "peak_joining_rss_mb": peak_joining,
+            "joined_rss_mb": joined,
             "first_reply_p50_ms": 1e3 * _pct(first, 50), "first_reply_p95_ms": 1e3 * _pct(first, 95),
             "open_p50_s": _pct(opens, 50), "open_p95_s": _pct(opens, 95), "client_cpu_per_s": client_cpu,
             "plot_data_mb_per_move": data_mb / moves if moves else float("nan")}
@@ -534,6 +537,9 @@ def main(argv=None) -> int:
         print(f"        RSS idle {r['rss_idle_before_mb']:.0f} MB -> peak {r['peak_rss_mb']:.0f} MB "
               f"({r['rss_per_session_mb']:.1f} MB/session) -> after close + cleanup {r['rss_after_mb']:.0f} MB "
               f"({'back within 10 %' if r['memory_back_within_10pct'] else 'NOT back within 10 %'} of idle)")
+        i, n = r["rss_idle_before_mb"], r["sessions"]
+        print(f"        of which: every page settled, nobody moving {(r['joined_rss_mb'] - i) / n:.1f} MB/session "
+              f"(peak while joining {(r['peak_joining_rss_mb'] - i) / n:.1f}), the rest while moving")
     print(f"server stopped with status {out['server_exit_status']}, "
           f"{len(server.leftover)} processes left behind")
     if any(r["errors"] for r in out["runs"]) or out["baseline"]["errors"]:
