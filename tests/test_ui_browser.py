@@ -276,7 +276,8 @@ def test_downloads_are_well_formed(open_page):
     header = csv.splitlines()[0].split(",")
     arr = np.loadtxt(io.StringIO(csv), delimiter=",", skiprows=1)
     assert header[:5] == ["t", "phi", "dphi", "u", "du"] and arr.shape == (5000, len(header))
-    np.testing.assert_allclose(arr[:, 1], _col(page, "phi"), rtol=1e-9, atol=1e-15)
+    # the CSV carries the float64 results (10 digits); the plots the same numbers in float32
+    np.testing.assert_allclose(arr[:, 1], _col(page, "phi"), rtol=2e-7, atol=1e-7 * np.max(np.abs(arr[:, 1])))
     p, model = load_parameters(json.loads(download(".dl-json")))
     assert model == "centered" and p.eps == 0.1
     png = download(".dl-png")

@@ -152,8 +152,9 @@ def test_locked_toggle_overlays_locked_response(app):
     assert np.all(np.isnan(app.views.run.data["phi_l"]))
     app.state.locked = True
     d = app.views.run.data
-    ref = svc.locked_response(app.params, app.state.model, np.asarray(d["t"]))
-    np.testing.assert_allclose(d["phi_l"], ref[:, 0], atol=1e-12)
+    assert d["phi_l"].dtype == np.float32  # plotted in float32; the reference is float64
+    ref = svc.locked_response(app.params, app.state.model, app.result.full["t"])
+    np.testing.assert_allclose(d["phi_l"], ref[:, 0], rtol=2e-7, atol=1e-7 * np.max(np.abs(ref[:, 0])))
     assert all(r.visible for r in app.views.locked_renderers)
     app.state.locked = False
     assert not any(r.visible for r in app.views.locked_renderers)
@@ -217,7 +218,7 @@ def test_stale_chunks_are_never_applied():
     d = a.views.run.data
     assert len(d["t"]) == 3001 and a.result.request.params.eps == 0.05
     ref = svc.SimulationService().run(a.request())
-    np.testing.assert_array_equal(d["phi"], ref.full["phi"])
+    np.testing.assert_array_equal(d["phi"], ref.full["phi"].astype(np.float32))  # plotted in float32
     if svc.perturbation_engine() is not None:
         assert a.counts["curves"] >= 1 and len(a.views.curve_s.data["x"]) > 0
     a._shutdown()

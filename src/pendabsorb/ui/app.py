@@ -47,7 +47,7 @@ from ..presets import preset as make_preset
 from . import bokeh_patches
 from .fullcurves import FullCurves, Target
 from .state import NUMERIC, PHYSICAL, RUN, SCALED, LabState, doc, label
-from .views import RUN_COLUMNS, Views
+from .views import PLOT_DTYPE, RUN_COLUMNS, Views
 
 URL_KEYS = ("preset", "entry", "model", "resonance", "locked", "vary") + NUMERIC + RUN
 _RECOMPUTE_KEYS = NUMERIC + RUN + ("entry", "model", "resonance", "locked")
@@ -1029,7 +1029,11 @@ def _run_columns(req, chunk) -> dict:
     lk = chunk.locked
     out["phi_l"] = lk["phi"] if lk is not None else nan
     out["v_l"] = lk["u"] - us if lk is not None else nan
-    return {k: np.ascontiguousarray(out[k], dtype=float) for k in RUN_COLUMNS}
+    # float32 on the wire: 7 significant digits are ~10^4 times finer than a plot's pixel, and they
+    # halve every move's message (0.69 -> 0.34 MB for the default view) and the session's copy.
+    # Everything computed (differences, envelopes) is float64 before this; downloads (CSV) and
+    # every number shown come from the float64 results, never from these columns.
+    return {k: np.ascontiguousarray(out[k], dtype=PLOT_DTYPE) for k in RUN_COLUMNS}
 
 
 def _curve_data(curve) -> dict:

@@ -23,6 +23,7 @@ from bokeh.plotting import figure
 RUN_COLUMNS = ("t", "phi", "dphi", "v", "dv", "phi_m", "dphi_m", "v_m", "dv_m", "phi_e", "v_e", "env1",
                "env2", "A1", "A2", "phi_l", "v_l")
 
+PLOT_DTYPE = np.float32  # the run source's columns (see ui.app._run_columns)
 FULL_COLOR = "#1f77b4"   # numerical solution: blue
 MST_COLOR = "#ff7f0e"    # multiple scales: orange
 LOCK_COLOR = "#7f7f7f"   # locked absorber: grey
@@ -32,7 +33,7 @@ _TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 
 
 def empty_run() -> dict:
-    return {k: np.zeros(0) for k in RUN_COLUMNS}
+    return {k: np.zeros(0, dtype=PLOT_DTYPE) for k in RUN_COLUMNS}
 
 
 def _fig(title, x_label, y_label, height=260, **kw):
