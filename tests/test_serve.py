@@ -201,5 +201,39 @@ def test_sessions_are_frozen_out_of_the_collector_and_closed_ones_collected():
         timer = S._gc_state["timer"]
         if timer is not None:
             timer.stop()
-        S._gc_state.update(timer=None, dirty=False, trim=None)
+        S._gc_state.update(timer=None, dirty=False, trim=None, open=0, trimming=False)
+        gc.unfreeze()
+
+
+def test_heap_is_trimmed_off_the_event_loop_while_sessions_are_open(monkeypatch):
+    """Each freeze tick with sessions open trims the heap in a helper thread; none once all closed."""
+    import asyncio
+    import threading
+
+    from tornado.ioloop import IOLoop
+
+    from pendabsorb import serve as S
+
+    calls = []
+    monkeypatch.setattr(S, "_malloc_trim", lambda: calls.append(threading.current_thread().name))
+
+    async def scenario():
+        S._sessions_grew(interval_s=0.05)  # a session opened
+        await asyncio.sleep(0.3)
+        assert calls and set(calls) == {"pendabsorb-malloc-trim"}  # never the event loop's thread
+        S._trim_soon(delay_s=0.01)  # it closed: one trim after the collection, then no more
+        await asyncio.sleep(0.1)
+        n = len(calls)
+        await asyncio.sleep(0.3)
+        assert len(calls) == n and S._gc_state["open"] == 0
+
+    try:
+        IOLoop.current().run_sync(scenario, timeout=10)
+    finally:
+        timer = S._gc_state["timer"]
+        if timer is not None:
+            timer.stop()
+        S._gc_state.update(timer=None, dirty=False, trim=None, open=0, trimming=False)
+        import gc
+
         gc.unfreeze()

@@ -344,8 +344,41 @@ def _make_full_handler():
     return FullHandler
 
 
-# per process: the freeze timer, whether sessions were built since the last freeze, the pending trim
-_gc_state = {"timer": None, "dirty": False, "trim": None}
+# per process: the freeze timer, whether sessions were built since the last freeze, the pending
+# trim after closes, the open sessions, whether a background trim is running
+_gc_state = {"timer": None, "dirty": False, "trim": None, "open": 0, "trimming": False}
+
+
+def _malloc_trim() -> None:
+    """Hand the heap's free pages back to the OS (glibc; a no-op elsewhere)."""
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
+def _trim_in_background() -> None:
+    """``malloc_trim`` in a short-lived thread, at most one at a time.
+
+    While a class works, every slider move allocates and frees ~1 MB of arrays and messages per
+    session in the session's worker thread and the event loop; glibc keeps the freed pages in
+    its per-thread arenas, so RSS climbs well above what the sessions hold -- bench/load.py
+    (N = 20) saw 12.4 MB per session with every page settled and 19.7-21.7 at the peak while
+    moving.  ctypes releases the GIL for the call, so the event loop keeps running meanwhile.
+    """
+    import threading
+
+    if _gc_state["trimming"]:
+        return
+    _gc_state["trimming"] = True
+
+    def run():
+        try:
+            _malloc_trim()
+        finally:
+            _gc_state["trimming"] = False
+
+    threading.Thread(target=run, name="pendabsorb-malloc-trim", daemon=True).start()
 
 
 def _freeze_sessions() -> None:
@@ -364,11 +397,15 @@ def _freeze_sessions() -> None:
     if _gc_state["dirty"]:
         _gc_state["dirty"] = False
         gc.freeze()
+    if _gc_state["open"] > 0:
+        _trim_in_background()
 
 
 def _sessions_grew(interval_s: float = 5.0) -> None:
-    """A session was created: freeze what it built at the next tick of a per-process timer."""
+    """A session was created: freeze what it built at the next tick of a per-process timer (which
+    also trims the heap every tick while sessions are open, :func:`_trim_in_background`)."""
     _gc_state["dirty"] = True
+    _gc_state["open"] += 1
     if _gc_state["timer"] is not None:
         return
     try:
@@ -389,6 +426,7 @@ def _trim_soon(delay_s: float = 2.0) -> None:
     ``delay_s`` after the last of the sessions closing one after the other.  The frozen generation (see
     :func:`_freeze_sessions`) is unfrozen for the collection, so closed sessions' cycles go too.
     """
+    _gc_state["open"] = max(_gc_state["open"] - 1, 0)
     try:
         from tornado.ioloop import IOLoop
 
@@ -407,10 +445,7 @@ def _trim_soon(delay_s: float = 2.0) -> None:
         gc.unfreeze()
         gc.collect()
         gc.freeze()
-        try:
-            ctypes.CDLL("libc.so.6").malloc_trim(0)
-        except (OSError, AttributeError):
-            pass
+        _malloc_trim()
 
     _gc_state["trim"] = loop.call_later(delay_s, trim)
 
