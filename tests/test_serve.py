@@ -167,12 +167,28 @@ def test_oauth_needs_a_cookie_secret_and_then_guards_the_page():
         assert serving.get(s.url + "liveness")[0] == 200  # the health check needs no login
 
 
+def _run_gc_scenario(scenario):
+    """Run ``scenario()`` on a Tornado loop, then reset serve's per-process GC state."""
+    import gc
+
+    from tornado.ioloop import IOLoop
+
+    from pendabsorb import serve as S
+
+    try:
+        IOLoop.current().run_sync(scenario, timeout=10)
+    finally:
+        timer = S._gc_state["timer"]
+        if timer is not None:
+            timer.stop()
+        S._gc_state.update(timer=None, dirty=False, trim=None, open=0, trimming=False)
+        gc.unfreeze()
+
+
 def test_sessions_are_frozen_out_of_the_collector_and_closed_ones_collected():
     """New sessions' objects move to the frozen generation; closing sessions collects their cycles."""
     import gc
     import weakref
-
-    from tornado.ioloop import IOLoop
 
     from pendabsorb import serve as S
 
@@ -195,22 +211,13 @@ def test_sessions_are_frozen_out_of_the_collector_and_closed_ones_collected():
         await asyncio.sleep(0.3)
         assert dead() is None and gc.get_freeze_count() > 0
 
-    try:
-        IOLoop.current().run_sync(scenario, timeout=10)
-    finally:
-        timer = S._gc_state["timer"]
-        if timer is not None:
-            timer.stop()
-        S._gc_state.update(timer=None, dirty=False, trim=None, open=0, trimming=False)
-        gc.unfreeze()
+    _run_gc_scenario(scenario)
 
 
 def test_heap_is_trimmed_off_the_event_loop_while_sessions_are_open(monkeypatch):
     """Each freeze tick with sessions open trims the heap in a helper thread; none once all closed."""
     import asyncio
     import threading
-
-    from tornado.ioloop import IOLoop
 
     from pendabsorb import serve as S
 
@@ -227,13 +234,4 @@ def test_heap_is_trimmed_off_the_event_loop_while_sessions_are_open(monkeypatch)
         await asyncio.sleep(0.3)
         assert len(calls) == n and S._gc_state["open"] == 0
 
-    try:
-        IOLoop.current().run_sync(scenario, timeout=10)
-    finally:
-        timer = S._gc_state["timer"]
-        if timer is not None:
-            timer.stop()
-        S._gc_state.update(timer=None, dirty=False, trim=None, open=0, trimming=False)
-        import gc
-
-        gc.unfreeze()
+    _run_gc_scenario(scenario)
