@@ -364,7 +364,9 @@ def _trim_in_background() -> None:
     session in the session's worker thread and the event loop; glibc keeps the freed pages in
     its per-thread arenas, so RSS climbs well above what the sessions hold -- bench/load.py
     (N = 20) saw 12.4 MB per session with every page settled and 19.7-21.7 at the peak while
-    moving.  ctypes releases the GIL for the call, so the event loop keeps running meanwhile.
+    moving.  ctypes releases the GIL for the call, so the event loop keeps running meanwhile; a
+    trim takes ~25 ms when there is heap to give back and well under 1 ms when not, so the timer
+    ticks every second (a 5 s tick left 19.5-20.7 MB per session at the peak).
     """
     import threading
 
@@ -401,7 +403,7 @@ def _freeze_sessions() -> None:
         _trim_in_background()
 
 
-def _sessions_grew(interval_s: float = 5.0) -> None:
+def _sessions_grew(interval_s: float = 1.0) -> None:
     """A session was created: freeze what it built at the next tick of a per-process timer (which
     also trims the heap every tick while sessions are open, :func:`_trim_in_background`)."""
     _gc_state["dirty"] = True
