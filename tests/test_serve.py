@@ -181,7 +181,7 @@ def _run_gc_scenario(scenario):
         timer = S._gc_state["timer"]
         if timer is not None:
             timer.stop()
-        S._gc_state.update(timer=None, dirty=False, trim=None, open=0, trimming=False)
+        S._gc_state.update(timer=None, dirty=False, trim=None, open=0, trimming=False, trimmed_rss=0)
         gc.unfreeze()
 
 
@@ -223,11 +223,18 @@ def test_heap_is_trimmed_off_the_event_loop_while_sessions_are_open(monkeypatch)
 
     calls = []
     monkeypatch.setattr(S, "_malloc_trim", lambda: calls.append(threading.current_thread().name))
+    rss = {"now": 500 << 20}
+    monkeypatch.setattr(S, "_rss_bytes", lambda: rss["now"])
 
     async def scenario():
         S._sessions_grew(interval_s=0.05)  # a session opened
         await asyncio.sleep(0.3)
         assert calls and set(calls) == {"pendabsorb-malloc-trim"}  # never the event loop's thread
+        n = len(calls)
+        assert n == 1  # RSS has not grown since: no second trim
+        rss["now"] += S._TRIM_GROWTH
+        await asyncio.sleep(0.3)
+        assert len(calls) == n + 1  # grew by the threshold: trimmed again
         S._trim_soon(delay_s=0.01)  # it closed: one trim after the collection, then no more
         await asyncio.sleep(0.1)
         n = len(calls)

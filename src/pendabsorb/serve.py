@@ -346,7 +346,17 @@ def _make_full_handler():
 
 # per process: the freeze timer, whether sessions were built since the last freeze, the pending
 # trim after closes, the open sessions, whether a background trim is running
-_gc_state = {"timer": None, "dirty": False, "trim": None, "open": 0, "trimming": False}
+_gc_state = {"timer": None, "dirty": False, "trim": None, "open": 0, "trimming": False, "trimmed_rss": 0}
+_TRIM_GROWTH = 32 << 20  # bytes of RSS growth since the last trim that call for the next one
+
+
+def _rss_bytes() -> int:
+    """This process's resident set size (Linux ``/proc``; 0 where unavailable)."""
+    try:
+        with open("/proc/self/statm", "rb") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
 
 
 def _malloc_trim() -> None:
@@ -358,7 +368,7 @@ def _malloc_trim() -> None:
 
 
 def _trim_in_background() -> None:
-    """``malloc_trim`` in a short-lived thread, at most one at a time.
+    """``malloc_trim`` in a short-lived thread, at most one at a time, once RSS grew by 32 MB.
 
     While a class works, every slider move allocates and frees ~1 MB of arrays and messages per
     session in the session's worker thread and the event loop; glibc keeps the freed pages in
@@ -366,11 +376,14 @@ def _trim_in_background() -> None:
     (N = 20) saw 12.4 MB per session with every page settled and 19.7-21.7 at the peak while
     moving.  ctypes releases the GIL for the call, so the event loop keeps running meanwhile; a
     trim takes ~25 ms when there is heap to give back and well under 1 ms when not, so the timer
-    ticks every second (a 5 s tick left 19.5-20.7 MB per session at the peak).
+    ticks every second (a 5 s tick left 19.5-20.7 MB per session at the peak).  It trims only
+    once RSS grew by ``_TRIM_GROWTH`` since the last trim: a trim holds each arena's lock while it
+    returns pages, which the next allocations fault in again -- trimming at every tick slowed a
+    class's updates as much as it saved.
     """
     import threading
 
-    if _gc_state["trimming"]:
+    if _gc_state["trimming"] or _rss_bytes() < _gc_state["trimmed_rss"] + _TRIM_GROWTH:
         return
     _gc_state["trimming"] = True
 
@@ -378,6 +391,7 @@ def _trim_in_background() -> None:
         try:
             _malloc_trim()
         finally:
+            _gc_state["trimmed_rss"] = _rss_bytes()
             _gc_state["trimming"] = False
 
     threading.Thread(target=run, name="pendabsorb-malloc-trim", daemon=True).start()
