@@ -121,7 +121,9 @@ with set_curdoc(doc):
 dump = lambda: json.dumps(doc.to_json(), sort_keys=True, default=lambda o: type(o).__name__)
 text = dump()
 text += dump()  # a second serialization too: Bokeh's own kept what the first one read
-print(installed, len(doc.models), hashlib.sha256(text.encode()).hexdigest())
+from bokeh.models import Plot
+plots = sum(isinstance(m, Plot) for m in doc.models)
+print(installed, plots, len(doc.models), hashlib.sha256(text.encode()).hexdigest())
 """
 
 
@@ -139,7 +141,7 @@ def test_whole_page_serializes_identically_with_and_without_the_memos():
     """The dashboard's document (every view shown, under a theme) is byte for byte Bokeh's own."""
     on, off = _dump("1"), _dump("0")
     assert on[0] == "True" and off[0] == "False"
-    assert int(on[1]) > 600  # the whole page, views below the first screen included
+    assert int(on[1]) >= 8  # the whole page: the eight figures, those below the first screen included
     assert on[1:] == off[1:]
 
 
