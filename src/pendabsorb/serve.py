@@ -375,11 +375,11 @@ def _trim_in_background() -> None:
     its per-thread arenas, so RSS climbs well above what the sessions hold -- bench/load.py
     (N = 20) saw 12.4 MB per session with every page settled and 19.7-21.7 at the peak while
     moving.  ctypes releases the GIL for the call, so the event loop keeps running meanwhile; a
-    trim takes ~25 ms when there is heap to give back and well under 1 ms when not, so the timer
-    ticks every second (a 5 s tick left 19.5-20.7 MB per session at the peak).  It trims only
-    once RSS grew by ``_TRIM_GROWTH`` since the last trim: a trim holds each arena's lock while it
-    returns pages, which the next allocations fault in again -- trimming at every tick slowed a
-    class's updates as much as it saved.
+    trim takes ~25 ms when there is heap to give back.  It trims only once RSS grew by
+    ``_TRIM_GROWTH`` since the last trim: a trim holds each arena's lock while it returns pages,
+    which the next allocations fault in again.  The tick stays at 5 s: a 1 s tick gave 18.6-20.3
+    MB per session but p95 289-951 ms, 5 s 19.5-20.8 MB and p95 184-299 ms (bench/load.py, N = 20,
+    interleaved with the machine's slow and fast hours).
     """
     import threading
 
@@ -417,7 +417,7 @@ def _freeze_sessions() -> None:
         _trim_in_background()
 
 
-def _sessions_grew(interval_s: float = 1.0) -> None:
+def _sessions_grew(interval_s: float = 5.0) -> None:
     """A session was created: freeze what it built at the next tick of a per-process timer (which
     also trims the heap every tick while sessions are open, :func:`_trim_in_background`)."""
     _gc_state["dirty"] = True
