@@ -419,7 +419,7 @@ def _freeze_sessions() -> None:
 
 def _sessions_grew(interval_s: float = 5.0) -> None:
     """A session was created: freeze what it built at the next tick of a per-process timer (which
-    also trims the heap every tick while sessions are open, :func:`_trim_in_background`)."""
+    also trims the heap while sessions are open and RSS has grown, :func:`_trim_in_background`)."""
     _gc_state["dirty"] = True
     _gc_state["open"] += 1
     if _gc_state["timer"] is not None:

@@ -162,8 +162,8 @@ class App(pn.viewable.Viewer):
             self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pendabsorb-session")
             if has_session:
                 self._doc.on_session_destroyed(self._shutdown)
-        # bounded: a class moves sliders for an hour, and each curve is a continuation result
-        # (~0.1 MB); 30 moves left 31 curves in an unbounded cache, +2.8 MB per session
+        # bounded: a class moves sliders for an hour, and every move adds a curve (~20 KB);
+        # unbounded, 30 moves left 31 curves, ~0.5 MB per session and growing
         self._curve_cache: OrderedDict = OrderedDict()
         self._latex_cache: dict = {}  # one entry per (model, resonance set): bounded by the menus
         self._build_widgets()

@@ -97,10 +97,11 @@ def _install_default_cache() -> bool:
                 return text
 
         ParameterizedProperty.__str__ = __str__
-    return _install_lean_serialization(HasProps)
+    return True
 
 
-def _install_lean_serialization(HasProps) -> bool:
+def _install_lean_serialization() -> bool:
+    from bokeh.core.has_props import HasProps
     from bokeh.core.property.descriptors import UnsetValueError
     from bokeh.core.property.singletons import Undefined
     from bokeh.core.property.wrappers import PropertyValueContainer
@@ -149,13 +150,14 @@ def _install_lean_serialization(HasProps) -> bool:
 
 
 def install() -> bool:
-    """Install both memoizations (idempotent); False if disabled or Bokeh's internals differ."""
+    """Install the default memo, the lean serialization and the reference map (idempotent);
+    False if disabled or Bokeh's internals differ."""
     global _INSTALLED
     if _INSTALLED:
         return True
     if os.environ.get("PENDABSORB_BOKEH_PATCHES", "1") == "0":
         return False
-    if not _install_default_cache():
+    if not (_install_default_cache() and _install_lean_serialization()):
         return False  # pragma: no cover - another Bokeh
     try:
         import importlib
