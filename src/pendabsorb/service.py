@@ -319,16 +319,42 @@ class RunResult:
     compute_seconds: float = 0.0
 
 
+class _Outcome:
+    """What a job's chunk generator reports back: the finished result, and whether it was cached."""
+
+    __slots__ = ("result", "cached")
+
+    def __init__(self):
+        self.result: RunResult | None = None
+        self.cached = False
+
+
 class Job:
-    """An iterator of :class:`Chunk` for one request; stops early once superseded."""
+    """An iterator of :class:`Chunk` for one request; stops early once superseded.
+
+    The chunk generator is handed the request and an :class:`_Outcome`, never the job itself: a
+    generator whose frame referenced its job would make every job a reference cycle, and a cycle
+    (with the run's arrays, ~1 MB, in the suspended frame) waits for a full garbage collection --
+    bench/load.py (N = 20) saw ~7 MB per session of such jobs at the peak.  Without the cycle a
+    job, superseded or finished, is freed as soon as the page drops it.
+    """
 
     def __init__(self, service: SimulationService, request: RunRequest, generation: int):
         self.service = service
         self.request = request
         self.generation = generation
-        self.result: RunResult | None = None
-        self.cached = False
-        self._it = service._chunks_impl(self)
+        self._outcome = _Outcome()
+        self._it = service._chunks_impl(request, generation, self._outcome)
+
+    @property
+    def result(self) -> RunResult | None:
+        """The completed run (``None`` until the last chunk was produced)."""
+        return self._outcome.result
+
+    @property
+    def cached(self) -> bool:
+        """Whether the result came from the service's cache."""
+        return self._outcome.cached
 
     def __iter__(self):
         return self
@@ -409,18 +435,17 @@ class SimulationService:
             while len(self._cache) > self.options.cache_size:
                 self._cache.popitem(last=False)
 
-    def _chunks_impl(self, job: Job):
-        req = job.request
+    def _chunks_impl(self, req: RunRequest, generation: int, outcome: _Outcome):
         with self._lock:
             hit = self._cache.get(req)
             if hit is not None:
                 self._cache.move_to_end(req)
         if hit is not None:
             self.cache_hits += 1
-            job.cached = True
-            job.result = hit
+            outcome.cached = True
+            outcome.result = hit
             self.chunks += 1
-            yield Chunk(job.generation, 0, 0, len(hit.full["t"]), hit.full, hit.mst, hit.locked, True,
+            yield Chunk(generation, 0, 0, len(hit.full["t"]), hit.full, hit.mst, hit.locked, True,
                         hit.status, hit.message)
             return
         t_all = req.t
@@ -497,11 +522,11 @@ class SimulationService:
                 full_pos.update(pos_all)
                 res = RunResult(req, full_pos, mst_all, locked_all, status, message, mst_msg, validity,
                                 len(bounds) - 1, total)
-                job.result = res
+                outcome.result = res
                 self.computed += 1
                 if status != "budget_exceeded":  # a cut-short run must not answer the next request
                     self._store(res)
-            yield Chunk(job.generation, idx, i0, i1, fchunk, mchunk, lchunk, done, status,
+            yield Chunk(generation, idx, i0, i1, fchunk, mchunk, lchunk, done, status,
                         message or mst.message, dt)
 
 

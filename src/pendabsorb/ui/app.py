@@ -47,6 +47,7 @@ from ..presets import preset as make_preset
 from . import bokeh_patches
 from .fullcurves import FullCurves, Target
 from .state import NUMERIC, PHYSICAL, RUN, SCALED, LabState, doc, label
+from .ticks import Once
 from .views import PLOT_DTYPE, RUN_COLUMNS, Views
 
 URL_KEYS = ("preset", "entry", "model", "resonance", "locked", "vary") + NUMERIC + RUN
@@ -470,8 +471,8 @@ class App(pn.viewable.Viewer):
             # (Bokeh writes a callback's messages as it returns; changes made inside Panel's
             # widget-event handler waited for the next locked callback), and the panes that do not
             # carry data (info tables, notes, hidden controls) follow on the tick after.
-            self._doc.add_next_tick_callback(partial(self._pump_in_doc, job))
-            self._doc.add_next_tick_callback(partial(self._static_in_doc, job))
+            self._doc.add_next_tick_callback(Once(self._pump_in_doc, job))
+            self._doc.add_next_tick_callback(Once(self._static_in_doc, job))
 
     def _static_in_doc(self, job):
         if not job.current:
@@ -518,7 +519,7 @@ class App(pn.viewable.Viewer):
             if self._closed:
                 return
             try:
-                doc.add_next_tick_callback(partial(self._in_doc, apply, out))
+                doc.add_next_tick_callback(Once(self._in_doc, apply, out))
             except Exception:  # the session went away meanwhile
                 pass
 
@@ -551,7 +552,7 @@ class App(pn.viewable.Viewer):
             except Exception as exc:
                 out = exc
             try:
-                doc.add_next_tick_callback(partial(self._in_doc, apply, out))
+                doc.add_next_tick_callback(Once(self._in_doc, apply, out))
             except Exception:  # the session went away meanwhile: nothing to show it on
                 pass
 
@@ -653,7 +654,7 @@ class App(pn.viewable.Viewer):
         else:
             # wait for the user to pause before the (slow) resonance curve: a newer run cancels it
             gen = job.generation
-            self._doc.add_timeout_callback(partial(self._after_pause, gen), 300)
+            self._doc.add_timeout_callback(Once(self._after_pause, gen), 300)
 
     def _after_pause(self, generation):
         if self.service.is_current(generation):

@@ -52,6 +52,7 @@ from .. import limits
 from ..errors import ParameterError
 from ..orbits import compare_with_mst, follow_orbits
 from ..sweeps import SweepOptions, poincare, spectrum, strobe_period, sweep
+from .ticks import Once
 from .views import _fig, lean
 
 __all__ = ["FullCurves", "FullOptions", "Target", "classify_section", "ABBREV"]
@@ -356,7 +357,7 @@ class FullCurves:
         if self._closed:
             return
         try:
-            self._doc.add_next_tick_callback(partial(self._in_doc, fn, *args))
+            self._doc.add_next_tick_callback(Once(self._in_doc, fn, *args))
         except Exception:  # the session went away meanwhile: nothing to show it on
             pass
 
