@@ -458,6 +458,28 @@ def _settle(server: Server, wait_s: float) -> float:
     return server.rss_mb()
 
 
+def _memory_back(server: Server, wait_s: float, idle_mb: float, extra_s: float = 60.0) -> tuple[float, float]:
+    """RSS once the cleanup interval passed, and the seconds after the sessions closed until it was
+    within 10 % of ``idle_mb``.  An overloaded server (N = 50) destroys closed sessions late: its
+    loop is still working through their queued updates when the interval ends, so this keeps
+    looking for up to ``extra_s`` more seconds and says how long it took (``inf``: never)."""
+    t0 = time.monotonic()
+    rss = _settle(server, wait_s)
+    while rss > 1.10 * idle_mb and time.monotonic() - t0 < wait_s + extra_s:
+        time.sleep(1.0)
+        rss = server.rss_mb()
+    return rss, (time.monotonic() - t0 if rss <= 1.10 * idle_mb else float("inf"))
+
+
+def _back_text(r: dict) -> str:
+    if not r["memory_back_within_10pct"]:
+        return f"NOT back within 10 % of idle {r['memory_back_after_s']:.0f} s after the sessions closed"
+    late = r["memory_back_after_s"] > r["cleanup_interval_s"] + 0.5
+    return (f"back within 10 % of idle {r['memory_back_after_s']:.0f} s after the sessions closed"
+            + (f", later than the {r['cleanup_interval_s']:.0f} s cleanup interval" if late else
+               ", within the cleanup interval"))
+
+
 def main(argv=None) -> int:
     # bokeh's Python client handles each incoming message one stack level deeper than the last
     # (ClientConnection._next -> _handle_messages -> _next ...): a busy session overflows the
@@ -498,9 +520,11 @@ def main(argv=None) -> int:
         out["rss_idle_mb"] = idle
         for n in args.sessions:
             r = run_load(server, n, args.duration, args.control, args.period, args.timeout, args.arrival, seed=n)
-            after = _settle(server, cleanup_s)
+            after, back_s = _memory_back(server, cleanup_s, idle)
             r["rss_idle_before_mb"] = idle
             r["rss_after_mb"] = after
+            r["memory_back_after_s"] = back_s
+            r["cleanup_interval_s"] = cleanup_s
             r["rss_per_session_mb"] = (r["peak_rss_mb"] - idle) / n
             r["memory_back_within_10pct"] = after <= 1.10 * idle
             r["p50_ratio_to_baseline"] = r["p50_ms"] / base["p50_ms"] if base["updates"] else float("nan")
@@ -536,7 +560,7 @@ def main(argv=None) -> int:
               f"plot data received {r['plot_data_mb_per_move']:.2f} MB per move")
         print(f"        RSS idle {r['rss_idle_before_mb']:.0f} MB -> peak {r['peak_rss_mb']:.0f} MB "
               f"({r['rss_per_session_mb']:.1f} MB/session) -> after close + cleanup {r['rss_after_mb']:.0f} MB "
-              f"({'back within 10 %' if r['memory_back_within_10pct'] else 'NOT back within 10 %'} of idle)")
+              f"({_back_text(r)})")
         i, n = r["rss_idle_before_mb"], r["sessions"]
         print(f"        of which: every page settled, nobody moving {(r['joined_rss_mb'] - i) / n:.1f} MB/session "
               f"(peak while joining {(r['peak_joining_rss_mb'] - i) / n:.1f}), the rest while moving")
