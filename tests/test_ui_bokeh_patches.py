@@ -165,5 +165,6 @@ def test_a_theme_overrides_a_memoized_default():
     themed = Div()
     doc.add_root(themed)
     assert themed.text == "themed" and plain.text == ""
+    assert themed.themed_values() == {"text": "themed"} and plain.themed_values() is None
     doc.remove_root(themed)
-    assert themed.text == ""
+    assert themed.text == "" and themed.themed_values() is None

@@ -12,6 +12,9 @@ is built and serialized -- about a quarter of the server's CPU per new session (
 of a model with no theme override the answer depends only on (descriptor, class), so it is
 computed once per process.  Mutable defaults keep Bokeh's per-model handling.
 
+Reading a model's theme overrides (``themed_values``, asked on every default read) is a plain
+instance-dict lookup instead of a missed ``getattr`` that raises and catches AttributeError.
+
 **Serialization.**  ``to_json`` reads every property of every model before dropping the ones
 never set.  The patched query skips those reads (see ``_install_lean_serialization``).
 
@@ -79,6 +82,17 @@ def _install_default_cache() -> bool:
 
     PropertyDescriptor._get_default = _get_default
     HasProps._overridden_defaults = classmethod(_overridden_defaults)
+
+    themed_values = HasProps.__dict__.get("themed_values")
+    if callable(themed_values) and "__slots__" not in HasProps.__dict__:
+        # Bokeh's ``getattr(self, '__themed_values__', None)`` misses on every model without a
+        # theme, and each miss goes through HasProps.__getattr__ and a raised AttributeError:
+        # ~58,000 of them per session build.  apply_theme stores the dict on the instance.
+        def _themed_values(self):
+            return self.__dict__.get("__themed_values__")
+
+        _themed_values.__doc__ = themed_values.__doc__
+        HasProps.themed_values = _themed_values
 
     from bokeh.core.property.bases import ParameterizedProperty
 
