@@ -108,7 +108,8 @@ def main(argv=None):
             print(f"eps keypress -> plots' data changed, default view (t = 0..200, 5000 points), n = {len(lat)}: "
                   f"median {statistics.median(lat):.0f} ms, p95 {_pct(lat, 0.95):.0f} ms, max {max(lat):.0f} ms")
 
-            step = page.locator(".ctl-player .fa-step-forward, .ctl-player button").nth(5)
+            # the player's single-step button (the one after play; the 6th button is play itself)
+            step = page.locator(".ctl-player button:has(.icon-tabler-player-skip-forward-filled)").first
             base = _measure(page, lambda i: step.click(), "frame", args.changes, settle=0.05)
             print(f"no-computation control (animation step) -> frame data changed, n = {len(base)}: "
                   f"median {statistics.median(base):.0f} ms, p95 {_pct(base, 0.95):.0f} ms")

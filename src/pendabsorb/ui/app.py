@@ -45,6 +45,7 @@ from ..parameters import MODEL_NOTES, MODELS, export_dict
 from ..presets import PRESETS
 from ..presets import preset as make_preset
 from . import bokeh_patches
+from . import widgets as undebounced
 from .fullcurves import FullCurves, Target
 from .state import NUMERIC, PHYSICAL, RUN, SCALED, LabState, doc, label
 from .ticks import Once
@@ -56,9 +57,12 @@ _TRACE = bool(os.environ.get("PENDABSORB_UI_TRACE"))
 
 
 def _trace(msg):
-    """Timestamped trace on stderr when PENDABSORB_UI_TRACE is set (bench/latency.py diagnostics)."""
+    """Timestamped trace on stderr when PENDABSORB_UI_TRACE is set (bench/latency.py diagnostics).
+
+    The stamp is wall-clock milliseconds, the clock of a browser's ``performance.timeOrigin +
+    performance.now()``, so a trace lines up with events timed in the page."""
     if _TRACE:
-        print(f"[pendabsorb-ui {time.perf_counter():.4f} {threading.current_thread().name}] {msg}", file=sys.stderr,
+        print(f"[pendabsorb-ui {1000 * time.time():.1f} {threading.current_thread().name}] {msg}", file=sys.stderr,
               flush=True)
 
 
@@ -195,23 +199,23 @@ class App(pn.viewable.Viewer):
         # half the sliders (each ~10 Bokeh models) -- a lighter page to build, send and lay out
         self.widgets = _LazyWidgets(self._make_slider)
         st = self.state
-        self.w_preset = pn.widgets.Select(label="preset", options=list(PRESETS) + ["custom"], value=st.preset,
+        self.w_preset = undebounced.Select(label="preset", options=list(PRESETS) + ["custom"], value=st.preset,
                                           description="named parameter set, tuned to the chosen model",
                                           css_classes=["ctl-preset"])
         self.w_preset.param.watch(self._on_preset_widget, ["value"])
-        self.w_model = pn.widgets.Select.from_param(st.param.model, label="model (equation set)",
+        self.w_model = undebounced.Select.from_param(st.param.model, label="model (equation set)",
                                                     css_classes=["ctl-model"])
-        self.w_resonance = pn.widgets.Select.from_param(st.param.resonance, label="resonance set (multiple scales)",
+        self.w_resonance = undebounced.Select.from_param(st.param.resonance, label="resonance set (multiple scales)",
                                                         css_classes=["ctl-resonance"])
-        self.w_entry = pn.widgets.RadioButtonGroup.from_param(st.param.entry, color="primary",
+        self.w_entry = undebounced.RadioButtonGroup.from_param(st.param.entry, color="primary",
                                                               variant="outline", css_classes=["ctl-entry"])
-        self.w_locked = pn.widgets.Checkbox.from_param(st.param.locked, css_classes=["ctl-locked"])
-        self.w_vary = pn.widgets.Select.from_param(st.param.vary, css_classes=["ctl-vary"])
-        self.player = pn.widgets.Player(label="time", start=0, end=max(st.points - 1, 1), value=0, interval=60,
+        self.w_locked = undebounced.Checkbox.from_param(st.param.locked, css_classes=["ctl-locked"])
+        self.w_vary = undebounced.Select.from_param(st.param.vary, css_classes=["ctl-vary"])
+        self.player = undebounced.Player(label="time", start=0, end=max(st.points - 1, 1), value=0, interval=60,
                                         loop_policy="loop", show_value=False, show_loop_controls=False, width=330,
                                         height=60,
                                         css_classes=["ctl-player"])
-        self.w_speed = pn.widgets.RadioButtonGroup(label="speed", options=list(_SPEEDS), value="×5",
+        self.w_speed = undebounced.RadioButtonGroup(label="speed", options=list(_SPEEDS), value="×5",
                                                    color="default", css_classes=["ctl-speed"])
         self.w_speed.param.watch(lambda e: setattr(self.player, "step", _SPEEDS[e.new]), ["value"])
         self.player.step = _SPEEDS[self.w_speed.value]
@@ -228,7 +232,7 @@ class App(pn.viewable.Viewer):
         v = getattr(st, name)
         lo, hi = p.softbounds
         lo, hi = min(lo, v), max(hi, v)  # built late, perhaps after a typed or URL value beyond the soft range
-        cls = pn.widgets.EditableIntSlider if name == "points" else pn.widgets.EditableFloatSlider
+        cls = undebounced.EditableIntSlider if name == "points" else undebounced.EditableFloatSlider
         w = cls(label=label(name), start=lo, end=hi, step=p.step, value=v,
                 sizing_mode="stretch_width", css_classes=[f"ctl-{name}"], format="0[.]00000")
         if name == "points":
@@ -353,6 +357,7 @@ class App(pn.viewable.Viewer):
     def _widget_to_state(self, name, event):
         if event.new is None:
             return
+        _trace(f"widget {name}")
         setattr(self.state, name, event.new)
 
     @staticmethod

@@ -52,6 +52,7 @@ from .. import limits
 from ..errors import ParameterError
 from ..orbits import compare_with_mst, follow_orbits
 from ..sweeps import SweepOptions, poincare, spectrum, strobe_period, sweep
+from . import widgets as undebounced
 from .ticks import Once
 from .views import _fig, lean
 
@@ -263,8 +264,8 @@ class FullCurves:
                               LegendItem(label="full eqs u (■ stable, □ unstable)", renderers=[r_u]),
                               LegendItem(label="fold / PD / NS (full eqs)", renderers=[r_lab])])
         o = self.opts
-        self.w_method = pn.widgets.Select.from_param(o.param.method, css_classes=["ctl-full-method"], width=260)
-        self.w_points = pn.widgets.IntInput.from_param(o.param.points, css_classes=["ctl-full-points"], width=90)
+        self.w_method = undebounced.Select.from_param(o.param.method, css_classes=["ctl-full-method"], width=260)
+        self.w_points = undebounced.IntInput.from_param(o.param.points, css_classes=["ctl-full-points"], width=90)
         self.b_compute = pn.widgets.Button(label="Compute full equations", color="primary",
                                            css_classes=["full-compute"], width=190)
         self.b_cancel = pn.widgets.Button(label="Cancel", color="warning", disabled=True,
@@ -328,8 +329,8 @@ class FullCurves:
         for fig in (self.fig_sec_phi, self.fig_sec_u, self.fig_spec):
             lean(fig, like=self.fig_curve)
         o = self.opts
-        self.w_periods = pn.widgets.IntInput.from_param(o.param.periods, css_classes=["ctl-sec-periods"], width=120)
-        self.w_skip = pn.widgets.IntInput.from_param(o.param.skip, css_classes=["ctl-sec-skip"], width=120)
+        self.w_periods = undebounced.IntInput.from_param(o.param.periods, css_classes=["ctl-sec-periods"], width=120)
+        self.w_skip = undebounced.IntInput.from_param(o.param.skip, css_classes=["ctl-sec-skip"], width=120)
         self.section_kind = pn.pane.Markdown("", css_classes=["section-kind"], styles={"font-size": "13px"},
                                              sizing_mode="stretch_width")
         caption = pn.pane.Markdown(
