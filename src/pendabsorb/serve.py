@@ -371,15 +371,16 @@ def _trim_in_background() -> None:
     """``malloc_trim`` in a short-lived thread, at most one at a time, once RSS grew by 32 MB.
 
     While a class works, every slider move allocates and frees ~1 MB of arrays and messages per
-    session in the session's worker thread and the event loop; glibc keeps the freed pages in
-    its per-thread arenas, so RSS climbs well above what the sessions hold -- bench/load.py
-    (N = 20) saw 12.4 MB per session with every page settled and 19.7-21.7 at the peak while
-    moving.  ctypes releases the GIL for the call, so the event loop keeps running meanwhile; a
-    trim takes ~25 ms when there is heap to give back.  It trims only once RSS grew by
-    ``_TRIM_GROWTH`` since the last trim: a trim holds each arena's lock while it returns pages,
-    which the next allocations fault in again.  The tick stays at 5 s: a 1 s tick gave 18.6-20.3
-    MB per session but p95 289-951 ms, 5 s 19.5-20.8 MB and p95 184-299 ms (bench/load.py, N = 20,
-    interleaved with the machine's slow and fast hours).
+    session in the session's worker thread and the event loop; glibc keeps the freed pages in its
+    per-thread arenas, so RSS can climb above what the sessions hold. (Most of the climb
+    bench/load.py once saw -- 19.7-21.7 MB per session at the peak against 12.4 settled -- was live
+    garbage, reference cycles holding each move's arrays, now gone: see service.Job and ui.ticks;
+    the peak is ~11 MB per session.) ctypes releases the GIL for the call, so the event loop keeps
+    running meanwhile; a trim takes ~25 ms when there is heap to give back. It trims only once RSS
+    grew by ``_TRIM_GROWTH`` since the last trim: a trim holds each arena's lock while it returns
+    pages, which the next allocations fault in again. The tick stays at 5 s: a 1 s tick gave
+    18.6-20.3 MB per session but p95 289-951 ms, 5 s 19.5-20.8 MB and p95 184-299 ms (bench/load.py,
+    N = 20, interleaved with the machine's slow and fast hours).
     """
     import threading
 
