@@ -200,23 +200,23 @@ class App(pn.viewable.Viewer):
         self.widgets = _LazyWidgets(self._make_slider)
         st = self.state
         self.w_preset = undebounced.Select(label="preset", options=list(PRESETS) + ["custom"], value=st.preset,
-                                          description="named parameter set, tuned to the chosen model",
-                                          css_classes=["ctl-preset"])
+                                           description="named parameter set, tuned to the chosen model",
+                                           css_classes=["ctl-preset"])
         self.w_preset.param.watch(self._on_preset_widget, ["value"])
         self.w_model = undebounced.Select.from_param(st.param.model, label="model (equation set)",
-                                                    css_classes=["ctl-model"])
+                                                     css_classes=["ctl-model"])
         self.w_resonance = undebounced.Select.from_param(st.param.resonance, label="resonance set (multiple scales)",
-                                                        css_classes=["ctl-resonance"])
+                                                         css_classes=["ctl-resonance"])
         self.w_entry = undebounced.RadioButtonGroup.from_param(st.param.entry, color="primary",
-                                                              variant="outline", css_classes=["ctl-entry"])
+                                                               variant="outline", css_classes=["ctl-entry"])
         self.w_locked = undebounced.Checkbox.from_param(st.param.locked, css_classes=["ctl-locked"])
         self.w_vary = undebounced.Select.from_param(st.param.vary, css_classes=["ctl-vary"])
         self.player = undebounced.Player(label="time", start=0, end=max(st.points - 1, 1), value=0, interval=60,
-                                        loop_policy="loop", show_value=False, show_loop_controls=False, width=330,
-                                        height=60,
-                                        css_classes=["ctl-player"])
+                                         loop_policy="loop", show_value=False, show_loop_controls=False, width=330,
+                                         height=60,
+                                         css_classes=["ctl-player"])
         self.w_speed = undebounced.RadioButtonGroup(label="speed", options=list(_SPEEDS), value="×5",
-                                                   color="default", css_classes=["ctl-speed"])
+                                                    color="default", css_classes=["ctl-speed"])
         self.w_speed.param.watch(lambda e: setattr(self.player, "step", _SPEEDS[e.new]), ["value"])
         self.player.step = _SPEEDS[self.w_speed.value]
         self.dl_csv = pn.widgets.FileDownload(callback=self._csv, filename="pendabsorb_curves.csv",
