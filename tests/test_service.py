@@ -113,33 +113,27 @@ def test_new_submission_cancels_the_old_one():
     assert service.cached(old.request) is None  # a cancelled run is never cached
 
 
-def test_jobs_are_freed_without_the_garbage_collector():
+def test_jobs_are_freed_without_the_garbage_collector(gc_off):
     """A job -- superseded mid-run or finished -- and the arrays of its suspended chunk generator
     go as soon as the last reference is dropped: no reference cycle waits for a collection
     (under load those cycles held ~7 MB per session, see service.Job)."""
-    import gc
     import weakref
 
     p = Parameters.preset("primary", "centered")
     service = svc.SimulationService(svc.ServiceOptions(first_chunk=50, chunk=200))
-    gc.collect()
-    gc.disable()
-    try:
-        old = service.submit(svc.RunRequest(p, t_end=50.0, points=1001))
-        chunk = next(old)
-        column = weakref.ref(chunk.full["phi"].base if chunk.full["phi"].base is not None else chunk.full["phi"])
-        refs = [weakref.ref(old)]
-        new = service.submit(svc.RunRequest(p.with_values(eps=0.05), t_end=50.0, points=1001))
-        del old, chunk  # superseded while suspended: the generator still holds the run's arrays
-        assert all(r() is None for r in refs) and column() is None
-        done = list(new)
-        assert done[-1].done and new.result is not None
-        refs = [weakref.ref(new), weakref.ref(new.result)]
-        del new, done
-        service.cancel()  # the service holds its latest job; the cache holds the result
-        assert refs[0]() is None and refs[1]() is not None
-    finally:
-        gc.enable()
+    old = service.submit(svc.RunRequest(p, t_end=50.0, points=1001))
+    chunk = next(old)
+    column = weakref.ref(chunk.full["phi"].base if chunk.full["phi"].base is not None else chunk.full["phi"])
+    refs = [weakref.ref(old)]
+    new = service.submit(svc.RunRequest(p.with_values(eps=0.05), t_end=50.0, points=1001))
+    del old, chunk  # superseded while suspended: the generator still holds the run's arrays
+    assert all(r() is None for r in refs) and column() is None
+    done = list(new)
+    assert done[-1].done and new.result is not None
+    refs = [weakref.ref(new), weakref.ref(new.result)]
+    del new, done
+    service.cancel()  # the service holds its latest job; the cache holds the result
+    assert refs[0]() is None and refs[1]() is not None
 
 
 def test_cache_per_parameter_set_and_lru():

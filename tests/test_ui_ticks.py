@@ -34,35 +34,25 @@ def _run_one_shot(add):
 
 
 @pytest.mark.parametrize("kind", ["next_tick", "timeout"])
-def test_payload_is_freed_after_the_callback_ran_without_a_collection(kind):
+def test_payload_is_freed_after_the_callback_ran_without_a_collection(kind, gc_off):
     doc = Document()
     add = (doc.add_next_tick_callback if kind == "next_tick"
            else lambda f: doc.add_timeout_callback(f, 10))
-    gc.collect()
-    gc.disable()
-    try:
-        ref, calls = _run_one_shot(add)
-        assert len(calls) == 1 and isinstance(calls[0], Payload)
-        calls.clear()
-        assert ref() is None  # freed by reference counting: the cycle Bokeh made keeps only Once
-    finally:
-        gc.enable()
+    ref, calls = _run_one_shot(add)
+    assert len(calls) == 1 and isinstance(calls[0], Payload)
+    calls.clear()
+    assert ref() is None  # freed by reference counting: the cycle Bokeh made keeps only Once
 
 
-def test_a_plain_callable_shows_the_cycle_this_guards_against():
+def test_a_plain_callable_shows_the_cycle_this_guards_against(gc_off):
     # the control: without Once, Bokeh's callback object keeps the payload until a collection
     doc = Document()
+    payload = Payload()
+    ref = weakref.ref(payload)
+    cb = doc.add_next_tick_callback(lambda p=payload: None)
+    del payload
+    cb.callback()
+    del cb
+    assert ref() is not None
     gc.collect()
-    gc.disable()
-    try:
-        payload = Payload()
-        ref = weakref.ref(payload)
-        cb = doc.add_next_tick_callback(lambda p=payload: None)
-        del payload
-        cb.callback()
-        del cb
-        assert ref() is not None
-        gc.collect()
-        assert ref() is None
-    finally:
-        gc.enable()
+    assert ref() is None
