@@ -6,9 +6,9 @@ running, and times the phases a student waits through:
 
 * port open (the server accepts connections),
 * page HTML received (the session was created on the server: app module run, ``App`` built),
-* Bokeh document in the browser (JS parsed, websocket connected, document pulled),
-* first screen drawn with data (every root view rendered -- BokehJS reports the document idle --
-  and the ``run`` source holds samples);
+* first screen painted with data: the browser's next frame after every root view has rendered
+  (BokehJS reports the document idle), with the ``run`` source holding samples at that moment
+  (noted by a hook in the page, see ``IDLE_HOOK``; if the data came later, the time it came);
 * every view drawn (eight plot-sized canvases): the views below the first screen are added once
   the browser reports the first screen rendered (progressive load).
 
@@ -33,18 +33,42 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-# the first screen drawn with data: every root view rendered (BokehJS's document idle, the moment
-# it sends document_ready) and the plots' source holding samples -- not merely the document created
+# The first screen drawn: BokehJS logs "document idle" at the moment every root view has rendered
+# (and sends the server ``document_ready``).  This hook, installed before any page script, notes
+# that moment and whether the plots' ``run`` source already held samples then, and the start of
+# the next animation frame (the browser paints it): the time a student sees the page.  Polling a
+# predicate from here instead would be late whenever the page's main thread is busy -- e.g. with
+# the views below the first screen, which arrive right after ``document_ready``.
+IDLE_HOOK = """(() => {
+  const now = () => performance.timeOrigin + performance.now();
+  const wrap = (name) => {
+    const orig = console[name];
+    console[name] = function (...args) {
+      try {
+        if (window.__idle === undefined && args.some((a) => typeof a === 'string' && a.includes('document idle'))) {
+          const d = window.Bokeh && Bokeh.documents[0];
+          const run = d && d.get_model_by_name('run');
+          window.__idle = {t: now(), data: !!(run && run.data.t && run.data.t.length > 0)};
+          requestAnimationFrame(() => { window.__idle.painted = now(); });
+        }
+      } catch (e) {}
+      return orig.apply(this, args);
+    };
+  };
+  for (const n of ['info', 'log', 'debug']) wrap(n);
+})()"""
+PAINTED = "() => window.__idle !== undefined && window.__idle.painted !== undefined"
+# fallback, when the data came after the first paint: the first screen's source holding samples
 READY = ("() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].is_idle "
          "&& Bokeh.documents[0].get_model_by_name('run') "
          "&& Bokeh.documents[0].get_model_by_name('run').data.t.length > 0")
-DOC = "() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].roots().length > 0"
-# every figure of the page drawn: eight canvases of plot size, found through the shadow roots
-ALL_VIEWS = """() => { let n = 0;
+# every figure of the page drawn: eight plot-sized Bokeh canvases (each plot draws on two <canvas>
+# layers inside one .bk-Canvas element, so the elements are counted), found through shadow roots
+ALL_VIEWS = """() => { const plots = new Set();
   const walk = (root) => { for (const el of root.querySelectorAll('*')) {
-    if (el.tagName === 'CANVAS' && el.clientWidth > 150 && el.clientHeight > 150) n++;
+    if (el.tagName === 'CANVAS' && el.clientWidth > 150 && el.clientHeight > 150) plots.add(el.parentNode);
     if (el.shadowRoot) walk(el.shadowRoot); } };
-  walk(document); return n >= 8; }"""
+  walk(document); return plots.size >= 8; }"""
 TRIVIAL = 'import panel as pn\npn.extension(inline=True)\npn.pane.Markdown("hello").servable()\n'
 
 
@@ -75,14 +99,15 @@ def stop(proc: subprocess.Popen, grace: float = 30.0) -> None:
         proc.kill()
 
 
-def _round(browser, app: str | None, ready: str, all_views: bool = False) -> dict:
+def _round(browser, app: str | None, data: bool, all_views: bool = False) -> dict:
     port = free_port()
     cmd = [sys.executable, "-c", "import sys; from pendabsorb.cli import main; sys.exit(main())",
            "serve", "--port", str(port), "--no-show"]
     if app:
         cmd += ["--app", app]
     page = browser.new_page(viewport={"width": 1500, "height": 1100})
-    t0 = time.perf_counter()
+    page.add_init_script(IDLE_HOOK)
+    t0, wall0 = time.perf_counter(), 1000 * time.time()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     out = {}
@@ -90,10 +115,14 @@ def _round(browser, app: str | None, ready: str, all_views: bool = False) -> dic
         out["port"] = wait_for_port(port, t0)
         page.goto(f"http://127.0.0.1:{port}/", timeout=120_000, wait_until="commit")
         out["html"] = time.perf_counter() - t0
-        page.wait_for_function(DOC, timeout=120_000, polling=20)
-        out["doc"] = time.perf_counter() - t0
-        page.wait_for_function(ready, timeout=120_000, polling=20)
-        out["ready"] = time.perf_counter() - t0
+        page.wait_for_function(PAINTED, timeout=120_000, polling=20)
+        idle = page.evaluate("() => window.__idle")
+        if idle["data"] or not data:
+            out["ready"] = (idle["painted"] - wall0) / 1000
+        else:  # painted before its data: ready when the data is in
+            page.wait_for_function(READY, timeout=120_000, polling=20)
+            out["ready"] = time.perf_counter() - t0
+        out["data_at_first_paint"] = float(idle["data"])
         if app is None or all_views:
             page.wait_for_function(ALL_VIEWS, timeout=120_000, polling=50)
             out["all"] = time.perf_counter() - t0
@@ -106,8 +135,7 @@ def _round(browser, app: str | None, ready: str, all_views: bool = False) -> dic
 def _fmt(rs: list[dict]) -> str:
     med = {k: statistics.median(r[k] for r in rs) for k in rs[0]}
     extra = f", every view drawn {med['all']:.2f}" if "all" in med else ""
-    return (f"{med['ready']:.2f} s  [port {med['port']:.2f}, HTML {med['html']:.2f}, "
-            f"document {med['doc']:.2f}{extra}]"), med
+    return f"{med['ready']:.2f} s  [port {med['port']:.2f}, HTML {med['html']:.2f}{extra}]", med
 
 
 def main(argv=None):
@@ -131,10 +159,10 @@ def main(argv=None):
         ours, base, other = [], [], []
         try:
             for _ in range(args.rounds):  # interleaved, so drift hits both alike
-                base.append(_round(browser, str(trivial), DOC))
-                ours.append(_round(browser, None, READY))
+                base.append(_round(browser, str(trivial), data=False))
+                ours.append(_round(browser, None, data=True))
                 if args.compare:
-                    other.append(_round(browser, args.compare, READY, all_views=True))
+                    other.append(_round(browser, args.compare, data=True, all_views=True))
         finally:
             browser.close()
     so, mo = _fmt(ours)
@@ -145,7 +173,8 @@ def main(argv=None):
     if other:
         sc, mc = _fmt(other)
         print(f"{args.compare}: {sc}  ratio to the dashboard {mc['ready'] / mo['ready']:.2f}")
-    print("rounds (s): " + ", ".join(f"{r['ready']:.2f}" for r in ours))
+    print("rounds (s): " + ", ".join(f"{r['ready']:.2f}" for r in ours)
+          + f"; data in the first paint in {sum(int(r['data_at_first_paint']) for r in ours)} of {len(ours)}")
 
 
 if __name__ == "__main__":
