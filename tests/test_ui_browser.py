@@ -31,6 +31,25 @@ BELOW = "() => Bokeh.documents[0].get_model_by_name('full_points') != null"
 READY = ("() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].get_model_by_name('run') "
          "&& Bokeh.documents[0].get_model_by_name('run').data.t.length > 0")
 LOCAL_SCHEMES = ("data", "blob", "about")
+# what the page held at the moment BokehJS reported every root view rendered ("document idle",
+# logged through the console methods, which BokehJS binds when it loads: after this script)
+FIRST_PAINT = """
+(() => {
+  for (const name of ['info', 'log', 'debug']) {
+    const orig = console[name];
+    console[name] = function (...args) {
+      try {
+        const idle = args.some((a) => typeof a === 'string' && a.includes('document idle'));
+        if (window.__firstIdle === undefined && idle) {
+          const run = Bokeh.documents[0].get_model_by_name('run');
+          window.__firstIdle = {samples: run.data.t.length, phi1: run.data.phi[1]};
+        }
+      } catch (e) { window.__firstIdle = {error: String(e)}; }
+      return orig.apply(this, args);
+    };
+  }
+})();
+"""
 # Panel renders into shadow roots, which document.body.innerText does not see: collect them too
 DEEP_TEXT = """
 window.__deepText = (root) => {
@@ -126,6 +145,7 @@ def open_page(browser, server):
         ctx = browser.new_context(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
         page = ctx.new_page()
         page.add_init_script(DEEP_TEXT)
+        page.add_init_script(FIRST_PAINT)
         watches.append(_Watch(page))
         contexts.append(ctx)
         page.goto(url or server, timeout=180_000)
@@ -202,6 +222,17 @@ def test_page_loads_offline_and_every_view_renders(open_page):
     frame = _col(page, "y", "frame")
     assert np.all(np.isfinite(frame)) and frame[2] < frame[1] < 0  # absorber below bob below pivot
     page.screenshot(path=str(ARTIFACTS / "dashboard_default.png"), full_page=True)
+
+
+def test_first_paint_holds_the_whole_first_run(open_page):
+    """The browser pulls the page only once its first run is in (the server holds the document
+    while the run is computed in the session's thread): the first screen is drawn with all of
+    the run's samples, not with a first chunk that later chunks then re-lay out."""
+    page = open_page()
+    first = page.evaluate("() => window.__firstIdle")
+    assert first is not None and "error" not in first, first
+    assert first["samples"] == 5000
+    assert first["phi1"] == pytest.approx(_col(page, "phi")[1])  # the same run, not a placeholder
 
 
 def test_eps_slider_changes_numerical_and_mst_curves(open_page):

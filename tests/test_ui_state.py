@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import asyncio
 import io
 import json
 import time
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -222,6 +224,39 @@ def test_stale_chunks_are_never_applied():
     if svc.perturbation_engine() is not None:
         assert a.counts["curves"] >= 1 and len(a.views.curve_s.data["x"]) > 0
     a._shutdown()
+
+
+def _with_eps(app, eps):
+    req = app.request()
+    return replace(req, params=replace(req.params, eps=eps))
+
+
+def test_page_run_is_applied_by_the_locked_coroutine():
+    """In a server session the page's first run is computed in the worker thread and applied by a
+    coroutine the session runs holding the document lock (the browser's pull waits for it)."""
+    a = App(sync=False, doc=Document(), t_end=100.0, points=3001)
+    try:
+        req = _with_eps(a, 0.07)
+        job = a.service.submit(req)
+        asyncio.run(a._first_run_locked(job))  # the default budget covers the whole run
+        d = a.views.run.data
+        ref = svc.SimulationService().run(req)
+        assert len(d["t"]) == 3001 and a.result.request == req
+        np.testing.assert_array_equal(d["phi"], ref.full["phi"].astype(np.float32))
+        assert not a.busy.value and "3001 samples" in a.status.object
+    finally:
+        a._shutdown()
+
+
+def test_page_waits_for_later_chunks_only_within_its_budget():
+    a = App(sync=False, doc=Document(), t_end=100.0, points=3001)
+    try:
+        first = a._first_chunks(a.service.submit(_with_eps(a, 0.06)), budget=0.0)
+        assert len(first) == 1 and first[0].index == 0 and not first[0].done  # the rest streams later
+        every = a._first_chunks(a.service.submit(_with_eps(a, 0.065)), budget=60.0)
+        assert [c.index for c in every] == list(range(len(every))) and every[-1].done and len(every) > 1
+    finally:
+        a._shutdown()
 
 
 def test_resonance_curves_kept_per_session_are_bounded():

@@ -8,12 +8,15 @@ Update flow: a control changes (sliders report ``value_throttled``, i.e. on rele
 -> :meth:`App._recompute` maps the controls to ``Parameters`` (errors go to the red box, the last
 good plots stay) -> submits a run -> the first chunk is applied at once, each further chunk on a
 later event-loop tick (``doc.add_next_tick_callback``), so a newer change is processed between
-chunks and supersedes the older run (its chunks are dropped by the generation check).  Without a
-server (tests), chunks are applied synchronously.
+chunks and supersedes the older run (its chunks are dropped by the generation check).  The page's
+own first run is computed in the session's worker thread while its HTML goes out, and applied by
+a coroutine that holds the document until then, so the browser pulls the page with its data
+(:meth:`App._first_run_locked`).  Without a server (tests), chunks are applied synchronously.
 """
 
 from __future__ import annotations
 
+import asyncio
 import atexit
 import contextlib
 import html
@@ -54,6 +57,8 @@ from .views import PLOT_DTYPE, RUN_COLUMNS, Views
 URL_KEYS = ("preset", "entry", "model", "resonance", "locked", "vary") + NUMERIC + RUN
 _RECOMPUTE_KEYS = NUMERIC + RUN + ("entry", "model", "resonance", "locked")
 _TRACE = bool(os.environ.get("PENDABSORB_UI_TRACE"))
+# seconds of further chunks the page may wait for after its first (App._first_chunks)
+_FIRST_PAGE_BUDGET = 0.15
 
 
 def _trace(msg):
@@ -151,6 +156,7 @@ class App(pn.viewable.Viewer):
         self.service = svc.SimulationService()
         self._doc = doc if doc is not None else pn.state.curdoc
         has_session = self._doc is not None and getattr(self._doc, "session_context", None) is not None
+        self._has_session = has_session
         self.sync = (not has_session) if sync is None else sync
         self.params = None
         self.result = None
@@ -464,13 +470,19 @@ class App(pn.viewable.Viewer):
         self.params = req.params
         self.full.target_changed()  # a full-equation run for other parameters is cancelled and cleared
         job = self.service.submit(req)
-        if self.sync or self._building:
-            # while the page is built, the first chunk and the panes go into the document itself:
-            # the browser gets them with the page (drawn at first paint) rather than in a patch
-            # sent after it reports the page rendered (bench/coldstart.py)
+        if self.sync or (self._building and not self._has_session):
             self._update_static(req)
             self._sync_inactive_form(req.params)
             self._pump(job)
+        elif self._building:
+            # while the page is built, the panes go into the document itself and the run is
+            # computed in the worker thread while the page's HTML goes out and the browser loads
+            # BokehJS; the document stays locked until the run is in, so the browser's pull gets
+            # the page with its data (drawn at first paint), never a page without it
+            self._update_static(req)
+            self._sync_inactive_form(req.params)
+            self.busy.value = True
+            self._doc.add_next_tick_callback(Once(self._first_run_locked, job))
         else:
             # The data goes first: the first chunk is computed and applied in a next-tick callback
             # (Bokeh writes a callback's messages as it returns; changes made inside Panel's
@@ -588,6 +600,52 @@ class App(pn.viewable.Viewer):
         with set_curdoc(self._doc):
             self._pump(job)
 
+    async def _first_run_locked(self, job):
+        """Compute the page's first run in the worker thread and apply it, holding the document.
+
+        A coroutine run as a next-tick callback: Bokeh's server session holds the document lock
+        for the whole coroutine, and the browser's document pull waits for that lock.  Scheduled
+        while the session is created, so it takes the lock long before any browser can ask.  A
+        process's first run pays for numba loading its cached kernels (0.35-0.6 s), which now
+        overlaps the browser fetching and starting BokehJS instead of delaying the page's HTML;
+        and the browser pulls the whole run (or as much as ``_FIRST_PAGE_BUDGET`` allows), not its
+        first chunk followed by patches that make it lay the page out again while it is drawing it
+        (bench/coldstart.py).
+        """
+        # one turn of the event loop first, so the page's HTML is written before the thread
+        # competes for the GIL with it
+        await asyncio.sleep(0)
+        try:
+            chunks = await asyncio.wrap_future(self._executor.submit(self._first_chunks, job))
+        except asyncio.CancelledError:  # the session was closed before its page was pulled
+            return
+        if self._closed:
+            return
+        with set_curdoc(self._doc):
+            for i, chunk in enumerate(chunks):
+                self._step(job, chunk, first=i == 0, follow=i == len(chunks) - 1)
+
+    @classmethod
+    def _first_chunks(cls, job, budget: float = _FIRST_PAGE_BUDGET) -> list:
+        """The first chunk of ``job``, then further chunks while ``budget`` seconds allow.
+
+        The page's default run is done in three chunks (~10 ms after the first); a long run from a
+        shared link still shows its first samples at once, and streams the rest after the pull.
+        A failure ends the list, as it ends the run.
+        """
+        out, t0 = [], None
+        while True:
+            try:
+                chunk = cls._next_chunk(job)
+            except Exception as exc:  # shown in the page like any failed run
+                chunk = exc
+            out.append(chunk)
+            if chunk is None or isinstance(chunk, Exception) or chunk.done:
+                return out
+            t0 = time.perf_counter() if t0 is None else t0
+            if time.perf_counter() - t0 > budget:
+                return out
+
     def _pump(self, job):
         """Compute and apply the first chunk now; later chunks one at a time in the worker thread."""
         self._step(job, self._next_chunk(job), first=True)
@@ -599,7 +657,7 @@ class App(pn.viewable.Viewer):
         except StopIteration:
             return None
 
-    def _step(self, job, chunk, first=False):
+    def _step(self, job, chunk, first=False, follow=True):
         if isinstance(chunk, Exception):
             if job.current:
                 self.busy.value = False
@@ -620,7 +678,7 @@ class App(pn.viewable.Viewer):
                 self._finish(job)
             elif first:
                 self.busy.value = True
-        if not chunk.done:
+        if follow and not chunk.done:
             self._background(partial(self._next_chunk, job), partial(self._step, job))
 
     def _apply_chunk(self, job, chunk):
