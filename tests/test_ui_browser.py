@@ -42,7 +42,8 @@ FIRST_PAINT = """
         const idle = args.some((a) => typeof a === 'string' && a.includes('document idle'));
         if (window.__firstIdle === undefined && idle) {
           const run = Bokeh.documents[0].get_model_by_name('run');
-          window.__firstIdle = {samples: run.data.t.length, phi1: run.data.phi[1]};
+          const spinner = [...Bokeh.documents[0].all_models].find((m) => (m.css_classes || []).includes('loader'));
+          window.__firstIdle = {samples: run.data.t.length, phi1: run.data.phi[1], spinner: spinner.css_classes};
         }
       } catch (e) { window.__firstIdle = {error: String(e)}; }
       return orig.apply(this, args);
@@ -233,6 +234,9 @@ def test_first_paint_holds_the_whole_first_run(open_page):
     assert first is not None and "error" not in first, first
     assert first["samples"] == 5000
     assert first["phi1"] == pytest.approx(_col(page, "phi")[1])  # the same run, not a placeholder
+    # and what the run's end sets in Panel widgets (Panel defers those until the page has loaded):
+    # the busy spinner is drawn at rest
+    assert "loader" in first["spinner"] and "spin" not in first["spinner"]
 
 
 def test_eps_slider_changes_numerical_and_mst_curves(open_page):

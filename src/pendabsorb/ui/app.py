@@ -621,7 +621,7 @@ class App(pn.viewable.Viewer):
             return
         if self._closed:
             return
-        with set_curdoc(self._doc):
+        with set_curdoc(self._doc), _before_pull(self._doc):
             for i, chunk in enumerate(chunks):
                 self._step(job, chunk, first=i == 0, follow=i == len(chunks) - 1)
 
@@ -998,6 +998,43 @@ def _forget_links(app) -> None:
         objs.extend(w.select())
     for obj in objs:
         Callback.registry.pop(obj, None)
+
+
+@contextlib.contextmanager
+def _before_pull(doc):
+    """Write changes into ``doc`` as the document its browser is about to pull, and nothing else.
+
+    For the page's first run, applied holding the document lock while the browser's pull waits
+    for that lock (``App._first_run_locked``):
+
+    * Panel defers every widget and pane update of a session whose browser has not reported the
+      page loaded to a next-tick callback (``state._unblocked``), which would queue behind the
+      pull: those changes (the busy spinner stopping, ...) came as patches after it, and the
+      browser laid the page out again while drawing it (~0.2 s, Chromium trace).  Marked as
+      connected here, Panel writes them into the document at once (under ``pn.io.hold`` nothing
+      goes to the socket directly).
+    * The browser's websocket is subscribed to the session before it pulls, so each change would
+      also be written to it as a patch that BokehJS drops unread (the pulled document has it):
+      ~60 ms of serializing the run before the pull could be answered.  The session's subscribed
+      connections are set aside meanwhile.
+    """
+    connected = pn.state._connected
+    was = connected.get(doc)
+    connected[doc] = True
+    session = getattr(doc.session_context, "session", None)
+    subscribed = getattr(session, "_subscribed_connections", None)
+    if isinstance(subscribed, set):
+        session._subscribed_connections = set()
+    try:
+        yield
+    finally:
+        if isinstance(subscribed, set):
+            subscribed |= session._subscribed_connections
+            session._subscribed_connections = subscribed
+        if was is None:
+            connected.pop(doc, None)
+        else:
+            connected[doc] = was
 
 
 def _show_below(ref):
