@@ -6,9 +6,12 @@ running, and times the phases a student waits through:
 
 * port open (the server accepts connections),
 * page HTML received (the session was created on the server: app module run, ``App`` built),
-* first screen painted with data: the browser's next frame after every root view has rendered
-  (BokehJS reports the document idle), with the ``run`` source holding samples at that moment
-  (noted by a hook in the page, see ``IDLE_HOOK``; if the data came later, the time it came);
+* first screen drawn with data: every root view rendered -- BokehJS reports the document idle,
+  from inside the animation frame that paints it (a Chromium trace shows that frame's Paint and
+  Commit ~25 ms later in the same task) -- with the ``run`` source holding samples at that moment
+  (noted by a hook in the page, see ``IDLE_HOOK``; if the data came later, the time it came).
+  The start of the next animation frame is printed too ("next frame"): an upper bound, late by
+  whatever the page's main thread does next;
 * every view drawn (eight plot-sized canvases): the views below the first screen are added once
   the browser reports the first screen rendered (progressive load).
 
@@ -36,7 +39,7 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
 # The first screen drawn: BokehJS logs "document idle" at the moment every root view has rendered
 # (and sends the server ``document_ready``).  This hook, installed before any page script, notes
 # that moment and whether the plots' ``run`` source already held samples then, and the start of
-# the next animation frame (the browser paints it): the time a student sees the page.  Polling a
+# the next animation frame.  Polling a
 # predicate from here instead would be late whenever the page's main thread is busy -- e.g. with
 # the views below the first screen, which arrive right after ``document_ready``.
 IDLE_HOOK = """(() => {
@@ -117,8 +120,9 @@ def _round(browser, app: str | None, data: bool, all_views: bool = False) -> dic
         out["html"] = time.perf_counter() - t0
         page.wait_for_function(PAINTED, timeout=120_000, polling=20)
         idle = page.evaluate("() => window.__idle")
+        out["next_frame"] = (idle["painted"] - wall0) / 1000
         if idle["data"] or not data:
-            out["ready"] = (idle["painted"] - wall0) / 1000
+            out["ready"] = (idle["t"] - wall0) / 1000
         else:  # painted before its data: ready when the data is in
             page.wait_for_function(READY, timeout=120_000, polling=20)
             out["ready"] = time.perf_counter() - t0
@@ -135,7 +139,8 @@ def _round(browser, app: str | None, data: bool, all_views: bool = False) -> dic
 def _fmt(rs: list[dict]) -> str:
     med = {k: statistics.median(r[k] for r in rs) for k in rs[0]}
     extra = f", every view drawn {med['all']:.2f}" if "all" in med else ""
-    return f"{med['ready']:.2f} s  [port {med['port']:.2f}, HTML {med['html']:.2f}{extra}]", med
+    return (f"{med['ready']:.2f} s  [port {med['port']:.2f}, HTML {med['html']:.2f}, "
+            f"next frame {med['next_frame']:.2f}{extra}]"), med
 
 
 def main(argv=None):
