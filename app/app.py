@@ -12,6 +12,7 @@ import sys
 import panel as pn
 
 from pendabsorb.ui import App
+from pendabsorb.ui.app import preload_stylesheets
 
 # Background work (later chunks, resonance curves) runs in worker threads; with the default 5 ms
 # GIL switch interval every socket read/write of the event loop waits up to 5 ms behind them
@@ -21,3 +22,4 @@ sys.setswitchinterval(0.0005)
 pn.extension("katex", inline=True, sizing_mode="stretch_width", notifications=False)
 
 App().servable(title="pendabsorb lab")
+preload_stylesheets(pn.state.curdoc)

@@ -43,7 +43,8 @@ FIRST_PAINT = """
         if (window.__firstIdle === undefined && idle) {
           const run = Bokeh.documents[0].get_model_by_name('run');
           const spinner = [...Bokeh.documents[0].all_models].find((m) => (m.css_classes || []).includes('loader'));
-          window.__firstIdle = {samples: run.data.t.length, phi1: run.data.phi[1], spinner: spinner.css_classes};
+          const css = performance.getEntriesByType('resource').map((e) => e.name).filter((u) => u.includes('.css'));
+          window.__firstIdle = {samples: run.data.t.length, phi1: run.data.phi[1], spinner: spinner.css_classes, css};
         }
       } catch (e) { window.__firstIdle = {error: String(e)}; }
       return orig.apply(this, args);
@@ -237,6 +238,18 @@ def test_first_paint_holds_the_whole_first_run(open_page):
     # and what the run's end sets in Panel widgets (Panel defers those until the page has loaded):
     # the busy spinner is drawn at rest
     assert "loader" in first["spinner"] and "spin" not in first["spinner"]
+
+
+def test_first_screen_stylesheets_are_preloaded_by_the_page_head(open_page):
+    """Panel's components link their CSS inside their shadow roots; the page's head preloads the
+    first screen's files, so the browser fetches each once, with BokehJS, not while drawing."""
+    page = open_page()
+    preloaded = page.eval_on_selector_all('head link[rel="preload"][as="style"]', "els => els.map(e => e.href)")
+    head_css = page.eval_on_selector_all('head link[rel="stylesheet"]', "els => els.map(e => e.href)")
+    fetched = page.evaluate("() => window.__firstIdle.css")  # resource timing entries up to the first paint
+    assert len(preloaded) >= 5 and len(set(preloaded)) == len(preloaded)
+    assert sorted(fetched) == sorted(set(fetched))  # each file once: the shadow-root links hit the cache
+    assert set(fetched) == set(preloaded) | set(head_css)  # and nothing the head did not ask for
 
 
 def test_eps_slider_changes_numerical_and_mst_curves(open_page):
