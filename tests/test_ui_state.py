@@ -76,7 +76,7 @@ def test_invalid_value_shows_error_and_keeps_last_plots(app):
     good = app.params
     data = app.views.run.data["phi"]
     app.state.k1 = -5.0
-    assert app.error.visible and "k1" in app.error.object and "> 0" in app.error.object
+    assert app.error.visible and "k1" in app.error.object and "&gt; 0" in app.error.object  # HTML-escaped
     assert app.params == good and app.views.run.data["phi"] is data
     app.state.k1 = 20.0  # the page keeps working
     assert not app.error.visible and app.params == good

@@ -267,12 +267,15 @@ class App(pn.viewable.Viewer):
             self._show_lazy(self._scaled_init if scaled else self._physical_init, names[_N_EFFECTS:])
 
     def _build_panes(self):
-        self.error = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["error-box"],
-                                   sizing_mode="stretch_width")
+        # the first screen's texts are plain Bokeh Divs (_Text), not Markdown panes: the first
+        # Markdown pane a process renders imports and sets up markdown-it (~70 ms), which the
+        # first page then waited for; the views below the first screen still use Markdown
+        self.error = _Text("error-box", styles=_ERROR_STYLE, sizing_mode="stretch_width")
+        self.error.visible = False
         self.busy = pn.indicators.LoadingSpinner(value=False, size=22, css_classes=["busy"])
         self.status = _Text("status-line", margin=(10, 10))
-        self.model_note = pn.pane.Markdown("", css_classes=["model-note"], styles={"font-size": "12px"})
-        self.preset_note = pn.pane.Markdown("", css_classes=["preset-note"], styles={"font-size": "12px"})
+        self.model_note = _Text("model-note", styles={"font-size": "12px"}, margin=(0, 10))
+        self.preset_note = _Text("preset-note", styles={"font-size": "12px"}, margin=(0, 10))
         # the texts rewritten on every move are plain Bokeh Divs (_Text), not Panel panes: a pane
         # update re-resolves the pane's whole styling (and markdown-it parsed Markdown) -- ~15 % of
         # a loaded server's CPU per move went there (py-spy, bench/load.py)
@@ -307,19 +310,19 @@ class App(pn.viewable.Viewer):
             card("4. Forcing frequencies", w["Omega1"], w["Omega"]),
             mechanism,
             card("6. Time window", w["t_end"], w["points"], self.w_locked),
-            card("Share and export", pn.pane.Markdown("The page address holds the full state: copy it to share.",
-                                                      styles={"font-size": "12px"}),
+            card("Share and export", _Text("share-note", styles={"font-size": "12px"}, margin=(5, 10),
+                                           text="The page address holds the full state: copy it to share."),
                  self.dl_csv, self.dl_json, self.dl_png),
             width=330, scroll=False,
         )
         v = self.views
         bk = lambda f, **kw: pn.pane.Bokeh(f, **({"sizing_mode": "stretch_width"} | kw))
         header = pn.Row(
-            pn.pane.Markdown(
-                "## pendabsorb — pendulum on an elliptic pivot with a sliding absorber\n"
-                "Blue: the full equations integrated numerically. Orange dashed: the third-order multiple-scales "
-                "(perturbation) solution. Move a control and both are recomputed.",
-                sizing_mode="stretch_width", margin=(0, 10)),
+            _Text("page-title", sizing_mode="stretch_width", margin=(0, 10), text=(
+                "<h2 style='margin: 10px 0 6px 0'>pendabsorb — pendulum on an elliptic pivot with a sliding absorber"
+                "</h2><p style='margin: 0 0 8px 0'>Blue: the full equations integrated numerically. Orange dashed: "
+                "the third-order multiple-scales (perturbation) solution. Move a control and both are recomputed."
+                "</p>")),
             self.busy, self.status, sizing_mode="stretch_width")
         anim = pn.Column(bk(v.fig_anim, sizing_mode="fixed"), self.player,
                          pn.Row(pn.pane.Markdown("speed", margin=(8, 5)), self.w_speed),
@@ -394,7 +397,7 @@ class App(pn.viewable.Viewer):
     def _on_preset_state(self, event):
         with self._guarded():
             self.w_preset.value = event.new
-        self.preset_note.object = self.state.preset_note()
+        self.preset_note.object = html.escape(self.state.preset_note())
 
     def load_preset(self, name: str):
         """Set every control from preset ``name`` tuned to the current model (one recompute)."""
@@ -453,7 +456,7 @@ class App(pn.viewable.Viewer):
 
     def _show_error(self, text):
         self.counts["errors"] += 1
-        self.error.object = f"**Not applied:** {text}. The plots still show the last valid values."
+        self.error.object = f"<b>Not applied:</b> {html.escape(text)}. The plots still show the last valid values."
         self.error.visible = True
 
     def _recompute(self):
@@ -481,7 +484,6 @@ class App(pn.viewable.Viewer):
             # the page with its data (drawn at first paint), never a page without it
             self._update_static(req)
             self._sync_inactive_form(req.params)
-            self.busy.value = True
             self._doc.add_next_tick_callback(Once(self._first_run_locked, job))
         else:
             # The data goes first: the first chunk is computed and applied in a next-tick callback
@@ -621,9 +623,12 @@ class App(pn.viewable.Viewer):
             return
         if self._closed:
             return
+        # the spinner only if the run goes on after the pull: a spinner started and stopped in one
+        # go sometimes reached the pulled document still spinning (Panel's update of it came late)
+        whole = not isinstance(chunks[-1], Exception) and chunks[-1] is not None and chunks[-1].done
         with set_curdoc(self._doc), _before_pull(self._doc):
             for i, chunk in enumerate(chunks):
-                self._step(job, chunk, first=i == 0, follow=i == len(chunks) - 1)
+                self._step(job, chunk, first=i == 0 and not whole, follow=i == len(chunks) - 1)
 
     @classmethod
     def _first_chunks(cls, job, budget: float = _FIRST_PAGE_BUDGET) -> list:
@@ -733,8 +738,8 @@ class App(pn.viewable.Viewer):
     def _update_static(self, req):
         p, model = req.params, req.model
         st = self.state
-        _set(self.model_note, f"*{MODEL_NOTES[model]}*")
-        _set(self.preset_note, st.preset_note())
+        _set(self.model_note, f"<i>{html.escape(MODEL_NOTES[model])}</i>")
+        _set(self.preset_note, html.escape(st.preset_note()))
         self._scaled_col.visible = self._scaled_init.visible = st.entry == "scaled"
         self._physical_col.visible = self._physical_init.visible = st.entry == "physical"
         self._show_entry_form()
@@ -1079,11 +1084,20 @@ class _Text(pn.viewable.Viewer):
     recomputes the pane's properties and stylesheets before sending the text.
     """
 
-    def __init__(self, css_class: str, styles=None, stylesheets=(), **layout):
+    def __init__(self, css_class: str, styles=None, stylesheets=(), text: str = "", **layout):
         super().__init__()
-        self.div = Div(text="", css_classes=[css_class], styles=dict(styles or {}),
+        self.div = Div(text=text, css_classes=[css_class], styles=dict(styles or {}),
                        stylesheets=list(stylesheets), sizing_mode=layout.get("sizing_mode"))
         self._pane = pn.pane.Bokeh(self.div, **layout)
+
+    @property
+    def visible(self) -> bool:
+        return self.div.visible
+
+    @visible.setter
+    def visible(self, value: bool) -> None:
+        with pn.io.hold(self.div.document):
+            self.div.visible = value
 
     @property
     def object(self) -> str:
@@ -1091,7 +1105,10 @@ class _Text(pn.viewable.Viewer):
 
     @object.setter
     def object(self, text: str) -> None:
-        self.div.text = text
+        # under Panel's hold: a widget's event handler runs without the document lock, and a
+        # plain Bokeh change there must go out the way Panel writes its own (pn.io.unlocked)
+        with pn.io.hold(self.div.document):
+            self.div.text = text
 
     def __panel__(self):
         return self._pane
@@ -1201,6 +1218,10 @@ def _curve_data(curve) -> dict:
     out["folds"] = {"x": np.array(fx, float), "y": np.array(fy, float), "label": fl}
     return out
 
+
+# the red box of an input that was not applied (the look of Panel's danger Alert)
+_ERROR_STYLE = {"background-color": "#f8d7da", "color": "#721c24", "border": "1px solid #f5c6cb",
+                "border-radius": "4px", "padding": "10px 14px", "font-size": "14px"}
 
 _TABLE_CSS = """
 table { border-collapse: collapse; margin: 2px 0 12px 0; font-size: 13px; }
