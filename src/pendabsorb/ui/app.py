@@ -473,18 +473,17 @@ class App(pn.viewable.Viewer):
         self.params = req.params
         self.full.target_changed()  # a full-equation run for other parameters is cancelled and cleared
         job = self.service.submit(req)
-        if self.sync or (self._building and not self._has_session):
+        if self.sync or self._building:
             self._update_static(req)
             self._sync_inactive_form(req.params)
-            self._pump(job)
-        elif self._building:
-            # while the page is built, the panes go into the document itself and the run is
-            # computed in the worker thread while the page's HTML goes out and the browser loads
-            # BokehJS; the document stays locked until the run is in, so the browser's pull gets
-            # the page with its data (drawn at first paint), never a page without it
-            self._update_static(req)
-            self._sync_inactive_form(req.params)
-            self._doc.add_next_tick_callback(Once(self._first_run_locked, job))
+            if self.sync or not self._has_session:
+                self._pump(job)
+            else:
+                # while the page is built, the panes go into the document itself and the run is
+                # computed in the worker thread while the page's HTML goes out and the browser
+                # loads BokehJS; the document stays locked until the run is in, so the browser's
+                # pull gets the page with its data (drawn at first paint), never a page without it
+                self._doc.add_next_tick_callback(Once(self._first_run_locked, job))
         else:
             # The data goes first: the first chunk is computed and applied in a next-tick callback
             # (Bokeh writes a callback's messages as it returns; changes made inside Panel's
@@ -625,7 +624,7 @@ class App(pn.viewable.Viewer):
             return
         # the spinner only if the run goes on after the pull: a spinner started and stopped in one
         # go sometimes reached the pulled document still spinning (Panel's update of it came late)
-        whole = not isinstance(chunks[-1], Exception) and chunks[-1] is not None and chunks[-1].done
+        whole = getattr(chunks[-1], "done", False)  # a failure or a stale end is not a whole run
         with set_curdoc(self._doc), _before_pull(self._doc):
             for i, chunk in enumerate(chunks):
                 self._step(job, chunk, first=i == 0 and not whole, follow=i == len(chunks) - 1)
