@@ -111,8 +111,7 @@ def _cmd_spectrum(args) -> int:
 
 def register(sub) -> None:
     """Add ``sweep``, ``poincare`` and ``spectrum`` to the ``pendabsorb`` parser."""
-    from .orbits import VARY
-    from .sweeps import WINDOWS
+    from .choices import VARY, WINDOWS  # constants only: the parser imports no numerical code
 
     sp = sub.add_parser("sweep", help="up/down sweep (1-D) or a 2-D map on dask.distributed of settled responses")
     add_parameter_options(sp)

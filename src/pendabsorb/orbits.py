@@ -37,6 +37,7 @@ from fractions import Fraction
 import numpy as np
 
 from . import models
+from .choices import VARY
 from .continuation import Branch, ContinuationOptions, continuation, newton
 from .errors import ParameterError
 from .integrate import integrate_raw
@@ -48,8 +49,6 @@ __all__ = [
     "resonance_rows", "compare_with_mst", "compare_resonance", "format_multipliers", "locate_period_doubling",
 ]
 
-VARY = ("Omega1", "Omega", "F", "a", "b", "eps")
-"""Parameters a branch of periodic orbits can be continued in."""
 
 _I4 = np.eye(4).ravel()
 

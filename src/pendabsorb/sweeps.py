@@ -28,6 +28,7 @@ from fractions import Fraction
 import numpy as np
 
 from . import models
+from .choices import WINDOWS
 from .errors import ParameterError
 from .integrate import integrate_raw
 from .orbits import VARY, _check_vary, linear_response, orbit_stats, params_with
@@ -35,8 +36,6 @@ from .parameters import Parameters, _check_model
 
 __all__ = ["SweepOptions", "SweepBranch", "SweepResult", "sweep", "settle", "strobe_period", "poincare",
            "PoincareSection", "spectrum", "Spectrum", "trajectory_spectrum", "WINDOWS"]
-
-WINDOWS = ("hann", "hamming", "blackman", "rect")
 
 
 @dataclass(frozen=True)
