@@ -732,6 +732,12 @@ def serve(opts: ServeOptions) -> int:
             server.stop(wait=False)
         except Exception:  # noqa: BLE001 - shutting down anyway; never turn a stop into a traceback
             pass
+        # the dashboard's helper pool first, while multiprocessing's resource tracker still runs:
+        # left to interpreter exit, its semaphores were unregistered with a tracker already
+        # stopped below, and a relaunched tracker printed a KeyError for each
+        ui_app = sys.modules.get("pendabsorb.ui.app")
+        if ui_app is not None:
+            ui_app.shutdown_helpers()
         _terminate_tree(os.getpid())
     if tid is not None:
         # a worker leaves at once: interpreter finalisation of the whole numba/panel stack takes
