@@ -450,9 +450,7 @@ class App(pn.viewable.Viewer):
     # ------------------------------------------------------------------------------------
     def request(self) -> svc.RunRequest:
         """The run the controls ask for (raises ``ParameterError``)."""
-        st = self.state
-        return svc.RunRequest(st.to_parameters(), model=st.model, resonance=st.resonance, t_end=float(st.t_end),
-                              points=int(st.points), locked=bool(st.locked))
+        return self.state.request()
 
     def _show_error(self, text):
         self.counts["errors"] += 1

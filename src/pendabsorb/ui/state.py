@@ -17,7 +17,7 @@ import param
 
 from ..parameters import DESCRIPTIONS, MODEL_NOTES, MODELS, UNITS, Parameters
 from ..presets import PRESETS
-from ..service import resonance_names
+from ..service import RunRequest, resonance_names
 
 # physical values shared by both entry forms
 COMMON = ("eps", "Omega1", "Omega", "M", "m", "ell", "ell0", "k1", "k2")
@@ -130,6 +130,11 @@ class LabState(param.Parameterized):
         if self.entry == "scaled":
             return base.with_values(**{k: getattr(self, k) for k in SCALED})
         return dataclasses.replace(base, **{k: getattr(self, k) for k in PHYSICAL})
+
+    def request(self) -> RunRequest:
+        """The run these controls ask for (raises ``ParameterError``)."""
+        return RunRequest(self.to_parameters(), model=self.model, resonance=self.resonance, t_end=float(self.t_end),
+                          points=int(self.points), locked=bool(self.locked))
 
     @staticmethod
     def values_from(p: Parameters) -> dict:
