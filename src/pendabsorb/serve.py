@@ -398,6 +398,29 @@ def _trim_in_background() -> None:
     threading.Thread(target=run, name="pendabsorb-malloc-trim", daemon=True).start()
 
 
+# young-generation threshold of the cyclic collector for the server (CPython's default is 700)
+GC_THRESHOLD = (50_000, 20, 20)
+
+
+def _collect_less() -> None:
+    """Let the cyclic collector run ~70x less often in the server (``gc.set_threshold``).
+
+    Starting allocates about a million objects (Panel, Bokeh and numba's imports, then the first
+    session's ~300 Bokeh models and their Panel/param twins), nearly all alive for good.  At the
+    default threshold, importing the dashboard and building its first two sessions ran ~290
+    young and 2 full collections, 0.21-0.25 s spent re-scanning objects that never die (0.03 s
+    now); bench/coldstart.py, 6 interleaved rounds: the page's HTML 0.14 s and its first paint
+    0.09 s sooner.  Each collection now looks at up to 50 000 young objects (a few ms); what open
+    sessions build is still frozen out of full collections (:func:`_freeze_sessions`).
+    ``PENDABSORB_GC_DEFAULT=1`` keeps CPython's defaults.
+    """
+    import gc
+
+    if os.environ.get("PENDABSORB_GC_DEFAULT", "").strip() not in ("", "0"):
+        return
+    gc.set_threshold(*GC_THRESHOLD)
+
+
 def _freeze_sessions() -> None:
     """Move every object alive now out of the cyclic collector's reach (``gc.freeze``).
 
@@ -677,6 +700,7 @@ def serve(opts: ServeOptions) -> int:
     ParameterError
         If no app file is found.
     """
+    _collect_less()
     from panel.io.server import get_server
 
     app_path = find_app(opts.app)
