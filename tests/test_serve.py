@@ -6,6 +6,8 @@ Servers run as subprocesses on 127.0.0.1 with ``--port 0`` against a minimal fix
 
 import asyncio
 import json
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -151,6 +153,29 @@ def test_single_process_stops_on_sigterm_with_status_0():
     s = serving.Server()
     with s:
         assert s.stop() == 0
+
+
+def test_helper_processes_die_with_a_server_killed_outright():
+    """The dashboard's helper pool (resonance curves) goes with its server even when the server is
+    SIGKILLed (OOM killer, ``kill -9``) and runs none of its clean-up: before, the helper (~150 MB)
+    and multiprocessing's resource tracker were adopted by init and ran for good."""
+    code = ("import time\nfrom pendabsorb.ui import app\n"
+            "print(app._submit_to_helpers(abs, -3).result(120), flush=True)\ntime.sleep(120)\n")
+    stand_in = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert stand_in.stdout.readline().strip() == "3"
+        helpers = serving.descendants(stand_in.pid)
+        assert helpers, "the pool started no process"
+    finally:
+        stand_in.kill()
+        stand_in.wait(10)
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline and any(serving.alive(p) for p in helpers):
+        time.sleep(0.1)
+    left = [p for p in helpers if serving.alive(p)]
+    for p in left:  # never leave them behind, even when the test fails
+        os.kill(p, signal.SIGKILL)
+    assert not left, f"helper processes outlived their server: {left}"
 
 
 def test_oauth_needs_a_cookie_secret_and_then_guards_the_page():
