@@ -625,13 +625,26 @@ def _set_subreaper() -> None:
         pass
 
 
-def _set_pdeathsig() -> None:
-    """Ask Linux to SIGTERM this worker when its parent dies (no-op elsewhere)."""
+def _set_pdeathsig(sig: int = signal.SIGTERM) -> bool:
+    """Ask Linux to send this process ``sig`` when its parent dies; whether it could (Linux only)."""
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+        libc.prctl(1, sig)  # PR_SET_PDEATHSIG = 1
     except (OSError, AttributeError):
-        pass
+        return False
+    return True
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """In a helper process (the dashboard's pool initializer): be killed when ``parent_pid`` dies.
+
+    A server killed outright (the OOM killer, ``kill -9``) runs none of its clean-up, and its
+    helper (~150 MB) and multiprocessing's resource tracker were left running for good, adopted
+    by init (seen: two such pairs still alive 80 min later).  Exits at once if the parent is
+    already gone.
+    """
+    if _set_pdeathsig(signal.SIGKILL) and os.getppid() != parent_pid:
+        os._exit(0)
 
 
 def _install_parent_signals(gauge: SessionGauge, parent_pid: int, grace_s: float = 25.0) -> None:
@@ -822,5 +835,5 @@ def describe(opts: ServeOptions) -> dict:
     return d
 
 
-__all__ = ["FULL_PATH", "ServeOptions", "SessionGauge", "describe", "find_app", "options_from_env", "replace",
-           "serve"]
+__all__ = ["FULL_PATH", "ServeOptions", "SessionGauge", "describe", "die_with_parent", "find_app", "options_from_env",
+           "replace", "serve"]

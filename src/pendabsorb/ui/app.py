@@ -47,6 +47,7 @@ from ..errors import ParameterError
 from ..parameters import MODEL_NOTES, MODELS, export_dict
 from ..presets import PRESETS
 from ..presets import preset as make_preset
+from ..serve import die_with_parent
 from . import bokeh_patches
 from . import widgets as undebounced
 from .fullcurves import FullCurves, Target
@@ -106,30 +107,12 @@ def _submit_to_helpers(fn, arg):
         for _attempt in (0, 1):
             if _HELPERS is None:
                 _HELPERS = ProcessPoolExecutor(max_workers=_helper_count(), mp_context=mp.get_context("spawn"),
-                                               initializer=_die_with_server, initargs=(os.getpid(),))
+                                               initializer=die_with_parent, initargs=(os.getpid(),))
             try:
                 return _HELPERS.submit(fn, arg)
             except BrokenProcessPool:  # a helper died (killed, OOM): start a fresh pool once
                 _HELPERS = None
         raise RuntimeError("helper processes unavailable")
-
-
-def _die_with_server(server_pid: int) -> None:
-    """In a helper process: have Linux kill it when its server dies, however the server dies.
-
-    A server killed outright (the OOM killer, ``kill -9``) runs none of its clean-up, and its
-    helper (~150 MB) and multiprocessing's resource tracker were left running for good, adopted
-    by init (seen: two such pairs still alive 80 min later).  No-op where ``prctl`` is missing.
-    """
-    import ctypes
-    import signal
-
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        return
-    if os.getppid() != server_pid:  # the server died before the request was made
-        os._exit(0)
 
 
 def shutdown_helpers() -> None:
