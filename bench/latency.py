@@ -101,7 +101,7 @@ def main(argv=None):
             page.wait_for_function(READY, timeout=120_000)
             time.sleep(1.0)
 
-            handle = page.locator(".ctl-eps .noUi-handle").first
+            handle = page.locator(".ctl-eps input[type=range]").first
             handle.focus()
             lat = _measure(page, lambda i: handle.press("ArrowRight"), "run", args.changes)
             text = page.evaluate(STATUS)

@@ -11,7 +11,7 @@ browser's drawing, the same event bench/latency.py times in Chromium.  The serve
 127.0.0.1 as a subprocess.
 
 Load pattern (a classroom, not a stress test): a student releases the slider at most about once a
-second (the dashboard recomputes on ``value_throttled``, i.e. on release), so each simulated
+second (the dashboard recomputes on the release), so each simulated
 student moves every ``--period`` s (default 1.0 s, the top of that range; if the reply is later,
 the next move follows it after 0.1 s), at a random phase (seeded) so the class is not in
 lock-step, and always to a value it has not asked for yet (a grid of slider steps in a random
@@ -231,13 +231,23 @@ def _subtree_ids(obj, index: dict) -> list[str]:
 
 
 def _find_models(doc_json: dict, control: str | None) -> tuple[dict, str | None]:
-    """The slider to move (the ``ctl-CONTROL`` widget's, else the first) and the ``run`` source's id."""
+    """The control to move and the ``run`` source's id.
+
+    The control is the ``ctl-CONTROL`` widget's value holder: a dashboard ``NumberControl``'s data
+    model (the page's slider commits there, once per release), else the first Bokeh ``Slider``
+    under that widget or, failing both, in the page.
+    """
     index = _index(doc_json)
     slider = None
     if control:
         for obj in index.values():
-            cc = obj.get("attributes", {}).get("css_classes") or []
+            a = obj.get("attributes", {})
+            cc = a.get("css_classes") or []
             if isinstance(cc, list) and f"ctl-{control}" in cc:
+                data = index.get((a.get("data") or {}).get("id"))
+                if data is not None and "value" in data.get("attributes", {}):
+                    slider = data
+                    break
                 kids = [index[i] for i in _subtree_ids(obj, index) if index.get(i, {}).get("name") == "Slider"]
                 if kids:
                     slider = kids[0]
@@ -313,6 +323,7 @@ class Student(threading.Thread):
         from bokeh.models import Slider
 
         a = slider_json.get("attributes", {})
+        throttled = slider_json.get("name") == "Slider"
         lo, hi = float(a.get("start", 0.0)), float(a.get("end", 1.0))
         step = float(a.get("step") or (hi - lo) / 100.0)
         v0 = a.get("value")
@@ -381,13 +392,14 @@ class Student(threading.Thread):
                 state["hit"].clear()
                 v = values[i % len(values)]
                 i += 1
-                # what a browser sends when a drag ends: the value, then value_throttled (the
-                # dashboard recomputes on the latter); the property is read-only in Python, so the
-                # event is built by hand
+                # what a browser sends when a drag ends: for a dashboard control its committed
+                # value; for a Bokeh slider the value, then value_throttled (read-only in Python,
+                # so the events are built by hand)
                 state["sent"] = time.perf_counter()
                 state["any"] = state["sent"]
                 sess.send_patch(ModelChangedEvent(local, slider, "value", v))
-                sess.send_patch(ModelChangedEvent(local, slider, "value_throttled", v))
+                if throttled:
+                    sess.send_patch(ModelChangedEvent(local, slider, "value_throttled", v))
                 self.updates_sent += 1
                 try:
                     await asyncio.wait_for(state["hit"].wait(), self.timeout)

@@ -192,7 +192,7 @@ def _text(page, css):
 
 def _press_slider(page, name, key="ArrowRight"):
     before = page.evaluate("() => Bokeh.documents[0].get_model_by_name('run').data.phi[1]")
-    h = page.locator(f".ctl-{name} .noUi-handle").first
+    h = page.locator(f".ctl-{name} input[type=range]").first
     h.focus()
     h.press(key)
     page.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('run').data.phi[1] != {before!r}",
@@ -331,6 +331,28 @@ def test_downloads_are_well_formed(open_page):
     png = download(".dl-png")
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert Image.open(io.BytesIO(png)).size == (900, 620)
+
+
+def test_text_that_is_no_number_is_flagged_in_its_control_and_never_sent(open_page):
+    page = open_page()
+    phi = _col(page, "phi")
+    box = page.locator(".ctl-eps input").first
+    box.fill("0.1O")  # a letter O for a zero
+    box.press("Enter")
+    note = page.locator(".ctl-eps .note").first
+    assert "not a number" in note.inner_text() and "0.1O" in note.inner_text()
+    assert "bad" in box.get_attribute("class")
+    time.sleep(0.5)  # had it been sent, the server would have answered by now
+    assert page.evaluate("() => Bokeh.documents[0].get_model_by_name('run').data.phi[1]") == float(phi[1])
+    assert "Not applied" not in page.evaluate("() => window.__deepText()")
+    box.press("Escape")  # restores the committed value
+    assert box.input_value() == "0.1" and note.inner_text() == ""
+    box.fill("0.12")
+    box.press("Enter")
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('run').data.phi[0] != "
+                           f"{float(phi[0])!r}", timeout=30_000)
+    _wait_idle(page)
+    assert _col(page, "phi")[0] == pytest.approx(0.12 * 0.5)  # gamma0 = 0.5 in the default preset
 
 
 def test_invalid_value_shows_error_and_page_stays_usable(open_page):

@@ -10,7 +10,6 @@ from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
-import param
 import pytest
 from bokeh.document import Document
 from PIL import Image
@@ -113,7 +112,7 @@ def test_entry_switch_keeps_parameters_and_shows_other_form(app):
 
 
 def _shown_controls(column):
-    return [row[0].css_classes[0].removeprefix("ctl-") for row in column.objects]
+    return [control.css_classes[0].removeprefix("ctl-") for control in column.objects]
 
 
 def test_hidden_controls_are_built_when_first_shown():
@@ -136,8 +135,7 @@ def test_hidden_controls_are_built_when_first_shown():
     assert not app._scaled_init.visible
     w = app.widgets["C1"]
     assert [app.widgets[k].value for k in PHYSICAL] == pytest.approx([getattr(app.state, k) for k in PHYSICAL])
-    with param.edit_constant(w):  # what a slider release does: the late-built widget drives the state
-        w.value_throttled = 3.0
+    w.value = 3.0  # what a commit in the page does: the late-built control drives the state
     assert app.state.C1 == 3.0
     app.state.C1 = 4.0
     assert w.value == 4.0

@@ -46,10 +46,6 @@ def _browser_change(widget, attr, old, new):
 
 
 CASES = [
-    (lambda m: m.FloatSlider(start=0, end=1, value=0.5), "value_throttled", 0.5, 0.6),
-    (lambda m: m.FloatSlider(start=0, end=1, value=0.5), "value", 0.5, 0.6),
-    (lambda m: m.IntSlider(start=0, end=9, value=5), "value_throttled", 5, 6),
-    (lambda m: m.FloatInput(value=0.5), "value", 0.5, 0.6),
     (lambda m: m.IntInput(value=5), "value", 5, 6),
     (lambda m: m.Select(options=["a", "b"], value="a"), "value", "a", "b"),
     (lambda m: m.RadioButtonGroup(options=["a", "b"], value="a"), "active", 0, 1),
@@ -65,13 +61,6 @@ def test_a_control_change_is_handled_on_the_next_tick(make, attr, old, new):
     assert _browser_change(make(pn.widgets), attr, old, new) == [("timeout", 50)]
 
 
-@pytest.mark.parametrize("cls", [undebounced.EditableFloatSlider, undebounced.EditableIntSlider])
-def test_editable_sliders_use_the_undebounced_parts(cls):
-    w = cls(start=0, end=10, value=5, step=1)
-    assert isinstance(w._slider, (undebounced.FloatSlider, undebounced.IntSlider))
-    assert isinstance(w._value_edit, (undebounced.FloatInput, undebounced.IntInput))
-
-
 def test_every_dashboard_control_is_undebounced():
     from pendabsorb.ui import App
 
@@ -81,3 +70,18 @@ def test_every_dashboard_control_is_undebounced():
                 app.full.w_method, app.full.w_points]
     plain = [type(w).__name__ for w in controls if not type(w).__module__.startswith("pendabsorb.ui.widgets")]
     assert plain == []
+
+
+def test_a_number_control_commit_is_handled_on_the_next_tick():
+    class Debounced(undebounced.NumberControl):  # the control: Panel's default for a component
+        _priority_changes = []
+
+    for cls, expected in [(undebounced.NumberControl, [("next_tick", None)]), (Debounced, [("timeout", 50)])]:
+        w = cls(value=0.5, start=0, end=1)
+        doc = ServerDoc()
+        with set_curdoc(doc):
+            model = w.get_root(doc)
+            # the page commits into the component's data model, which Panel watches for the root
+            (cb,) = model.data._callbacks["value"]
+            cb("value", 0.5, 0.6)
+        assert doc.scheduled == expected

@@ -4,7 +4,7 @@
 ``App`` per browser session: it owns its :class:`~pendabsorb.service.SimulationService` (cache,
 generation counter), its figures and its state, so nothing mutable is shared between sessions.
 
-Update flow: a control changes (sliders report ``value_throttled``, i.e. on release or keypress)
+Update flow: a control changes (numeric controls commit on release, arrow key or Enter)
 -> :meth:`App._recompute` maps the controls to ``Parameters`` (errors go to the red box, the last
 good plots stay) -> submits a run -> the first chunk is applied at once, each further chunk on a
 later event-loop tick (``doc.add_next_tick_callback``), so a newer change is processed between
@@ -240,23 +240,17 @@ class App(pn.viewable.Viewer):
         v = getattr(st, name)
         lo, hi = p.softbounds
         lo, hi = min(lo, v), max(hi, v)  # built late, perhaps after a typed or URL value beyond the soft range
-        cls = undebounced.EditableIntSlider if name == "points" else undebounced.EditableFloatSlider
-        w = cls(label=label(name), start=lo, end=hi, step=p.step, value=v,
-                sizing_mode="stretch_width", css_classes=[f"ctl-{name}"], format="0[.]00000")
-        if name == "points":
-            w.format = "0"
-        w.param.watch(partial(self._widget_to_state, name), ["value_throttled"])
+        w = undebounced.NumberControl(label=label(name), description=doc(name), start=lo, end=hi, step=p.step,
+                                      value=v, integer=name == "points", sizing_mode="stretch_width", margin=(5, 10),
+                                      css_classes=[f"ctl-{name}"])
+        # a NumberControl's value changes on commits only (release, arrow key, Enter): the work
+        w.param.watch(partial(self._widget_to_state, name), ["value"])
         st.param.watch(partial(self._state_to_widget, w), [name])
         return w
 
-    def _make_row(self, name):
-        """A numeric control with a (?) tooltip carrying its param doc (sliders take no description)."""
-        return pn.Row(self.widgets[name], pn.widgets.TooltipIcon(value=doc(name), margin=(28, 0, 0, 0), width=18),
-                      sizing_mode="stretch_width")
-
     def _show_lazy(self, column, names):
         if not column.objects:
-            column.objects = [self._rows[k] for k in names]
+            column.objects = [self.widgets[k] for k in names]
 
     def _show_entry_form(self):
         """Build the active form's rows on first use: its small effects, and its initial state once
@@ -289,7 +283,7 @@ class App(pn.viewable.Viewer):
         self.curve_msg = _Text("curve-msg", styles={"font-size": "12px"})
 
     def _build_layout(self):
-        w = self._rows = _LazyWidgets(self._make_row)
+        w = self.widgets
         card = lambda title, *objs, **kw: pn.Card(*objs, title=title, sizing_mode="stretch_width",
                                                   header_background="#eef3f8", **kw)
         self._scaled_col = pn.Column(sizing_mode="stretch_width")
@@ -585,7 +579,6 @@ class App(pn.viewable.Viewer):
             self._executor.shutdown(wait=False, cancel_futures=True)
         for fut in list(self._futures):  # the shared helpers are the server's: drop only our queued work
             fut.cancel()
-        _forget_links(self)
 
     def _in_doc(self, apply, out):
         # the apply functions batch their own changes under pn.io.hold (one PATCH-DOC message each);
@@ -985,23 +978,6 @@ def _latex_job(key):
 # ------------------------------------------------------------------------------------------
 # pure helpers (tested without a server)
 # ------------------------------------------------------------------------------------------
-
-
-def _forget_links(app) -> None:
-    """Drop this session's widgets from Panel's class-wide registry of JS links.
-
-    ``panel.links.Callback.registry`` is keyed weakly by the link's source, but its values hold
-    the link's targets: an EditableFloatSlider links its text box to its own slider, so the value
-    keeps the key alive and every such widget -- and, through its watchers, the whole App and its
-    document -- stayed in memory after the session ended (tests/test_memory_sessions.py).
-    """
-    from panel.links import Callback
-
-    objs = list(app._layout.select()) + list(app._below.select())
-    for w in app.widgets.values():
-        objs.extend(w.select())
-    for obj in objs:
-        Callback.registry.pop(obj, None)
 
 
 @contextlib.contextmanager
