@@ -181,13 +181,11 @@ class App(pn.viewable.Viewer):
         self._latex_cache: dict = {}  # one entry per (model, resonance set): bounded by the menus
         self._build_widgets()
         self._build_panes()
-        # issue 5 item 7: full-equation overlay on the resonance figure + Poincare/spectrum card
-        self.full = FullCurves(self.views.fig_curve, self._full_target, lambda: self.curve, doc=self._doc,
-                               sync=self.sync)
+        self._full = None  # FullCurves, built with the views below the first screen (full)
+        self._below_views = None
         self.state.param.watch(self._on_change, list(_RECOMPUTE_KEYS))
         self.state.param.watch(self._on_preset_state, ["preset"])
         self.state.param.watch(lambda e: self._update_curve(), ["vary"])
-        self.views.fig_curve.on_event(Tap, self._on_tap)
         self.player.param.watch(lambda e: self._update_frame(e.new), ["value"])
         self._layout = self._build_layout()
         if pn.state.location is not None and has_session:
@@ -312,7 +310,6 @@ class App(pn.viewable.Viewer):
             width=330, scroll=False,
         )
         v = self.views
-        bk = lambda f, **kw: pn.pane.Bokeh(f, **({"sizing_mode": "stretch_width"} | kw))
         header = pn.Row(
             _Text("page-title", sizing_mode="stretch_width", margin=(0, 10), text=(
                 "<h2 style='margin: 10px 0 6px 0'>pendabsorb — pendulum on an elliptic pivot with a sliding absorber"
@@ -320,41 +317,60 @@ class App(pn.viewable.Viewer):
                 "the third-order multiple-scales (perturbation) solution. Move a control and both are recomputed."
                 "</p>")),
             self.busy, self.status, sizing_mode="stretch_width")
-        anim = pn.Column(bk(v.fig_anim, sizing_mode="fixed"), self.player,
-                         pn.Row(pn.pane.Markdown("speed", margin=(8, 5)), self.w_speed),
-                         pn.pane.Markdown("Black: pivot Q on its ellipse (dotted, to scale); blue: bob M; orange: "
-                                          "absorber m sliding on the rod. Press ▶ to animate; the green line in the "
-                                          "time plots follows.", styles={"font-size": "12px"}, width=330),
-                         width=350)
-        curve = pn.Column(self.w_vary, self.curve_msg, bk(v.fig_curve), self.full.overlay_panel,
-                          sizing_mode="stretch_width")
-        info = pn.Column(pn.pane.Markdown("### Validity of the perturbation solution", margin=(0, 10)), self.validity,
-                         pn.pane.Markdown("### Modulation equations and stability", margin=(0, 10)), self.latex,
-                         pn.pane.Markdown("### Parameters and linear frequencies", margin=(0, 10)), self.info,
-                         sizing_mode="stretch_width")
-        below = [pn.Row(bk(v.fig_pp1), bk(v.fig_pp2), sizing_mode="stretch_width"),
-                 pn.Row(anim, curve, sizing_mode="stretch_width"), self.full.section_panel, info]
         # Progressive load: the first screen (controls, time histories, difference, amplitudes) is
-        # the initial document; the views below it are added once the browser reports the page
-        # rendered (Panel's onload), so a student sees data about half the page's layout work sooner.
-        self._below = pn.Column(*(below if self.sync else []), sizing_mode="stretch_width")
-        self._below_views = below
-        if not self.sync:
+        # the initial document; the views below it are built and added once the browser reports the
+        # page rendered (Panel's onload), so a student sees data about half the page's work sooner.
+        self._below = pn.Column(sizing_mode="stretch_width")
+        if self.sync:
+            self.show_below()
+        else:
             # by weak reference: Panel keeps onload callbacks in a dict keyed weakly by the document,
             # and a callback holding this App (which holds the document) would keep a session that
             # never loaded alive for good
             pn.state.onload(partial(_show_below, weakref.ref(self)))
         main = pn.Column(
             header, self.error,
-            pn.Row(bk(v.fig_phi), bk(v.fig_u), sizing_mode="stretch_width"),
-            pn.Row(bk(v.fig_err), bk(v.fig_amp), sizing_mode="stretch_width"),
+            pn.Row(_bokeh_pane(v.fig_phi), _bokeh_pane(v.fig_u), sizing_mode="stretch_width"),
+            pn.Row(_bokeh_pane(v.fig_err), _bokeh_pane(v.fig_amp), sizing_mode="stretch_width"),
             self._below, sizing_mode="stretch_width")
         return pn.Row(controls, main, sizing_mode="stretch_width")
 
     def show_below(self):
         """Add the views below the first screen (progressive load; idempotent)."""
         if not self._below.objects:
-            self._below.objects = self._below_views
+            self._below.objects = self._build_below()
+
+    @property
+    def full(self) -> FullCurves:
+        """Full-equation resonance curves and the Poincaré/spectrum card (built on first use)."""
+        self._build_below()
+        return self._full
+
+    def _build_below(self) -> list:
+        """The views below the first screen, built on the first call (or first use of ``full``)."""
+        if self._below_views is not None:
+            return self._below_views
+        v = self.views
+        # issue 5 item 7: full-equation overlay on the resonance figure + Poincare/spectrum card
+        self._full = FullCurves(v.fig_curve, self._full_target, lambda: self.curve, doc=self._doc,
+                                sync=self.sync)
+        v.fig_curve.on_event(Tap, self._on_tap)
+        anim = pn.Column(_bokeh_pane(v.fig_anim, sizing_mode="fixed"), self.player,
+                         pn.Row(pn.pane.Markdown("speed", margin=(8, 5)), self.w_speed),
+                         pn.pane.Markdown("Black: pivot Q on its ellipse (dotted, to scale); blue: bob M; orange: "
+                                          "absorber m sliding on the rod. Press ▶ to animate; the green line in the "
+                                          "time plots follows.", styles={"font-size": "12px"}, width=330),
+                         width=350)
+        curve = pn.Column(self.w_vary, self.curve_msg, _bokeh_pane(v.fig_curve), self._full.overlay_panel,
+                          sizing_mode="stretch_width")
+        heading = lambda text: pn.pane.Markdown(f"### {text}", margin=(0, 10))
+        info = pn.Column(heading("Validity of the perturbation solution"), self.validity,
+                         heading("Modulation equations and stability"), self.latex,
+                         heading("Parameters and linear frequencies"), self.info, sizing_mode="stretch_width")
+        below = [pn.Row(_bokeh_pane(v.fig_pp1), _bokeh_pane(v.fig_pp2), sizing_mode="stretch_width"),
+                 pn.Row(anim, curve, sizing_mode="stretch_width"), self._full.section_panel, info]
+        self._below_views = below
+        return below
 
     # ------------------------------------------------------------------------------------
     # control plumbing
@@ -465,7 +481,8 @@ class App(pn.viewable.Viewer):
         if self.error.visible:
             self.error.visible = False
         self.params = req.params
-        self.full.target_changed()  # a full-equation run for other parameters is cancelled and cleared
+        if self._full is not None:  # a full-equation run for other parameters is cancelled and cleared
+            self._full.target_changed()
         job = self.service.submit(req)
         if self.sync or self._building:
             self._update_static(req)
@@ -574,7 +591,8 @@ class App(pn.viewable.Viewer):
     def _shutdown(self, *_):
         """Stop the session's worker thread and cancel its queued helper work (session closed)."""
         self._closed = True
-        self.full.shutdown()
+        if self._full is not None:
+            self._full.shutdown()
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)
         for fut in list(self._futures):  # the shared helpers are the server's: drop only our queued work
@@ -753,9 +771,9 @@ class App(pn.viewable.Viewer):
         th = np.linspace(0, 2 * np.pi, 121)
         self.views.ellipse.data = {"x": p.b * np.sin(th), "y": -p.a * np.cos(th)}
         L = p.ell + p.ell0 + p.u_s("exact") + max(p.u0, 0.0) + 0.3
-        fa = self.views.fig_anim
-        fa.x_range.start, fa.x_range.end = -L, L
-        fa.y_range.start, fa.y_range.end = -L - 0.1, 0.25 * L
+        v = self.views
+        v.anim_x_range.start, v.anim_x_range.end = -L, L
+        v.anim_y_range.start, v.anim_y_range.end = -L - 0.1, 0.25 * L
         _set(self.other_form, other)
         _set(self.info, _info_html(p, model))
 
@@ -1044,6 +1062,10 @@ def preload_stylesheets(doc) -> None:
 
     doc.template_variables["pendabsorb_stylesheets"] = hrefs
     doc.template = _PRELOAD_TEMPLATE
+
+
+def _bokeh_pane(fig, **kw):
+    return pn.pane.Bokeh(fig, **({"sizing_mode": "stretch_width"} | kw))
 
 
 def _show_below(ref):

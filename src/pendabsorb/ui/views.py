@@ -1,7 +1,8 @@
 """Bokeh figures of the dashboard and the data sources they draw from.
 
-Every figure is built once per session; updates replace or stream ``ColumnDataSource.data``
-(never a new figure), so the browser only receives new numbers.
+Every figure is built once per session (those below the first screen on first use); updates
+replace or stream ``ColumnDataSource.data`` (never a new figure), so the browser only receives
+new numbers.
 
 Sources
 -------
@@ -105,45 +106,75 @@ class Views:
         for f, c in zip((self.fig_phi, self.fig_u, self.fig_err, self.fig_amp), self.cursors):
             f.add_layout(c)
 
-        self.fig_pp1 = _fig("Phase portrait of the pendulum (φ, φ′)", "φ (rad)", "φ′ (rad/s)")
-        r1 = self.fig_pp1.line("phi", "dphi", source=src, color=FULL_COLOR, line_width=1, alpha=0.8)
-        r2 = self.fig_pp1.line("phi_m", "dphi_m", source=src, color=MST_COLOR, line_width=1, alpha=0.8,
-                               line_dash="dashed")
-        _legend(self.fig_pp1, [("numerical", [r1]), ("multiple scales", [r2])])
-        self.fig_pp2 = _fig("Phase portrait of the absorber (u − u_s, u′)", "u − u_s (m)", "u′ (m/s)")
-        r1 = self.fig_pp2.line("v", "dv", source=src, color=FULL_COLOR, line_width=1, alpha=0.8)
-        r2 = self.fig_pp2.line("v_m", "dv_m", source=src, color=MST_COLOR, line_width=1, alpha=0.8,
-                               line_dash="dashed")
-        _legend(self.fig_pp2, [("numerical", [r1]), ("multiple scales", [r2])])
-
-        self.fig_curve = _fig("Resonance curve (click to set the parameter)", "Ω₁ (rad/s)", "steady amplitude",
-                              height=300)
-        r1 = self.fig_curve.line("x", "y", source=self.curve_s, color=FULL_COLOR, line_width=2)
-        r2 = self.fig_curve.line("x", "y", source=self.curve_u, color=FULL_COLOR, line_width=2, line_dash="dashed")
-        r3 = self.fig_curve.line("x", "y", source=self.curve_s2, color=MST_COLOR, line_width=2)
-        r4 = self.fig_curve.line("x", "y", source=self.curve_u2, color=MST_COLOR, line_width=2, line_dash="dashed")
-        r5 = self.fig_curve.scatter("x", "y", source=self.folds, marker="diamond", size=11, color="black")
-        r6 = self.fig_curve.scatter("x", "y", source=self.operating, marker="star", size=16, color=ERR_COLOR)
-        _legend(self.fig_curve, [("φ amplitude, stable", [r1]), ("φ amplitude, unstable", [r2]),
-                                 ("u amplitude, stable", [r3]), ("u amplitude, unstable", [r4]),
-                                 ("fold (jump)", [r5]), ("operating point (numerical)", [r6])])
-        self.fig_curve.add_tools(HoverTool(renderers=[r1, r2, r3, r4], tooltips=[("x", "@x"), ("amp", "@y")]))
-
-        self.fig_anim = figure(title="Mechanism at the green time line",
-                               tools="pan,wheel_zoom,reset",
-                               height=320, width=320, match_aspect=True, x_axis_label="y, horizontal (m)",
-                               y_axis_label="−x, up (m)", x_range=Range1d(-2.2, 2.2), y_range=Range1d(-2.6, 0.6))
-        self.fig_anim.toolbar.logo = None
-        self.fig_anim.title.text_font_size = "13px"
-        self.fig_anim.line("x", "y", source=self.ellipse, color="black", line_dash="dotted")
-        self.fig_anim.line("x", "y", source=self.trail, color=MST_COLOR, alpha=0.35)
-        self.fig_anim.line("x", "y", source=self.rod, color="#444444", line_width=3)
-        self.fig_anim.scatter("x", "y", source=self.frame, size="size", color="color", marker="circle")
-
         self.time_figures = [self.fig_phi, self.fig_u, self.fig_err, self.fig_amp]
-        self.all_figures = self.time_figures + [self.fig_pp1, self.fig_pp2, self.fig_curve, self.fig_anim]
-        for f in self.all_figures:
+        for f in self.time_figures:
             lean(f, like=self.fig_phi)
+        # the mechanism's view box, set with every run (App._update_static) whether or not its
+        # figure exists yet
+        self.anim_x_range, self.anim_y_range = Range1d(-2.2, 2.2), Range1d(-2.6, 0.6)
+        self._below: dict | None = None
+
+    # the figures below the first screen are built on first use (progressive load: not before the
+    # first screen's page is sent, ~1/3 of building a session's figures)
+    fig_pp1 = property(lambda self: self.below_figures()["pp1"], doc="phase portrait (φ, φ′)")
+    fig_pp2 = property(lambda self: self.below_figures()["pp2"], doc="phase portrait (u − u_s, u′)")
+    fig_curve = property(lambda self: self.below_figures()["curve"], doc="resonance curve")
+    fig_anim = property(lambda self: self.below_figures()["anim"], doc="the mechanism")
+
+    @property
+    def all_figures(self) -> list:
+        return self.time_figures + [self.fig_pp1, self.fig_pp2, self.fig_curve, self.fig_anim]
+
+    @property
+    def below_built(self) -> bool:
+        return self._below is not None
+
+    def below_figures(self) -> dict:
+        """``pp1, pp2, curve, anim``: the figures below the first screen, built on the first call."""
+        if self._below is None:
+            self._below = self._build_below()
+        return self._below
+
+    def _build_below(self) -> dict:
+        src = self.run
+        pp1 = _fig("Phase portrait of the pendulum (φ, φ′)", "φ (rad)", "φ′ (rad/s)")
+        r1 = pp1.line("phi", "dphi", source=src, color=FULL_COLOR, line_width=1, alpha=0.8)
+        r2 = pp1.line("phi_m", "dphi_m", source=src, color=MST_COLOR, line_width=1, alpha=0.8,
+                       line_dash="dashed")
+        _legend(pp1, [("numerical", [r1]), ("multiple scales", [r2])])
+        pp2 = _fig("Phase portrait of the absorber (u − u_s, u′)", "u − u_s (m)", "u′ (m/s)")
+        r1 = pp2.line("v", "dv", source=src, color=FULL_COLOR, line_width=1, alpha=0.8)
+        r2 = pp2.line("v_m", "dv_m", source=src, color=MST_COLOR, line_width=1, alpha=0.8,
+                       line_dash="dashed")
+        _legend(pp2, [("numerical", [r1]), ("multiple scales", [r2])])
+
+        curve = _fig("Resonance curve (click to set the parameter)", "Ω₁ (rad/s)", "steady amplitude",
+                 height=300)
+        r1 = curve.line("x", "y", source=self.curve_s, color=FULL_COLOR, line_width=2)
+        r2 = curve.line("x", "y", source=self.curve_u, color=FULL_COLOR, line_width=2, line_dash="dashed")
+        r3 = curve.line("x", "y", source=self.curve_s2, color=MST_COLOR, line_width=2)
+        r4 = curve.line("x", "y", source=self.curve_u2, color=MST_COLOR, line_width=2, line_dash="dashed")
+        r5 = curve.scatter("x", "y", source=self.folds, marker="diamond", size=11, color="black")
+        r6 = curve.scatter("x", "y", source=self.operating, marker="star", size=16, color=ERR_COLOR)
+        _legend(curve, [("φ amplitude, stable", [r1]), ("φ amplitude, unstable", [r2]),
+                        ("u amplitude, stable", [r3]), ("u amplitude, unstable", [r4]),
+                        ("fold (jump)", [r5]), ("operating point (numerical)", [r6])])
+        curve.add_tools(HoverTool(renderers=[r1, r2, r3, r4], tooltips=[("x", "@x"), ("amp", "@y")]))
+
+        anim = figure(title="Mechanism at the green time line", tools="pan,wheel_zoom,reset",
+                      height=320, width=320, match_aspect=True, x_axis_label="y, horizontal (m)",
+                      y_axis_label="−x, up (m)", x_range=self.anim_x_range, y_range=self.anim_y_range)
+        anim.toolbar.logo = None
+        anim.title.text_font_size = "13px"
+        anim.line("x", "y", source=self.ellipse, color="black", line_dash="dotted")
+        anim.line("x", "y", source=self.trail, color=MST_COLOR, alpha=0.35)
+        anim.line("x", "y", source=self.rod, color="#444444", line_width=3)
+        anim.scatter("x", "y", source=self.frame, size="size", color="color", marker="circle")
+
+        out = {"pp1": pp1, "pp2": pp2, "curve": curve, "anim": anim}
+        for f in out.values():
+            lean(f, like=self.fig_phi)
+        return out
 
 
 def lean(fig, like=None) -> None:
