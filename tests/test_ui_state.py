@@ -12,6 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from bokeh.document import Document
+from panel.io.state import set_curdoc
 from PIL import Image
 
 from pendabsorb import Parameters
@@ -271,3 +272,49 @@ def test_resonance_curves_kept_per_session_are_bounded():
     app.state.eps = recent  # a recent value again: drawn from the cache, not recomputed
     assert app.curve is kept and len(app._curve_cache) == _CURVES_KEPT
     assert list(app._curve_cache)[-1][0].eps == recent
+
+
+def _session_doc():
+    """A Document that claims a browser session (Panel defers onload callbacks for it)."""
+    request = SimpleNamespace(arguments={}, headers={}, cookies={}, uri="/", path="/", host="localhost",
+                              protocol="http")
+    ctx = SimpleNamespace(session=SimpleNamespace(_subscribed_connections=set()), server_context=None, id="s",
+                          request=request)
+    doc = Document()
+    doc._session_context = lambda: ctx  # Document holds a weak reference to its context
+    return doc
+
+
+def test_views_below_the_first_screen_are_built_when_first_shown():
+    doc = _session_doc()
+    with set_curdoc(doc):
+        app = App(t_end=20.0, points=201)
+        root = app._layout.get_root(Document())
+    try:
+        assert not app.sync and app._has_session
+        # the page's first document: the first screen only, nothing below it built yet
+        assert app._below.objects == [] and app._full is None and not app.views.below_built
+        assert {f.id for f in app.views.time_figures} <= {m.id for m in root.references()}
+        with set_curdoc(doc):
+            app.show_below()  # what Panel's onload does once the browser has drawn the first screen
+        assert app.views.below_built and app._full is not None and len(app._below.objects) == 4
+        built = list(app._below.objects)
+        full = app.full
+        with set_curdoc(doc):
+            app.show_below()
+        assert app._below.objects == built and app.full is full  # built once
+    finally:
+        app._shutdown()
+
+
+def test_using_the_full_curves_first_builds_the_views_below():
+    doc = _session_doc()
+    with set_curdoc(doc):
+        app = App(t_end=20.0, points=201)
+        try:
+            full = app.full  # e.g. the resonance curve after the pause, before the page reported drawn
+            assert app.views.below_built and full is app._full and app._below.objects == []
+            app.show_below()
+            assert app.full is full and len(app._below.objects) == 4
+        finally:
+            app._shutdown()
