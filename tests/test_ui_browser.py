@@ -347,12 +347,13 @@ def test_text_that_is_no_number_is_flagged_in_its_control_and_never_sent(open_pa
     assert "Not applied" not in page.evaluate("() => window.__deepText()")
     box.press("Escape")  # restores the committed value
     assert box.input_value() == "0.1" and note.inner_text() == ""
-    box.fill("0.12")
+    box.fill("0,12")  # a decimal comma is read as a point
     box.press("Enter")
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('run').data.phi[0] != "
                            f"{float(phi[0])!r}", timeout=30_000)
     _wait_idle(page)
     assert _col(page, "phi")[0] == pytest.approx(0.12 * 0.5)  # gamma0 = 0.5 in the default preset
+    assert box.input_value() == "0.12"
 
 
 def test_invalid_value_shows_error_and_page_stays_usable(open_page):

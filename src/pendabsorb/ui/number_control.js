@@ -51,7 +51,7 @@ export function render({ model, el }) {
   }
   const typed = () => {
     const text = box.value.trim()
-    const v = Number(text)
+    const v = Number(text.replace(/^([+-]?\d*),(\d+)$/, "$1.$2"))  // a decimal comma too: "0,12"
     if (text === "" || !Number.isFinite(v) || (model.integer && !Number.isInteger(v))) {
       box.classList.add("bad")
       note.textContent = `${model.label}: "${text}" is not a ${model.integer ? "whole " : ""}number; ` +
