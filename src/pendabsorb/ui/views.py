@@ -122,10 +122,6 @@ class Views:
     fig_anim = property(lambda self: self.below_figures()["anim"], doc="the mechanism")
 
     @property
-    def all_figures(self) -> list:
-        return self.time_figures + [self.fig_pp1, self.fig_pp2, self.fig_curve, self.fig_anim]
-
-    @property
     def below_built(self) -> bool:
         return self._below is not None
 
