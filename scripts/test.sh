@@ -24,5 +24,7 @@ fi
 # runtime dependencies at the exact versions the Docker image uses (requirements.lock)
 .venv/bin/python -m pip install -q -c requirements.lock -e ".[test]"
 
+# the venv's tools first (hadolint, ruff are installed there; a fresh shell has no venv active)
+export PATH="$PWD/.venv/bin:$PATH"
 export PYTHONHASHSEED=0
 exec .venv/bin/python -m pytest "$@"
