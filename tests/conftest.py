@@ -1,10 +1,15 @@
-"""Fixtures shared by the test modules."""
+"""Fixtures shared by the test modules.
+
+The browser fixtures (``server``, ``browser``, ``open_page``) come from tests/browser_support.py,
+imported here so every test module can use them.
+"""
 
 from __future__ import annotations
 
 import gc
 
 import pytest
+from browser_support import browser, open_page, server  # noqa: F401  (fixtures for every module)
 
 
 @pytest.fixture

@@ -1,209 +1,51 @@
 """Browser tests of the dashboard: Playwright on Debian's chromium against `panel serve app/app.py`.
 
 One server per module.  Every page records console errors, page errors, failed requests and any
-request leaving 127.0.0.1 (the lab must work offline); a test fails on any of them.
+request leaving 127.0.0.1 (the lab must work offline), and the server's log is captured; a test
+fails on any of them, or on a traceback or ERROR line the server logged during it
+(tests/browser_support.py).
 """
 
 from __future__ import annotations
 
 import io
 import json
-import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
-from urllib.parse import urlparse
 
+import browser_support
 import numpy as np
 import pytest
 
+# the page helpers and fixtures live in tests/browser_support.py (the fixtures are registered for
+# every module by tests/conftest.py); re-exported here for modules that import them from this one
+from browser_support import (  # noqa: F401
+    ARGS,
+    ARTIFACTS,
+    BELOW,
+    CHROMIUM,
+    DEEP_TEXT,
+    FIRST_PAINT,
+    READY,
+    ROOT,
+    _col,
+    _mst_available,
+    _press_slider,
+    _text,
+    _wait_idle,
+    _wait_new_run,
+)
+
+
+def __getattr__(name):  # ``from test_ui_browser import server, browser, open_page`` still works
+    if name in ("server", "browser", "open_page"):
+        return getattr(browser_support, name)
+    raise AttributeError(name)
+
+
 pytestmark = pytest.mark.ui
 
-playwright = pytest.importorskip("playwright.sync_api")
-
-ROOT = Path(__file__).resolve().parents[1]
-ARTIFACTS = ROOT / "artifacts"
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-BELOW = "() => Bokeh.documents[0].get_model_by_name('full_points') != null"
-READY = ("() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].get_model_by_name('run') "
-         "&& Bokeh.documents[0].get_model_by_name('run').data.t.length > 0")
-LOCAL_SCHEMES = ("data", "blob", "about")
-# what the page held at the moment BokehJS reported every root view rendered ("document idle",
-# logged through the console methods, which BokehJS binds when it loads: after this script)
-FIRST_PAINT = """
-(() => {
-  for (const name of ['info', 'log', 'debug']) {
-    const orig = console[name];
-    console[name] = function (...args) {
-      try {
-        const idle = args.some((a) => typeof a === 'string' && a.includes('document idle'));
-        if (window.__firstIdle === undefined && idle) {
-          const run = Bokeh.documents[0].get_model_by_name('run');
-          const spinner = [...Bokeh.documents[0].all_models].find((m) => (m.css_classes || []).includes('loader'));
-          const css = performance.getEntriesByType('resource').map((e) => e.name).filter((u) => u.includes('.css'));
-          window.__firstIdle = {samples: run.data.t.length, phi1: run.data.phi[1], spinner: spinner.css_classes, css};
-        }
-      } catch (e) { window.__firstIdle = {error: String(e)}; }
-      return orig.apply(this, args);
-    };
-  }
-})();
-"""
-# Panel renders into shadow roots, which document.body.innerText does not see: collect them too
-DEEP_TEXT = """
-window.__deepText = (root) => {
-  const out = [];
-  const walk = (n) => {
-    // hidden elements (display: none) report their textContent in innerText: skip them
-    if (n.nodeType === 1 && getComputedStyle(n).display === 'none') return;
-    if (n.shadowRoot) {
-      for (const c of n.shadowRoot.children) {
-        if (c.tagName === 'STYLE' || c.tagName === 'LINK') continue;
-        out.push(c.innerText || '');
-        walk(c);
-      }
-    }
-    for (const c of (n.children || [])) walk(c);
-  };
-  walk(root || document.body);
-  return out.join('\\n');
-};
-"""
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def server():
-    port = _free_port()
-    log = open(ROOT / "artifacts" / "ui_server.log", "w") if ARTIFACTS.exists() else subprocess.DEVNULL
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "panel", "serve", str(ROOT / "app" / "app.py"), "--port", str(port),
-         "--address", "127.0.0.1", f"--allow-websocket-origin=127.0.0.1:{port}"],
-        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}/app"
-    # wait for the port only: every GET of the app creates a session (and its first computation)
-    deadline = time.time() + 120
-    while True:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=2):
-                break
-        except OSError:
-            pass
-        if proc.poll() is not None or time.time() > deadline:
-            proc.kill()
-            pytest.fail("panel serve did not start")
-        time.sleep(0.2)
-    yield url
-    proc.terminate()
-    try:
-        proc.wait(15)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(5)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    ARTIFACTS.mkdir(exist_ok=True)
-    with playwright.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
-
-
-class _Watch:
-    def __init__(self, page):
-        self.problems = []
-        page.on("console", self._console)
-        page.on("pageerror", lambda e: self.problems.append(f"page error: {e}"))
-        page.on("requestfailed", lambda r: self.problems.append(f"failed request: {r.url} {r.failure}"))
-        page.on("request", self._request)
-
-    def _console(self, msg):
-        if msg.type == "error":
-            self.problems.append(f"console error: {msg.text}")
-
-    def _request(self, req):
-        u = urlparse(req.url)
-        if u.scheme in LOCAL_SCHEMES:
-            return
-        if u.hostname not in ("127.0.0.1", "localhost"):
-            self.problems.append(f"request outside the server: {req.url}")
-
-
-@pytest.fixture
-def open_page(browser, server):
-    contexts, watches = [], []
-
-    def _open(url=None):
-        ctx = browser.new_context(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
-        page = ctx.new_page()
-        page.add_init_script(DEEP_TEXT)
-        page.add_init_script(FIRST_PAINT)
-        watches.append(_Watch(page))
-        contexts.append(ctx)
-        page.goto(url or server, timeout=180_000)
-        page.wait_for_function(READY, timeout=180_000)
-        # the views below the first screen (resonance curve and its overlay, ...) follow once
-        # the page has reported itself rendered (progressive load)
-        page.wait_for_function(BELOW, timeout=180_000)
-        _wait_idle(page)
-        return page
-
-    yield _open
-    problems = [p for w in watches for p in w.problems]
-    for ctx in contexts:
-        ctx.close()
-    assert not problems, problems
-
-
-def _wait_idle(page, timeout=30.0):
-    """Wait until the streamed run is complete (the status line reports the sample count)."""
-    page.wait_for_function(
-        "() => Bokeh.documents[0].get_model_by_name('run').data.t.length == 5000 "
-        "&& !window.__deepText().includes('computing…')", timeout=timeout * 1000)
-    time.sleep(0.3)
-
-
-def _wait_new_run(page, before):
-    """Wait until the run source no longer starts with ``before`` (a new run arrived), then idle."""
-    page.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('run').data.phi[1] != {before!r}",
-                           timeout=60_000)
-    _wait_idle(page)
-
-
-def _col(page, name, source="run", n=None):
-    js = f"() => Array.from(Bokeh.documents[0].get_model_by_name('{source}').data['{name}'])"
-    arr = np.array(page.evaluate(js), dtype=float)
-    return arr if n is None else arr[:n]
-
-
-def _text(page, css):
-    return page.locator(css).first.evaluate("(e) => window.__deepText(e)")
-
-
-def _press_slider(page, name, key="ArrowRight"):
-    before = page.evaluate("() => Bokeh.documents[0].get_model_by_name('run').data.phi[1]")
-    h = page.locator(f".ctl-{name} input[type=range]").first
-    h.focus()
-    h.press(key)
-    page.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('run').data.phi[1] != {before!r}",
-                           timeout=30_000)
-    _wait_idle(page)
-
-
-def _mst_available():
-    from pendabsorb import service
-
-    return service.perturbation_engine() is not None
+pytest.importorskip("playwright.sync_api")
 
 
 def test_page_loads_offline_and_every_view_renders(open_page):
@@ -371,3 +213,34 @@ def test_invalid_value_shows_error_and_page_stays_usable(open_page):
     page.wait_for_function("() => !window.__deepText().includes('Not applied')", timeout=30_000)
     _wait_idle(page)
     assert _col(page, "phi")[0] == pytest.approx(0.08 * 0.5)  # gamma0 = 0.5 in the default preset
+
+
+# ---- the server-log check itself (no browser) -----------------------------------------------
+_TRACEBACK = """2026-12-17 11:00:00,000 error handling message
+Traceback (most recent call last):
+  File "/x/app.py", line 10, in _update_curve
+    self.fig.xaxis.axis_label = v
+RuntimeError: _pending_writes should be non-None when we have a document lock
+"""
+
+
+def test_server_log_check_fails_a_test_on_a_traceback_or_error_line_logged_during_it(tmp_path):
+    path = tmp_path / "server.log"
+    path.write_text("ERROR:tornado.general: logged before the test started\n")
+    url = browser_support.ServerURL("http://127.0.0.1:1/app")
+    url.log = browser_support.ServerLog(path)
+    with browser_support.watched_pages(None, url):  # a test that opens no page and logs nothing
+        with open(path, "a") as f:
+            f.write("2026-12-17 11:00:00,000 Starting Bokeh server\nWARNING:bokeh: a warning only\n")
+    with pytest.raises(pytest.fail.Exception) as exc:
+        with browser_support.watched_pages(None, url):
+            with open(path, "a") as f:
+                f.write(_TRACEBACK + "2026-12-17 11:00:01,000 WebSocket connection closed\n")
+    msg = str(exc.value)
+    assert "Traceback (most recent call last)" in msg and "RuntimeError: _pending_writes" in msg
+    assert "in _update_curve" in msg
+    assert "before the test started" not in msg and "WebSocket connection closed" not in msg
+    with pytest.raises(pytest.fail.Exception, match="ERROR:bokeh.server.protocol_handler"):
+        with browser_support.watched_pages(None, url):
+            with open(path, "a") as f:
+                f.write("ERROR:bokeh.server.protocol_handler:error handling message\n")

@@ -12,12 +12,12 @@ pytestmark = pytest.mark.ui
 
 pytest.importorskip("playwright.sync_api")
 
-from test_ui_browser import ARTIFACTS, _text, browser, open_page, server  # noqa: E402,F401  (fixtures)
+from browser_support import ARTIFACTS, _text  # noqa: E402  (the fixtures come from conftest.py)
 
 _N = "() => Bokeh.documents[0].get_model_by_name('full_points').data.x.length"
 
 
-def test_compute_streams_points_then_cancel_stops_a_second_run(open_page):  # noqa: F811 (the imported fixture)
+def test_compute_streams_points_then_cancel_stops_a_second_run(open_page):
     page = open_page()
     assert page.evaluate(_N) == 0
     page.locator(".full-compute button").first.click()
@@ -48,7 +48,7 @@ def test_compute_streams_points_then_cancel_stops_a_second_run(open_page):  # no
     assert "kept" in _text(page, ".full-msg")
 
 
-def test_poincare_card_renders_its_section_when_opened(open_page):  # noqa: F811 (the imported fixture)
+def test_poincare_card_renders_its_section_when_opened(open_page):
     page = open_page()
     sec = "() => Bokeh.documents[0].get_model_by_name('poincare')"
     assert page.evaluate(sec) is None  # collapsed and empty: its figures are not in the page yet

@@ -27,9 +27,12 @@ from pendabsorb.ui import App
 from pendabsorb.ui.fullcurves import FullCurves, Target, classify_section
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def app():
-    return App(t_end=40.0, points=801)
+    """A fresh App per test (a session's state is never shared between tests)."""
+    a = App(t_end=40.0, points=801)
+    yield a
+    a._shutdown()  # what the server does when the session closes
 
 
 class GateDoc:
