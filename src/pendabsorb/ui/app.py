@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import atexit
 import contextlib
+import functools
 import html
 import io
 import json
@@ -183,9 +184,12 @@ class App(pn.viewable.Viewer):
         self._build_panes()
         self._full = None  # FullCurves, built with the views below the first screen (full)
         self._below_views = None
-        self.state.param.watch(self._on_change, list(_RECOMPUTE_KEYS))
-        self.state.param.watch(self._on_preset_state, ["preset"])
-        self.state.param.watch(lambda e: self._update_curve(), ["vary"])
+        # Panel runs a widget's handler without the document lock (its changes to Panel objects
+        # go out through pn.io.unlocked); every plain Bokeh change made from these watchers must
+        # be held the same way, or Bokeh's server session refuses it (_in_document)
+        self.state.param.watch(self._in_document(self._on_change), list(_RECOMPUTE_KEYS))
+        self.state.param.watch(self._in_document(self._on_preset_state), ["preset"])
+        self.state.param.watch(self._in_document(lambda e: self._update_curve()), ["vary"])
         self.player.param.watch(lambda e: self._update_frame(e.new), ["value"])
         self._layout = self._build_layout()
         if pn.state.location is not None and has_session:
@@ -195,6 +199,21 @@ class App(pn.viewable.Viewer):
 
     def __panel__(self):
         return self._layout
+
+    def _in_document(self, fn):
+        """``fn`` wrapped to run with this session's document current and its changes held.
+
+        Panel calls a watcher of a browser change outside the document lock; a plain Bokeh change
+        there (an axis label, a source's data) raised "_pending_writes should be non-None" in
+        Bokeh's server session and was lost.  Under ``pn.io.hold`` the changes are collected and
+        sent the way Panel sends its own; inside a locked callback the hold is one batch.
+        """
+        @functools.wraps(fn)
+        def held(*args, **kwargs):
+            with set_curdoc(self._doc), pn.io.hold(self._doc):
+                return fn(*args, **kwargs)
+
+        return held
 
     # ------------------------------------------------------------------------------------
     # widgets and panes
@@ -208,7 +227,7 @@ class App(pn.viewable.Viewer):
         self.w_preset = undebounced.Select(label="preset", options=list(PRESETS) + ["custom"], value=st.preset,
                                            description="named parameter set, tuned to the chosen model",
                                            css_classes=["ctl-preset"])
-        self.w_preset.param.watch(self._on_preset_widget, ["value"])
+        self.w_preset.param.watch(self._in_document(self._on_preset_widget), ["value"])
         self.w_model = undebounced.Select.from_param(st.param.model, label="model (equation set)",
                                                      css_classes=["ctl-model"])
         self.w_resonance = undebounced.Select.from_param(st.param.resonance, label="resonance set (multiple scales)",
