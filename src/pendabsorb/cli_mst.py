@@ -94,14 +94,23 @@ def _cmd_resonance(args) -> int:
         status, message = curve.status, curve.message
     else:
         try:
-            from .orbits import resonance_rows
+            from .orbits import resonance_orbits, resonance_rows
         except ImportError as exc:
             print(f"pendabsorb: error: --method {args.method} needs pendabsorb.orbits.resonance_rows ({exc})",
                   file=sys.stderr)
             return 2
-        rows = resonance_rows(params, model=model, vary=args.vary, start=args.start, stop=args.stop,
-                              points=args.points, method=args.method)
-        status, message = "ok", f"{len(rows)} rows"
+        if args.method == "orbits":
+            # every branch (switched at branch points); a curve that stops short says where and why
+            oc = resonance_orbits(params, model=model, vary=args.vary, start=args.start, stop=args.stop,
+                                  points=args.points)
+            rows = oc.rows()
+            meta["orbits"] = {"status": oc.status, "message": oc.message, "parents": oc.parents,
+                              "branch_points": oc.branch_points}
+            status, message = oc.status, oc.message
+        else:
+            rows = resonance_rows(params, model=model, vary=args.vary, start=args.start, stop=args.stop,
+                                  points=args.points, method=args.method)
+            status, message = "ok", f"{len(rows)} rows"
     _write_rows(args.out, rows, args.vary, meta)
     if status != "ok":
         print(f"pendabsorb: warning: {message}", file=sys.stderr)

@@ -38,7 +38,7 @@ import numpy as np
 
 from . import models
 from .choices import VARY
-from .continuation import Branch, ContinuationOptions, continuation, newton
+from .continuation import Branch, ContinuationOptions, newton
 from .errors import ParameterError
 from .integrate import integrate_raw
 from .parameters import SCALED_TWIN, Parameters, _check_model
@@ -47,6 +47,7 @@ __all__ = [
     "VARY", "params_with", "OrbitOptions", "PeriodicOrbit", "OrbitBranch", "forcing_period", "linear_response",
     "periodic_orbit", "follow_orbits", "follow_period_doubled", "floquet_multipliers", "orbit_stats",
     "resonance_rows", "compare_with_mst", "compare_resonance", "format_multipliers", "locate_period_doubling",
+    "OrbitCurve", "resonance_orbits", "thin_indices",
 ]
 
 
@@ -574,6 +575,269 @@ class OrbitBranch:
         return len(self.lam)
 
 
+# ---- branch tracking with its own step control ------------------------------------------------
+_TURN_TARGET = 0.1  # rad between consecutive unit tangents on a well-resolved stretch
+_TURN_MAX = 0.4  # a step that turns the tangent more is retried shorter
+_TRACK_MIN = 100  # tracked steps over the estimated arclength, whatever the output density
+_TRACK_PER_ROW = 0.5  # and at most this many per requested output row (the rest is thinned)
+
+
+@dataclass
+class _Scales:
+    """Scales of ``z = (x/xs, lam/ls)``; ``xs`` grows with the amplitudes met along the way."""
+
+    xs: np.ndarray
+    ls: float
+    w: float  # the largest forcing frequency of the range (rad/s): dphi ~ w phi
+    guide: tuple | None = None  # (lam grid, cumulative arclength) of the linear estimate
+
+    def lam_room(self, lam: float, sign: float, budget: float) -> float:
+        """Largest |d lam| (scaled) from ``lam`` towards ``sign`` over which the linear estimate's
+        arclength stays within ``budget``: a step must not jump a narrow peak it cannot see."""
+        if self.guide is None:
+            return math.inf
+        g, cum = self.guide
+        a0 = float(np.interp(lam, g, cum))
+        a1 = a0 + budget if sign > 0 else a0 - budget
+        if a1 >= cum[-1] or a1 <= 0.0:
+            return math.inf
+        return abs(float(np.interp(a1, cum, g)) - lam) / self.ls
+
+    def adapt(self, d: dict) -> np.ndarray | None:
+        """Grow ``xs`` when an orbit's amplitude passes twice its scale; the ratios, or None."""
+        ap, au = d.get("phi_amp", 0.0), d.get("u_amp", 0.0)
+        new = self.xs.copy()
+        if math.isfinite(ap) and ap > 2 * self.xs[0]:
+            new[:2] = [ap, ap * self.w]
+        if math.isfinite(au) and au > 2 * self.xs[2]:
+            new[2:] = [au, au * self.w]
+        if np.array_equal(new, self.xs):
+            return None
+        ratio = self.xs / new
+        self.xs = new
+        return ratio
+
+
+class _Tracker:
+    """Pseudo-arclength tracking of one branch of orbits of ``S`` (see :func:`follow_orbits`).
+
+    Step control: the step is sized so the unit tangent turns by about ``_TURN_TARGET`` per step
+    (curvature control: peaks and folds get short steps, flat flanks long ones), never longer
+    than ``ds_max``; a step that fails Newton or turns by more than ``_TURN_MAX`` is halved.
+    Test functions between accepted points: the tangent's lam-component (fold) and
+    ``det([J; t^T])`` of the bordered shooting Jacobian (branch point, BP: it changes sign
+    where the Jacobian loses rank with the parameter direction transversal, not at a fold).
+    """
+
+    def __init__(self, S: _Shooting, sc: _Scales, lo: float, hi: float, ds: float, ds_min: float, ds_max: float,
+                 max_steps: int, newton_tol: float, newton_max_iter: int, on_point=None):
+        self.S, self.sc, self.lo, self.hi = S, sc, lo, hi
+        self.ds, self.ds_min, self.ds_max = ds, ds_min, ds_max
+        self.max_steps, self.tol, self.max_iter = max_steps, newton_tol, newton_max_iter
+        self.on_point = on_point
+        self.n_newton = self.n_rejected = 0
+
+    # scaled <-> physical
+    def z_of(self, x, lam) -> np.ndarray:
+        return np.append(np.asarray(x, float) / self.sc.xs, lam / self.sc.ls)
+
+    def xl(self, z) -> tuple[np.ndarray, float]:
+        return z[:4] * self.sc.xs, float(z[4] * self.sc.ls)
+
+    def RJ(self, z):
+        """Residual (physical) and Jacobian ``[dR/dX, dR/dL]`` in the scaled variables."""
+        x, lam = self.xl(z)
+        r = self.S.residual(x, lam)
+        if not np.all(np.isfinite(r)):
+            return None, None
+        jx, jl = self.S.jacobian(x, lam)
+        if not (np.all(np.isfinite(jx)) and np.all(np.isfinite(jl))):
+            return None, None
+        return r, np.column_stack([jx * self.sc.xs[None, :], jl * self.sc.ls])
+
+    def correct(self, zp, t, zref, s, normal=None):
+        """Newton on ``[R(z); n.(z - zref) - s]`` (``n = t`` unless given); (z, iterations, J) or None."""
+        n = t if normal is None else normal
+        z = zp.copy()
+        for it in range(1, self.max_iter + 1):
+            r, J = self.RJ(z)
+            self.n_newton += 1
+            if r is None:
+                return None
+            try:
+                dz = np.linalg.solve(np.vstack([J, n[None, :]]), -np.append(r, n @ (z - zref) - s))
+            except np.linalg.LinAlgError:
+                return None
+            z = z + dz
+            if not np.all(np.isfinite(z)):
+                return None
+            if np.max(np.abs(dz)) <= self.tol * max(1.0, float(np.max(np.abs(z)))):
+                return z, it, J
+        return None
+
+    @staticmethod
+    def tangent(J, t_prev) -> np.ndarray:
+        try:
+            t = np.linalg.solve(np.vstack([J, t_prev[None, :]]), np.eye(5)[4])
+        except np.linalg.LinAlgError:
+            t = np.linalg.svd(J)[2][-1]
+        t = t / np.linalg.norm(t)
+        return t if t @ t_prev >= 0 else -t
+
+    @staticmethod
+    def bp_test(J, t) -> float:
+        return float(np.linalg.det(np.vstack([J, t[None, :]])))
+
+    def locate(self, z, t, ds, g0, gfun):
+        """Zero of ``gfun(z_s, J_s, t_s)`` on the arc ``s`` in ``(0, ds]`` from ``z`` (Illinois secant).
+
+        Returns (z, J, tangent) at the zero, or None when the bracket is lost.
+        """
+        def ev(s):
+            res = self.correct(z + s * t, t, z, s)
+            if res is None:
+                return None
+            zc, _, Jc = res
+            tc = self.tangent(Jc, t)
+            return gfun(zc, Jc, tc), zc, Jc, tc
+
+        e = ev(ds)
+        if e is None or g0 * e[0] > 0:
+            return None
+        a, fa = 0.0, g0
+        b, (fb, zb, Jb, tb) = ds, e
+        best = (zb, Jb, tb)
+        for _ in range(40):
+            c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+            if not min(a, b) < c < max(a, b):
+                c = 0.5 * (a + b)
+            e = ev(c)
+            if e is None:
+                return best
+            fc, zc, Jc, tc = e
+            best = (zc, Jc, tc)
+            if abs(b - a) <= 1e-10 * ds or fc == 0.0:
+                break
+            if fc * fb < 0:
+                a, fa = b, fb
+            else:
+                fa *= 0.5
+            b, fb = c, fc
+        return best
+
+    def solve_at(self, x, lam):
+        co = ContinuationOptions(newton_tol=self.tol, newton_max_iter=self.max_iter)
+        return newton(self.S.residual, x, lam, co, jacobian=self.S.jacobian)
+
+    def run(self, z0, t0, J0, *, stop_bps=(), bp_match=None):
+        """Follow the branch from the solved point ``z0`` along the unit tangent ``t0``.
+
+        Returns a dict: ``x, lam, info, labels, bps`` (located branch points: x, lam, tangent,
+        index), ``status``, ``message``.
+        """
+        S, sc = self.S, self.sc
+        xs_list, lam_list, infos, labels, bps = [], [], [], [], []
+        cancelled = []
+
+        def accept(z, label=None):
+            x, lam = self.xl(z)
+            d = S.describe(x, lam)
+            xs_list.append(x.copy())
+            lam_list.append(lam)
+            infos.append(d)
+            if label:
+                labels.append((len(lam_list) - 1, label))
+            if self.on_point is not None and self.on_point(lam, d) is False:
+                cancelled.append(True)
+            return d
+
+        def finish(status, message):
+            return {"x": np.array(xs_list).reshape(-1, 4), "lam": np.array(lam_list), "info": infos,
+                    "labels": labels, "bps": bps, "status": status, "message": message}
+
+        z, t, J = z0.copy(), t0 / np.linalg.norm(t0), J0
+        d = accept(z)
+        D = self.bp_test(J, t)
+        ds = min(self.ds, self.ds_max)
+        lo, hi = self.lo / sc.ls, self.hi / sc.ls
+        cos_max = math.cos(_TURN_MAX)
+        start = z.copy()
+        for step in range(self.max_steps):
+            if cancelled:
+                return finish("cancelled", f"stopped by the caller at {S.vary} = {lam_list[-1]:.10g} after "
+                                           f"{len(lam_list) - 1} steps")
+            room = sc.lam_room(z[4] * sc.ls, t[4], self.ds_max)
+            if abs(t[4]) * ds > room:
+                ds = max(room / abs(t[4]), self.ds_min)
+            while True:
+                res = self.correct(z + ds * t, t, z, ds)
+                if res is not None:
+                    zc, it, Jc = res
+                    tc = self.tangent(Jc, t)
+                    cosang = float(np.clip(tc @ t, -1.0, 1.0))
+                    if cosang >= cos_max or ds <= 1.000001 * self.ds_min:
+                        break
+                self.n_rejected += 1
+                ds *= 0.5
+                if ds < self.ds_min:
+                    x, lam = self.xl(z)
+                    return finish("step_too_small", f"step fell below ds_min = {self.ds_min:.3g} at {S.vary} = "
+                                                    f"{lam:.10g}: Newton failed to converge or the branch turns "
+                                                    "too sharply (a singular point or a failing integration)")
+            Dc = self.bp_test(Jc, tc)
+            fold = t[4] * tc[4] < 0
+            # a sign change of D is a BP even where the tangent's lam-component turns too: a
+            # branch that meets another at a symmetry-breaking pitchfork turns there in lam
+            if fold and D * Dc >= 0:
+                loc = self.locate(z, t, ds, t[4], lambda zz, JJ, tt: tt[4])
+                if loc is not None and lo <= loc[0][4] <= hi:
+                    accept(loc[0], "fold")
+            elif D * Dc < 0:
+                loc = self.locate(z, t, ds, D, lambda zz, JJ, tt: self.bp_test(JJ, tt))
+                if loc is not None and lo <= loc[0][4] <= hi:
+                    zb, Jb, tb = loc
+                    xb, lb = self.xl(zb)
+                    accept(zb, "BP")
+                    # the tangent at the BP itself is ill-conditioned (the bordered matrix is
+                    # singular there): the branch's direction is the mean of its neighbours'
+                    tm = t + tc
+                    bp = {"x": xb, "lam": lb, "t": tm / np.linalg.norm(tm) * np.append(sc.xs, sc.ls),
+                          "index": len(lam_list) - 1}
+                    bps.append(bp)
+                    if bp_match is not None and any(bp_match(bp, k) for k in stop_bps):
+                        return finish("done", f"reached a known branch point at {S.vary} = {lb:.10g}")
+            # the end of the range: solve exactly on the boundary
+            if not lo <= zc[4] <= hi:
+                Lb = hi if zc[4] > hi else lo
+                w = (Lb - z[4]) / (zc[4] - z[4])
+                xg, _ = self.xl(z + w * (zc - z))
+                xe, ok, _ = self.solve_at(xg, Lb * sc.ls)
+                accept(self.z_of(xe, Lb * sc.ls) if ok else zc)
+                side = "upper" if Lb == hi else "lower"
+                return finish("done", f"reached the {side} end {S.vary} = {Lb * sc.ls:.10g} after "
+                                      f"{len(lam_list) - 1} steps")
+            z, t, J, D = zc, tc, Jc, Dc
+            d = accept(z)
+            ratio = sc.adapt(d)
+            if ratio is not None:  # new scales: same point and direction, new coordinates
+                z = z * np.append(ratio, 1.0)
+                t = t * np.append(ratio, 1.0)
+                t /= np.linalg.norm(t)
+                J = J / np.append(ratio, 1.0)[None, :]
+                start = start * np.append(ratio, 1.0)
+            if step > 8 and np.linalg.norm(z - start) < 0.5 * ds:
+                return finish("done", f"the branch closed on itself after {len(lam_list) - 1} steps (an isola)")
+            ang = math.acos(cosang)
+            f = _TURN_TARGET / ang if ang > 0 else 2.0
+            f = min(max(f, 0.5), 1.6)
+            if it >= 5:
+                f = min(f, 0.6)
+            ds = min(max(ds * f, self.ds_min), self.ds_max)
+        x, lam = self.xl(z)
+        return finish("max_steps", f"stopped after max_steps = {self.max_steps} steps at {S.vary} = {lam:.10g}, "
+                                   f"short of the range's end")
+
+
 # ---- public API -------------------------------------------------------------------------------
 def _check_common(params, model, options):
     if not isinstance(params, Parameters):
@@ -711,15 +975,27 @@ def _linear_estimate(params: Parameters, model: str) -> tuple[float, float]:
     return phi, u
 
 
-def _default_cont_options(S: _Shooting, x0, start, stop, points: int | None, opts: OrbitOptions):
-    """Arclength scaled by the lam range and by the orbit's size, steps sized for ``points``.
+def _scales(S: _Shooting, x0, start, stop, points: int | None, copts: ContinuationOptions | None):
+    """Scales of the arclength and the step bounds of a branch from ``start`` to ``stop``.
 
-    The size comes from the larger of the first orbit and the linear response over the range
-    (closed form, cheap); the arclength of that linear branch in the scaled variables sets
-    the step, so a resonance peak gets as many points as its flanks.
+    Sizes come from the larger of the first orbit and ``model``'s linear response over the
+    range, evaluated on a fine grid plus the linear resonance frequencies inside it (closed
+    form, cheap; a coarse grid misses a lightly damped peak and then the arclength through it
+    is underestimated by its height over the grid's largest value).  ``ds_max`` is that
+    arclength over ``max(_TRACK_MIN, (points - 1)/2)``: the output density never makes the
+    tracking coarser (curvature control refines it where the branch turns).
+    Returns ``(_Scales, ds, ds_min, ds_max, max_steps, arc)``.
     """
     d = S.describe(x0, start)
-    grid = np.linspace(start, stop, 41)
+    lo, hi = min(start, stop), max(start, stop)
+    grid = list(np.linspace(lo, hi, 401))
+    if S.vary in ("Omega", "Omega1"):
+        # clusters at the linear resonances: a lightly damped peak is ~c/omega wide
+        for w in S.params.omega_linear(S.model):
+            if lo < w < hi:
+                off = w * np.geomspace(1e-7, 0.3, 80)
+                grid += [w] + [v for v in np.concatenate([w - off, w + off]) if lo < v < hi]
+    grid = sorted(set(grid))
     lin = []
     for lam in grid:
         try:
@@ -728,25 +1004,37 @@ def _default_cont_options(S: _Shooting, x0, start, stop, points: int | None, opt
         except ParameterError:
             continue
     lin = np.array(lin) if lin else np.zeros((1, 2))
-    w = 2 * math.pi / S.setup(start)[1] * S.multiple
+    ws = [2 * math.pi / S.setup(lam)[1] * S.multiple for lam in (start, stop)]
+    w = max(ws)
     amp_phi = max(d.get("phi_amp", 0.0), float(np.max(lin[:, 0])), 1e-6)
     # the u-equation holds only even powers of phi: a u response the torque drives through phi
     # grows like phi^2, so scale the first orbit's u by (amp_phi/phi_amp0)^2
     phi0, u0 = d.get("phi_amp", 0.0), d.get("u_amp", 0.0)
-    u_quad = u0 * (amp_phi / phi0) ** 2 if phi0 > 0 else 0.0
+    # (only when nothing drives u directly, and never beyond the absorber's own length scale)
+    direct = S.params.a > 0 or S.vary == "a"
+    u_quad = u0 * (amp_phi / phi0) ** 2 if phi0 > 0 and not direct else 0.0
+    u_quad = min(u_quad, 0.5 * (S.params.ell + S.params.ell0))
     amp_u = max(u0, u_quad, float(np.max(lin[:, 1])), 0.1 * amp_phi, 1e-7)
     xs = np.array([amp_phi, amp_phi * w, amp_u, amp_u * w])
-    n = 200 if points is None else max(points, 2)
+    span = abs(stop - start)
     if len(lin) == len(grid):
-        # arclength of the amplitude curve (phi and dphi move together: count phi twice)
+        g = np.asarray(grid)
         Z = np.column_stack([lin[:, :1] / amp_phi, lin[:, :1] / amp_phi, lin[:, 1:] / amp_u,
-                             (grid - start) / abs(stop - start)])
-        arc = float(np.sum(np.linalg.norm(np.diff(Z, axis=0), axis=1)))
+                             lin[:, 1:] / amp_u, (g - lo) / span])
+        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Z, axis=0), axis=1))])
+        arc = float(cum[-1])
+        guide = (g, cum)
     else:
-        arc = 1.0
-    ds = max(arc, 1.0) / (n - 1)
-    return ContinuationOptions(ds=ds, ds_min=1e-9 * ds, ds_max=2 * ds, max_steps=50 * n, newton_tol=opts.newton_tol,
-                               newton_max_iter=12, lam_scale=abs(stop - start), x_scale=tuple(xs), max_turn=0.6)
+        arc, guide = 1.0, None
+    n = max(_TRACK_MIN, int(_TRACK_PER_ROW * ((points or 200) - 1)))
+    ds_max = max(arc, 1.0) / n
+    if copts is not None:
+        if copts.x_scale is not None:
+            xs = np.asarray(copts.x_scale, float)
+        sc = _Scales(xs=xs.copy(), ls=float(copts.lam_scale), w=w, guide=guide)
+        return sc, copts.ds, copts.ds_min, copts.ds_max, copts.max_steps, arc
+    sc = _Scales(xs=xs, ls=span, w=w, guide=guide)
+    return sc, 0.25 * ds_max, 1e-9 * ds_max, ds_max, 40 * n + 2000, arc
 
 
 def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "Omega1", start: float,
@@ -754,6 +1042,13 @@ def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "O
                   continuation_options: ContinuationOptions | None = None, period_multiple: int = 1,
                   points: int | None = None, on_point=None) -> OrbitBranch:
     """Continue the periodic orbit at ``vary = start`` to ``vary = stop`` (pseudo-arclength).
+
+    Step control (``_Tracker``): the step is sized on the turning of the branch's tangent in
+    scaled variables (amplitudes over their size along the range, ``lam`` over the range), so
+    narrow peaks and folds are resolved whatever ``points`` is; ``points`` only caps the longest
+    step (at least 100 steps per estimated arclength, ``(points - 1)/2`` for more points).
+    Every tracked orbit is returned; :func:`resonance_orbits` thins curves to about ``points``
+    rows.
 
     Parameters
     ----------
@@ -768,12 +1063,13 @@ def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "O
         Newton start of the first orbit (default as in :func:`periodic_orbit`).
     options : OrbitOptions
     continuation_options : ContinuationOptions, optional
-        Default: arclength measured in the lam range and the first orbit's amplitudes, about
-        ``points`` (default 200) steps over a branch without folds.
+        Overrides ``ds, ds_min, ds_max, max_steps, newton_tol, newton_max_iter, lam_scale,
+        x_scale`` of the default step control.
     period_multiple : int
         Follow orbits of ``period_multiple`` forcing periods.
     points : int, optional
-        Target number of points (sets the default step).
+        Output density (default 200): the longest step is the estimated arclength over
+        ``max(100, (points - 1)/2)``.
     on_point : callable, optional
         ``on_point(lam, description)`` after each accepted orbit (points stream to a UI as they
         are computed); returning ``False`` cancels: the branch so far comes back with status
@@ -782,7 +1078,10 @@ def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "O
     Returns
     -------
     OrbitBranch
-        Labels ``fold``, ``period-doubling``, ``neimark-sacker``; check ``status``.
+        Labels ``fold``, ``BP`` (branch point: a multiplier through +1 that is not a fold),
+        ``period-doubling``, ``neimark-sacker``; ``status`` is ``"done"`` when the branch reached
+        an end of the range (``message`` says which), else ``"max_steps"``, ``"step_too_small"``
+        or ``"cancelled"`` with the parameter value where it stopped.
 
     Raises
     ------
@@ -795,36 +1094,48 @@ def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "O
     if points is not None and (isinstance(points, bool) or not isinstance(points, (int, np.integer))
                                or not 2 <= points <= 1_000_000):
         raise ParameterError("points", points, "an integer in [2, 1000000]")
+    if continuation_options is not None and not isinstance(continuation_options, ContinuationOptions):
+        raise ParameterError("continuation_options", type(continuation_options).__name__, "a ContinuationOptions")
     p0 = params_with(params, vary, float(start))
     forcing_period(p0, vary=vary, options=opts)
     return _follow_impl(p0, model, vary, float(start), float(stop), x0, opts, continuation_options,
                         period_multiple, points, on_point)
 
 
-def _follow_impl(p0, model, vary, start, stop, x0, opts, copts, multiple, points, on_point=None) -> OrbitBranch:
-    S = _Shooting(p0, model, vary, multiple, opts)
+def _first_orbit(p0, model, vary, start, x0, opts, multiple):
     if x0 is None:
         orb = _periodic_orbit_impl(p0, model, None, opts, multiple)
         if not orb.success:
             raise ParameterError("start", start, f"a {vary} where a periodic orbit is found by shooting",
                                  orb.message)
         x0 = orb.x0
-    x0 = np.asarray(x0, dtype=float)
-    if copts is None:
-        copts = _default_cont_options(S, x0, start, stop, points, opts)
-    # the chord corrector needs residuals only (state integrations, ~3x cheaper than with the
-    # variational equations); the monodromy is computed once per accepted point, with the samples
-    S.cheap = copts.corrector == "chord"
-    monitor = S.describe
-    if on_point is not None:
-        def monitor(x, lam):
-            d = S.describe(x, lam)
-            if on_point(float(lam), d) is False:
-                d = dict(d, stop=True)
-            return d
+    return np.asarray(x0, dtype=float)
 
-    br = continuation(S.residual, x0, start, stop, copts, jacobian=S.jacobian, monitor=monitor)
-    return _branch_result(br, S, vary, p0, model, multiple)
+
+def _make_tracker(S, sc, start, stop, ds, ds_min, ds_max, max_steps, opts, copts, on_point=None) -> _Tracker:
+    tol = copts.newton_tol if copts is not None else opts.newton_tol
+    it = copts.newton_max_iter if copts is not None else 12
+    return _Tracker(S, sc, min(start, stop), max(start, stop), ds, ds_min, ds_max, max_steps, tol, it, on_point)
+
+
+def _follow_impl(p0, model, vary, start, stop, x0, opts, copts, multiple, points, on_point=None,
+                 want_tracker=False):
+    S = _Shooting(p0, model, vary, multiple, opts)
+    x0 = _first_orbit(p0, model, vary, start, x0, opts, multiple)
+    sc, ds, ds_min, ds_max, max_steps, _arc = _scales(S, x0, start, stop, points, copts)
+    T = _make_tracker(S, sc, start, stop, ds, ds_min, ds_max, max_steps, opts, copts, on_point)
+    z0 = T.z_of(x0, start)
+    r, J = T.RJ(z0)
+    if r is None:
+        raise ParameterError("start", start, f"a {vary} where the first orbit can be integrated")
+    e = np.zeros(5)
+    e[4] = 1.0 if stop > start else -1.0
+    t0 = T.tangent(J, e)
+    if t0[4] * e[4] < 0:
+        t0 = -t0
+    res = T.run(z0, t0, J)
+    br = _branch_result(res, T, vary, p0, model, multiple, start, stop)
+    return (br, T, res) if want_tracker else br
 
 
 def _crossing_label(mu_a, mu_b) -> str | None:
@@ -844,31 +1155,32 @@ def _crossing_label(mu_a, mu_b) -> str | None:
     return "fold" if m.real > 0 else "period-doubling"
 
 
-def _branch_result(br: Branch, S: _Shooting, vary, p0, model, multiple) -> OrbitBranch:
-    k = len(br)
-    info = list(br.info)  # the monitor's S.describe at every accepted point
+def _branch_result(res: dict, T: _Tracker, vary, p0, model, multiple, start, stop) -> OrbitBranch:
+    S = T.S
+    info = res["info"]
+    k = len(info)
     stats = {key: np.array([d.get(key, np.nan) for d in info]) for key in
              ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2", "period")}
     mu = np.array([d["multipliers"] for d in info]) if k else np.empty((0, 4), complex)
     stable = np.array([d["stable"] for d in info], dtype=bool)
-    labels = list(br.labels)
-    folds = set(br.folds())
+    labels = list(res["labels"])
     for i in range(k - 1):
         lab = _crossing_label(mu[i], mu[i + 1])
-        if lab is None:
-            continue
-        if lab == "fold":
-            # already labelled when the tangent turned within one index; otherwise keep it
-            # (a branch point, or a fold the tangent test missed)
-            if any(abs(j - i) <= 1 or abs(j - (i + 1)) <= 1 for j in folds):
-                continue
-        j = i + 1 if abs(abs(mu[i + 1]).max() - 1) < abs(abs(mu[i]).max() - 1) else i
-        labels.append((j, lab))
+        # +1 crossings are labelled by the test functions (fold: tangent, BP: bordered determinant)
+        if lab in ("period-doubling", "neimark-sacker"):
+            labels.append((i, lab))  # the last orbit before the crossing
     labels.sort()
-    return OrbitBranch(vary=vary, lam=br.lam, x0=br.x, period=stats.pop("period"), multipliers=mu, stable=stable,
-                       labels=labels, status=br.status, message=br.message, n_steps=br.n_steps,
-                       n_newton=br.n_newton, n_integrations=S.n_integrations, n_rhs=S.n_rhs, params=p0,
-                       model=model, period_multiple=multiple, continuation=br, **stats)
+    status = res["status"]
+    n_steps = max(k - 1, 0)
+    raw = Branch(lam=res["lam"], x=res["x"], stable=stable, labels=labels, info=tuple(info), status=status,
+                 message=res["message"], n_steps=n_steps, n_rejected=T.n_rejected, n_newton=T.n_newton,
+                 n_residual=T.n_newton, n_jacobian=T.n_newton, lam0=start, lam_end=stop,
+                 options=ContinuationOptions(ds=T.ds, ds_min=min(T.ds_min, T.ds), ds_max=max(T.ds_max, T.ds),
+                                             max_steps=T.max_steps))
+    return OrbitBranch(vary=vary, lam=res["lam"], x0=res["x"], period=stats.pop("period"), multipliers=mu,
+                       stable=stable, labels=labels, status=status, message=res["message"], n_steps=n_steps,
+                       n_newton=T.n_newton, n_integrations=S.n_integrations, n_rhs=S.n_rhs, params=p0,
+                       model=model, period_multiple=multiple, continuation=raw, **stats)
 
 
 def locate_period_doubling(branch: OrbitBranch, index: int, options: OrbitOptions | None = None) -> dict:
@@ -1018,8 +1330,11 @@ def resonance_rows(params: Parameters, *, model: str = "centered", vary: str = "
     Parameters
     ----------
     method : {"orbits", "sweep"}
-        ``orbits``: a branch of periodic orbits (``branch`` 0; 1 for the period-doubled branch
-        when ``follow_pd``), with stability from the Floquet multipliers and bifurcation labels.
+        ``orbits``: every branch of :func:`resonance_orbits` (``branch`` 0 from ``start``, then
+        the branches switched onto at branch points, and the period-doubled branch when
+        ``follow_pd``), with stability from the Floquet multipliers and bifurcation labels
+        (``fold``, ``BP``, ``period-doubling``, ``neimark-sacker``); rows thinned to about
+        ``points`` per branch.  Use :func:`resonance_orbits` for the status and message.
         ``sweep``: an up sweep (``branch`` 0) and a down sweep (``branch`` 1) of ``points`` values
         each, settled by the stroboscopic-map criterion of :mod:`pendabsorb.sweeps`; ``stable``
         is True where the sweep settled, ``multipliers`` is empty.
@@ -1045,21 +1360,8 @@ def resonance_rows(params: Parameters, *, model: str = "centered", vary: str = "
                              "u_amp": float(part.u_amp[i]), "a1": float(part.a1[i]), "a2": float(part.a2[i]),
                              "stable": bool(part.settled[i]), "label": "", "multipliers": ""})
         return rows
-    br = follow_orbits(params, model=model, vary=vary, start=start, stop=stop, options=options, points=points)
-    branches = [br]
-    if follow_pd and br.indices("period-doubling"):
-        try:
-            branches.append(follow_period_doubled(br, options=options, points=points))
-        except ParameterError:
-            pass
-    rows = []
-    for b, B in enumerate(branches):
-        for i in range(len(B)):
-            rows.append({vary: float(B.lam[i]), "branch": b, "phi_amp": float(B.phi_amp[i]),
-                         "u_amp": float(B.u_amp[i]), "a1": float(B.a1[i]), "a2": float(B.a2[i]),
-                         "stable": bool(B.stable[i]), "label": B.label_at(i),
-                         "multipliers": format_multipliers(B.multipliers[i])})
-    return rows
+    return resonance_orbits(params, model=model, vary=vary, start=start, stop=stop, points=points,
+                            options=options, follow_pd=follow_pd).rows()
 
 
 # ---- comparison with the multiple-scales engine -----------------------------------------------
@@ -1176,3 +1478,289 @@ def compare_resonance(params: Parameters, *, model: str = "centered", resonance:
         comps.append(compare_with_mst(br, b.values, b.phi_amp, b.stable, mst_folds=folds))
     worst = [c["max_rel_gap"] for c in comps if c["n_compared"]]
     return {"mst": mc, "full": br, "branches": comps, "max_rel_gap": max(worst) if worst else float("nan")}
+
+
+# ---- whole curves: every branch connected to the first, by switching at branch points ---------
+@dataclass(frozen=True)
+class OrbitCurve:
+    """All branches of periodic orbits found over a range (a small bifurcation diagram).
+
+    Attributes
+    ----------
+    vary : str
+    start, stop : float
+    branches : list of OrbitBranch
+        ``branches[k]`` is branch number ``k`` (the ``branch`` column of :meth:`rows`): 0 is the
+        branch continued from ``start``; the others were switched onto at branch points (or
+        period doubling, with ``follow_pd``).
+    parents : list of dict or None
+        Per branch: ``None`` for branch 0, else ``{"branch": parent number, "lam": value at the
+        branch point, "side": +1 or -1 (direction along the null vector)}``.
+    branch_points : list of dict
+        Every located BP: ``branch, index, lam, phi_amp, u_amp, depth, children`` (branch numbers
+        started there) and ``note`` (why none, e.g. "reached from branch 1", "mirror image").
+    status : str
+        ``"ok"`` when branch 0 covered the requested range and every switch was tried;
+        ``"incomplete"`` otherwise (``message`` says where and why), ``"cancelled"``.
+    message : str
+    points : int
+        The requested output density (rows per branch at most about this many).
+    """
+
+    vary: str
+    start: float
+    stop: float
+    branches: list
+    parents: list
+    branch_points: list
+    status: str
+    message: str
+    points: int
+
+    def rows(self) -> list[dict]:
+        """Rows ``<vary>, branch, phi_amp, u_amp, a1, a2, stable, label, multipliers`` of every branch,
+        each thinned to about ``points`` rows (labelled points, peaks and ends always kept)."""
+        out = []
+        for b, B in enumerate(self.branches):
+            for i in thin_indices(B, self.points):
+                out.append({self.vary: float(B.lam[i]), "branch": b, "phi_amp": float(B.phi_amp[i]),
+                            "u_amp": float(B.u_amp[i]), "a1": float(B.a1[i]), "a2": float(B.a2[i]),
+                            "stable": bool(B.stable[i]), "label": B.label_at(i),
+                            "multipliers": format_multipliers(B.multipliers[i])})
+        return out
+
+
+def thin_indices(B: OrbitBranch, points: int) -> list[int]:
+    """About ``points`` indices of ``B``, evenly spread in arclength of (lam, phi_amp, u_amp) scaled
+    by their ranges, always keeping both ends, labelled points and local extrema of the amplitudes."""
+    k = len(B)
+    if k <= points:
+        return list(range(k))
+    keep = {0, k - 1} | {i for i, _ in B.labels}
+    for a in (B.phi_amp, B.u_amp):
+        a = np.asarray(a)
+        inner = np.nonzero(((a[1:-1] > a[:-2]) & (a[1:-1] >= a[2:])) | ((a[1:-1] < a[:-2]) & (a[1:-1] <= a[2:])))[0]
+        keep |= set((inner + 1).tolist())
+    cols = [np.asarray(B.lam), np.asarray(B.phi_amp), np.asarray(B.u_amp)]
+    Z = np.column_stack([(c - np.nanmin(c)) / max(float(np.nanmax(c) - np.nanmin(c)), 1e-300) for c in cols])
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Z, axis=0), axis=1))])
+    n_free = max(points - len(keep), 2)
+    targets = np.linspace(0.0, s[-1], n_free)
+    keep |= set(np.clip(np.searchsorted(s, targets), 0, k - 1).tolist())
+    return sorted(keep)
+
+
+def _bp_close(T: _Tracker, a: dict, b: dict) -> bool:
+    """Same branch point: states within 1e-4 and lam within 1e-5 of their scales."""
+    dx = np.max(np.abs((np.asarray(a["x"]) - np.asarray(b["x"])) / T.sc.xs))
+    return bool(dx < 1e-3 and abs(a["lam"] - b["lam"]) / T.sc.ls < 1e-4)
+
+
+def _on_branches(T: _Tracker, z, branches, tol: float) -> int | None:
+    """Number of the branch whose polyline of scaled states ``(x/xs, lam/ls)`` passes within ``tol``."""
+    for k, B in enumerate(branches):
+        Q = np.column_stack([B.x0 / T.sc.xs[None, :], B.lam / T.sc.ls])
+        if len(Q) == 1:
+            dist = float(np.linalg.norm(Q[0] - z))
+        else:
+            A, AB = Q[:-1], np.diff(Q, axis=0)
+            w = np.clip(np.einsum("ij,ij->i", z - A, AB) / np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-300), 0, 1)
+            dist = float(np.min(np.linalg.norm(A + w[:, None] * AB - z, axis=1)))
+        if dist < tol:
+            return k
+    return None
+
+
+def _mirror_pitchfork(T: _Tracker, bp: dict) -> bool:
+    """True at a symmetry-breaking BP of the torque-forced system: there the null vector ``v`` of
+    ``M - I`` is odd under the half-period map ``G = S Phi(T/2)``, ``S = diag(-1, -1, 1, 1)``
+    (``G v = -v``), and the two sides of the BP are mirror images with the same amplitudes."""
+    S = T.S
+    torque, pivot = _active(S.params_at(bp["lam"]), S.vary)
+    if pivot or not torque or S.multiple != 1:
+        return False
+    pk, Tp = S.setup(bp["lam"])
+    x = np.asarray(bp["x"], float)
+    Y, n_out, status, *_ = integrate_raw(models.VARIATIONAL + S.mid, np.concatenate([x, _I4]), pk,
+                                         np.array([0.0, 0.5 * Tp]), S.opts.rtol, S.opts.atol)
+    if status != 0:
+        return False
+    G = np.diag([-1.0, -1.0, 1.0, 1.0]) @ Y[-1, 4:].reshape(4, 4)
+    w, V = np.linalg.eig(G)
+    k = int(np.argmin(np.abs(w + 1)))
+    return bool(abs(w[k] + 1) < 1e-3)
+
+
+def _switch_start(T: _Tracker, bp: dict, side: int, parent: OrbitBranch):
+    """First point of the branch crossing at ``bp`` on ``side`` of it: (z, tangent, J) or None.
+
+    At a simple branch point ``[dR/dx, dR/dlam]`` has a two-dimensional null space spanned by
+    the branch's tangent and a second direction; for the symmetry-breaking BP of the torque-
+    forced system that second direction is the null vector of ``M - I`` (with a zero
+    lam-component): the orbit's antisymmetric perturbation.  Predictor: ``z_bp + side * delta
+    * tau`` with ``tau`` the null direction orthogonal to the tangent; corrector: Newton with
+    ``tau . (z - z_bp) = side * delta`` (BifurcationKit's and AUTO's branch switching).
+    """
+    zb = T.z_of(bp["x"], bp["lam"])
+    tp = bp["t"] / np.append(T.sc.xs, T.sc.ls)
+    tp = tp / np.linalg.norm(tp)
+    r, Jb = T.RJ(zb)
+    if r is None:
+        return None
+    N = np.linalg.svd(Jb)[2][3:5]  # the two smallest right singular vectors (5,)
+    c = N @ tp
+    tau = N.T @ np.array([-c[1], c[0]])
+    if np.linalg.norm(tau) < 1e-12:
+        return None
+    tau = tau - (tau @ tp) * tp
+    tau /= np.linalg.norm(tau)
+    for delta in (0.05, 0.02, 0.12, 0.005):
+        res = T.correct(zb + side * delta * tau, tau, zb, side * delta)
+        if res is None:
+            continue
+        z1, _, J1 = res
+        t1 = T.tangent(J1, side * tau)
+        dist = float(np.linalg.norm(z1 - zb))
+        if abs(t1 @ tp) > 0.95 or not 0.5 * delta <= dist <= 3 * delta or \
+                _on_branches(T, z1, [parent], 0.2 * delta) is not None:
+            continue  # back on the branch it crosses
+        return z1, t1, J1
+    return None
+
+
+def resonance_orbits(params: Parameters, *, model: str = "centered", vary: str = "Omega1", start: float,
+                     stop: float, points: int = 200, switch: bool = True, max_depth: int = 2,
+                     follow_pd: bool = False, options: OrbitOptions | None = None, on_point=None,
+                     max_steps: int | None = None) -> OrbitCurve:
+    """Every branch of periodic orbits over ``[start, stop]`` connected to the one at ``start``.
+
+    Branch 0 is continued from the orbit at ``start`` (:func:`follow_orbits`).  At every branch
+    point (``BP``: a Floquet multiplier through +1 where the tangent's lam-component does not
+    change sign; ``det([J; t^T])`` of the bordered shooting Jacobian changes sign, located by a
+    secant along the arclength) the crossing branch is started on both sides of it
+    (:func:`_switch_start`) and continued to the ends of the range, a closed loop, or a branch
+    point already known (where it stops: that point's crossing branch is this one).  BPs on
+    switched branches are switched again down to ``max_depth`` levels.  A side whose first
+    orbit lies on a branch already found (within 1 % of the scales in lam, phi_amp, u_amp) is
+    not continued: for the symmetry-breaking pitchfork of the torque-forced system the two sides
+    are mirror images, (phi, u)(t) -> (-phi, u)(t + T/2), with the same amplitudes.
+
+    Parameters
+    ----------
+    points : int
+        Rows per branch of :meth:`OrbitCurve.rows` (about; labelled points and extrema are kept).
+    switch : bool
+        False: branch 0 only (its BPs are still labelled).
+    max_depth : int
+        Levels of switching (1: only at branch 0's BPs).
+    follow_pd : bool
+        Also follow the period-2T branch at branch 0's first period doubling.
+    on_point : callable, optional
+        ``on_point(branch, lam, description)`` per tracked orbit; ``False`` cancels.
+    max_steps : int, optional
+        Cap on tracked steps per branch (default ``40 * max(100, points/2) + 2000``).
+
+    Returns
+    -------
+    OrbitCurve
+        ``status`` ``"incomplete"`` (with where and why in ``message``) when a branch stopped
+        short of the range's ends or a switch failed.
+    """
+    opts = _check_common(params, model, options)
+    _check_vary(params, vary, start, stop)
+    if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or not 2 <= points <= 100_000:
+        raise ParameterError("points", points, "an integer in [2, 100000]")
+    if isinstance(max_depth, bool) or not isinstance(max_depth, (int, np.integer)) or not 0 <= max_depth <= 10:
+        raise ParameterError("max_depth", max_depth, "an integer in [0, 10]")
+    p0 = params_with(params, vary, float(start))
+    forcing_period(p0, vary=vary, options=opts)
+    start, stop = float(start), float(stop)
+    current = [0]
+    cb = None
+    if on_point is not None:
+        def cb(lam, d):
+            return on_point(current[0], lam, d)
+
+    copts = None
+    if max_steps is not None:
+        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+            raise ParameterError("max_steps", max_steps, "an integer >= 1")
+        S0 = _Shooting(p0, model, vary, 1, opts)
+        sc0, ds, ds_min, ds_max, _, _ = _scales(S0, _first_orbit(p0, model, vary, start, None, opts, 1), start,
+                                                 stop, points, None)
+        copts = ContinuationOptions(ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=int(max_steps),
+                                    newton_tol=opts.newton_tol, newton_max_iter=12, lam_scale=sc0.ls,
+                                    x_scale=tuple(sc0.xs))
+    br0, T, _res = _follow_impl(p0, model, vary, start, stop, None, opts, copts, 1, points, cb, want_tracker=True)
+    branches, parents, bps = [br0], [None], []
+    problems = []
+    if br0.status != "done" or not math.isclose(float(br0.lam[-1]), stop, rel_tol=0, abs_tol=1e-9 * abs(stop - start)):
+        problems.append(f"branch 0 stopped at {vary} = {float(br0.lam[-1]):.10g}: {br0.message}")
+    cancelled = br0.status == "cancelled"
+    queue = []
+    for bp in _res["bps"]:
+        rec = {"branch": 0, "index": bp["index"], "lam": bp["lam"], "phi_amp": float(br0.phi_amp[bp["index"]]),
+               "u_amp": float(br0.u_amp[bp["index"]]), "depth": 1, "children": [], "note": "", "_bp": bp}
+        bps.append(rec)
+        queue.append(rec)
+    while queue and switch and not cancelled:
+        rec = queue.pop(0)
+        if rec["depth"] > max_depth:
+            rec["note"] = rec["note"] or f"not switched (max_depth = {max_depth})"
+            continue
+        if rec["note"]:
+            continue  # reached from a switched branch: its crossing branch is known
+        mirror = _mirror_pitchfork(T, rec["_bp"])
+        for side in (+1, -1):
+            if side < 0 and mirror and rec["children"]:
+                rec["note"] = "side -1 is the mirror image of side +1: (phi, u)(t) -> (-phi, u)(t + T/2)"
+                continue
+            st = _switch_start(T, rec["_bp"], side, branches[rec["branch"]])
+            if st is None:
+                problems.append(f"no branch found on side {side:+d} of the BP at {vary} = {rec['lam']:.10g}")
+                continue
+            z1, t1, J1 = st
+            x1, l1 = T.xl(z1)
+            dup = _on_branches(T, z1, branches[1:], 0.02)
+            if dup is not None:
+                rec["note"] = f"side {side:+d} lies on branch {dup + 1}"
+                continue
+            known = [b["_bp"] for b in bps]
+            current[0] = len(branches)
+            res = T.run(z1, t1, J1, stop_bps=known, bp_match=lambda a, b: _bp_close(T, a, b))
+            B = _branch_result(res, T, vary, p0, model, 1, start, stop)
+            num = len(branches)
+            branches.append(B)
+            parents.append({"branch": rec["branch"], "lam": rec["lam"], "side": side})
+            rec["children"].append(num)
+            if res["status"] == "cancelled":
+                cancelled = True
+                break
+            if res["status"] not in ("done",):
+                problems.append(f"branch {num} stopped at {vary} = {float(B.lam[-1]):.10g}: {B.message}")
+            for bp in res["bps"]:
+                match = next((b for b in bps if _bp_close(T, b["_bp"], bp)), None)
+                if match is not None:
+                    match["note"] = match["note"] or f"reached from branch {num}"
+                    continue
+                new = {"branch": num, "index": bp["index"], "lam": bp["lam"],
+                       "phi_amp": float(B.phi_amp[bp["index"]]), "u_amp": float(B.u_amp[bp["index"]]),
+                       "depth": rec["depth"] + 1, "children": [], "note": "", "_bp": bp}
+                bps.append(new)
+                queue.append(new)
+    if follow_pd and not cancelled and br0.indices("period-doubling"):
+        try:
+            B = follow_period_doubled(br0, options=opts, points=points)
+            parents.append({"branch": 0, "lam": float(br0.lam[br0.indices("period-doubling")[0]]), "side": 0})
+            branches.append(B)
+        except ParameterError as exc:
+            problems.append(f"no period-doubled branch: {exc}")
+    for rec in bps:
+        rec.pop("_bp", None)
+    status = "cancelled" if cancelled else ("incomplete" if problems else "ok")
+    n_bp = len(bps)
+    msg = f"{len(branches)} branch{'es' if len(branches) != 1 else ''}, {n_bp} branch point{'s' if n_bp != 1 else ''}"
+    if problems:
+        msg += "; " + "; ".join(problems)
+    return OrbitCurve(vary=vary, start=start, stop=stop, branches=branches, parents=parents, branch_points=bps,
+                      status=status, message=msg, points=int(points))
