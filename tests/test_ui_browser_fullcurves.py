@@ -26,7 +26,8 @@ def test_compute_streams_points_then_cancel_stops_a_second_run(open_page):
     n = page.evaluate(_N)
     assert n > 20
     prog = _text(page, ".full-progress-text")
-    assert f"{n} / " in prog and "done" in prog
+    assert f"{n} periodic orbits" in prog and "done" in prog and " / " not in prog  # orbits, not "of 120"
+    assert "reached the end of the range at Ω₁ = " in _text(page, ".full-msg")  # in words, not "lam = …"
     fills = page.evaluate("() => Array.from(Bokeh.documents[0].get_model_by_name('full_points').data.fill)")
     assert set(fills) <= {0.0, 1.0} and 1.0 in fills  # stable points filled
     labels = page.evaluate("() => Array.from(Bokeh.documents[0].get_model_by_name('full_labels').data.text)")
@@ -42,7 +43,8 @@ def test_compute_streams_points_then_cancel_stops_a_second_run(open_page):
     page.locator(".full-cancel button").first.click()
     page.wait_for_function("() => window.__deepText().includes('s elapsed — cancelled')", timeout=180_000)
     k = page.evaluate(_N)
-    assert 1 <= k < 240  # 120 values up and down: stopped early, the points shown are kept
+    assert 1 <= k < 48  # 24 values up and down (the sweep's default): stopped early, the points shown are kept
+    assert f"{k} of 48 sweep values" in _text(page, ".full-msg")  # the summary counts what is shown
     time.sleep(1.0)
     assert page.evaluate(_N) == k  # nothing arrives after the cancel
     assert "kept" in _text(page, ".full-msg")

@@ -101,8 +101,13 @@ def test_streamed_points_equal_follow_orbits_on_the_mst_range(app):
                   for i, lab in br.labels)
     got = sorted(zip(fc.labels.data["x"], fc.labels.data["text"]))
     assert got == want and any(t == "fold" for _, t in got)
-    assert "done" in fc.progress_text.object and f"{len(br)} / 60 points" in fc.progress_text.object
+    # the progress counts the orbits shown (not "of 60": folds add orbits), and says where it ended
+    prog = fc.progress_text.object
+    assert "done" in prog and f"{len(br)} periodic orbits" in prog and " / " not in prog
+    assert f"Ω₁ = {br.lam[-1]:.4g}" in prog
     assert fc.progress.value == fc.progress.max
+    # the continuation's own message ("reached lam = ...") is not shown: the page says it in words
+    assert "lam" not in fc.message.object and "reached the end of the range at Ω₁ = " in fc.message.object
     # the MST discrepancy line (only where the perturbation engine is installed)
     if app.curve is not None:
         comp = fc.last["comparison"]
@@ -183,25 +188,104 @@ def test_caps_are_enforced_with_a_message(monkeypatch):
     fc.opts.points = 50
     fc.compute()
     assert len(fc.points.data["x"]) == 0 and fc.counts["capped"] == 1
-    assert "max_continuation_points" in fc.message.object and "PENDABSORB_MAX_CONTINUATION_POINTS" in \
-        fc.message.object
+    assert "points = 50 is more than this server allows: at most 30" in fc.message.object
+    assert "PENDABSORB_MAX_CONTINUATION_POINTS" in fc.message.object and "not allowed" not in fc.message.object
     # within the cap as requested, but the branch (folds) needs more steps: stopped at the cap
     fc.opts.points = 20  # 45 orbits over the fold region (follow_orbits' own count)
     fc.compute()
     assert fc.last["status"] == "capped" and len(fc.points.data["x"]) == 30
-    assert "continuation_points" in fc.message.object and "kept" in fc.message.object
+    assert "stopped after 30 orbits, the server's limit on continuation steps" in fc.message.object
+    assert "the 30 points so far are kept" in fc.message.object and "not allowed" not in fc.message.object
+    assert fc.last["comparison"] is not None or "no multiple-scales curve" in fc.discrepancy.object
     monkeypatch.delenv("PENDABSORB_MAX_CONTINUATION_POINTS")
     monkeypatch.setenv("PENDABSORB_MAX_SWEEP_POINTS", "5")
     fc.opts.method = "settled up/down sweep"
     fc.opts.points = 6
     fc.compute()
-    assert len(fc.points.data["x"]) == 0 and "max_sweep_points" in fc.message.object
+    assert len(fc.points.data["x"]) == 0 and "at most 5 values per sweep direction" in fc.message.object
     monkeypatch.delenv("PENDABSORB_MAX_SWEEP_POINTS")
     monkeypatch.setenv("PENDABSORB_COMPUTE_BUDGET_S", "0.01")
     fc.opts.points = 40
     fc.compute()
-    assert fc.last["status"] == "capped" and "compute_budget_s" in fc.message.object
-    assert 1 <= len(fc.points.data["x"]) < 80  # what was computed before the budget ran out stays
+    n = len(fc.points.data["x"])
+    assert fc.last["status"] == "capped" and 1 <= n < 80  # what was computed before the budget ran out stays
+    # an explanation, not a validation error
+    msg = fc.message.object
+    assert f"stopped after 0.01 s, the server's compute budget per request; the {n} points so far are kept" in msg
+    assert "not allowed" not in msg and "compute_budget_s =" not in msg
+    assert f"{n} of 80 sweep values" in msg  # the summary counts what is shown
+
+
+def test_cancelled_sweep_marks_no_jump_and_its_summary_counts_what_is_shown(app, monkeypatch):
+    from pendabsorb.ui import fullcurves
+
+    fc = app.full
+    fc.opts.method = "settled up/down sweep"
+    n = fc.opts.points  # the sweep's own default, not the continuation's
+    assert n < 120 and 2 * n <= fullcurves.limits.current().max_sweep_points
+    calls = []
+    real = fullcurves.sweep
+
+    def counting(*args, **kw):
+        calls.append(1)
+        if len(calls) == n + 3:  # the student presses Cancel during the down pass, past the up pass's jump
+            fc.cancel()
+        return real(*args, **kw)
+
+    monkeypatch.setattr(fullcurves, "sweep", counting)
+    fc.compute()
+    shown = len(fc.points.data["x"])
+    assert fc.last["status"] == "cancelled" and shown == n + 3
+    assert not [t for t in fc.labels.data["text"] if "jump" in t]  # no jump (nor fold) from passes cut short
+    comp = fc.last["comparison"]
+    if comp is not None:
+        assert comp["full_folds"] == [] and comp["fold_gaps"] == []
+    assert "MST −" not in fc.discrepancy.object
+    assert f"{shown} of {2 * n} sweep values" in fc.message.object  # the summary agrees with the plot
+    assert f"the {shown} points so far are kept" in fc.message.object
+    assert f"{shown} / {2 * n} sweep values" in fc.progress_text.object and "cancelled" in fc.progress_text.object
+
+
+def test_default_sweep_completes_and_marks_its_jumps(app):
+    fc = app.full
+    fc.opts.method = "settled up/down sweep"
+    n = fc.opts.points
+    fc.compute()
+    assert fc.last["status"] == "done", fc.message.object  # within the default caps
+    assert len(fc.points.data["x"]) == 2 * n and f"{2 * n} of {2 * n} sweep values" in fc.message.object
+    jumps = dict(zip(fc.labels.data["text"], fc.labels.data["x"]))
+    assert {"jump ↑", "jump ↓"} <= set(jumps)
+    tgt = fc.last["target"]
+    step = (tgt.stop - tgt.start) / (n - 1)
+    # each jump is marked at the last value before it: the up pass falls off after its mark, the down
+    # pass before its mark, so the step that holds the fold region lies right of the one and left of
+    # the other
+    assert jumps["jump ↓"] - step <= jumps["jump ↑"] + step
+    if app.curve is not None:
+        comp = fc.last["comparison"]
+        assert comp is not None and comp["fold_gaps"]
+        # the MST folds (an independent method) lie in the steps the sweep jumped over
+        for f in comp["mst_folds"]:
+            assert jumps["jump ↑"] - step <= f <= jumps["jump ↑"] + 2 * step
+            assert jumps["jump ↓"] - 2 * step <= f <= jumps["jump ↓"] + step
+    fc.opts.method = "periodic orbits + Floquet stability"
+    assert fc.opts.points == 120  # back to the continuation's default
+    fc.opts.points = 77
+    fc.opts.method = "settled up/down sweep"
+    assert fc.opts.points == 77  # a value the student chose stays
+
+
+def test_budget_stop_is_explained_and_keeps_the_comparison(app, monkeypatch):
+    fc = app.full
+    monkeypatch.setenv("PENDABSORB_COMPUTE_BUDGET_S", "0.3")
+    fc.compute()
+    n = len(fc.points.data["x"])
+    assert fc.last["status"] == "capped" and n >= 2
+    assert (f"stopped after 0.3 s, the server's compute budget per request; the {n} points so far are kept"
+            in fc.message.object)
+    if app.curve is not None:  # an MST curve is drawn: the points so far are compared with it
+        assert fc.last["comparison"] is not None and "max relative gap" in fc.discrepancy.object
+        assert "no MST" not in fc.discrepancy.object and "not compared" not in fc.discrepancy.object
 
 
 # ---- Poincaré section and spectrum ----------------------------------------------------------
@@ -239,19 +323,74 @@ def test_section_of_a_periodic_orbit_is_one_point_and_spectrum_peaks_at_forcing(
     assert fc.section is src and fc.spec is spec and np.ptp(fc.section.data["phi"]) > 1e-4
 
 
+def _synthetic_sections(n=500):
+    k = np.arange(n)[:, None]
+    z = np.zeros((n, 1))
+    th = 2 * np.pi * (math.sqrt(5) - 1) / 2 * k  # golden-mean rotation: a torus section fills a circle
+    x = np.zeros((n + 100, 2))
+    x[0] = (0.1, 0.1)
+    for i in range(n + 99):  # the Hénon map's strange attractor (chaotic, a fractal set of dimension ~1.26)
+        x[i + 1] = (1 - 1.4 * x[i, 0] ** 2 + x[i, 1], 0.3 * x[i, 0])
+    return {
+        "fixed": np.ones((n, 4)),
+        "period 2": np.hstack([(-1.0) ** k, z, z, z]),
+        "period 3": np.hstack([np.cos(2 * np.pi * k / 3), np.sin(2 * np.pi * k / 3), z, z]),
+        "period 7": np.hstack([np.cos(6 * np.pi * k / 7), np.sin(6 * np.pi * k / 7), z, z]),
+        "circle": np.hstack([np.cos(th), np.sin(th), z, z]),
+        "figure eight": np.hstack([np.cos(th), np.sin(2 * th), 0.3 * np.cos(3 * th), z]),
+        "onto a torus": np.hstack([np.cos(th), np.sin(th), z, z]) * (1 + 0.8 * 0.97 ** k),
+        "spiral": np.hstack([np.cos(th), np.sin(th), z, z]) * 0.99 ** k,
+        "spiral onto period 2": np.hstack([(-1.0) ** k + 0.5 * 0.99 ** k * np.cos(2 * k),
+                                           0.5 * 0.99 ** k * np.sin(2 * k), z, z]),
+        "random": np.random.default_rng(1).normal(size=(n, 4)),
+        "henon": np.hstack([x[100:], np.zeros((n, 2))]),
+    }
+
+
 def test_classify_section_known_kinds():
-    k = np.arange(400)[:, None]
-    scale = np.ones(4)
-    alpha = (math.sqrt(5) - 1) / 2  # golden mean: a torus section fills a circle
-    torus = np.hstack([np.cos(2 * np.pi * alpha * k), np.sin(2 * np.pi * alpha * k), np.zeros((400, 2))])
-    assert classify_section(torus, scale).startswith("quasi-periodic")
-    two = np.hstack([(-1.0) ** k, np.zeros((400, 3))])
-    assert "period 2T" in classify_section(two, scale)
-    one = np.ones((400, 4))
-    assert "(period T)" in classify_section(one, scale)
-    spiral = torus * 0.99 ** k
-    assert classify_section(spiral, scale).startswith("transient still decaying")
-    assert "quasi-periodic" in classify_section(torus, scale, periodic_forcing=False)
+    S, scale = _synthetic_sections(), np.ones(4)
+    kind = {name: classify_section(X, scale) for name, X in S.items()}
+    assert "(period T)" in kind["fixed"]
+    for q in (2, 3, 7):
+        assert f"period {q}T" in kind[f"period {q}"], kind[f"period {q}"]
+    for name in ("circle", "figure eight", "onto a torus"):  # an approach to a closed curve is no spiral
+        assert kind[name].startswith("quasi-periodic: the section points fill a closed curve"), (name, kind[name])
+    assert kind["spiral"].startswith("transient still settling") and "one point (period T)" in kind["spiral"]
+    assert "period-2T response" in kind["spiral onto period 2"]
+    for name in ("random", "henon"):  # scattered: neither repeats nor lies on a curve
+        assert kind[name].startswith("irregular"), (name, kind[name])
+    assert "quasi-periodic" in classify_section(S["circle"], scale, periodic_forcing=False)
+    assert "too few" in classify_section(S["circle"][:6], scale)
+
+
+def test_settling_verdict_agrees_with_what_the_section_shows_after_the_periods_it_predicts():
+    """Skipping the periods the 'still settling' verdict predicts gives the periodic response it named."""
+    n = 2000
+    k = np.arange(n)[:, None]
+    for rate, rot in ((0.99, 2.4), (0.995, 2.1)):
+        spiral = np.hstack([np.cos(rot * k), np.sin(rot * k), 0.5 * np.cos(0.7 * rot * k) * 0.99 ** k,
+                            np.zeros((n, 1))]) * rate ** k
+        first = classify_section(spiral[:300], np.ones(4))
+        assert first.startswith("transient still settling") and "one point (period T)" in first
+        more = int(first.split("about ")[1].split(" more periods")[0])
+        later = classify_section(spiral[int(1.2 * more):int(1.2 * more) + 300], np.ones(4))
+        assert "periodic: the section is one point (period T)" in later, (first, later)
+
+
+@pytest.mark.parametrize("preset, skip, want", [
+    # the preset's physics (src/pendabsorb/presets.py, physics.md): past the saturation threshold the
+    # pendulum answers at Omega/2, period 2T; the pivot-driven pendulum settles to the drive's period
+    ("saturation", 0, "approaches a period-2T response"),
+    ("saturation", 1500, "approaches a period-2T response"),
+    ("pivot", 0, "approaches one point (period T)"),
+    ("pivot", 1500, "periodic: the section is one point (period T)"),
+])
+def test_section_verdict_of_a_real_run(preset, skip, want):
+    p = Parameters.preset(preset, "centered")
+    out = FullCurves._section_impl(p, "centered", {"t": np.zeros(2), "phi": np.zeros(2), "u": np.zeros(2)},
+                                   500, skip)
+    assert want in out["kind"], out["kind"]
+    assert "quasi-periodic" not in out["kind"] and "irregular" not in out["kind"]
 
 
 def test_app_recompute_updates_the_section(app):

@@ -63,6 +63,11 @@ U_COLOR = "#ff7f0e"    # ... and of the u amplitude
 ABBREV = {"fold": "fold", "period-doubling": "PD", "neimark-sacker": "NS"}
 METHODS = {"periodic orbits + Floquet stability": "orbits", "settled up/down sweep": "sweep"}
 _POINT_KEYS = ("x", "phi", "u", "fill", "stable", "branch")
+# default ``points`` per method, each measured to finish well inside the default compute budget
+# (30 s) on a 2-core machine shared with other sessions: 24 values per direction took 3-10 s per
+# preset (load ~3.5), 120 per direction had hit the budget at 208 of 240
+DEFAULT_POINTS = {"orbits": 120, "sweep": 24}
+SYMBOL = {"Omega1": "Ω₁", "Omega": "Ω", "F": "F*", "a": "a", "b": "b"}
 
 
 class _Cancelled(Exception):
@@ -98,16 +103,62 @@ class FullOptions(param.Parameterized):
                                 "periodic orbits: shooting + continuation, stability from the Floquet "
                                 "multipliers (unstable branches too); sweep: settle the motion at each value "
                                 "going up then down (only attractors: jumps and hysteresis)"))
-    points = param.Integer(default=120, bounds=(2, None), softbounds=(10, 400), label="points", doc=(
-        "target number of orbits along the branch (continuation), or values per sweep direction"))
+    points = param.Integer(default=DEFAULT_POINTS["orbits"], bounds=(2, None), softbounds=(10, 400), label="points",
+                           doc=("target number of orbits along the branch (continuation; folds add more), or "
+                                "values per sweep direction"))
     periods = param.Integer(default=500, bounds=(1, None), softbounds=(10, 2000), label="section periods", doc=(
         "number of stroboscopic points x(kT) (T: forcing period)"))
     skip = param.Integer(default=0, bounds=(0, None), softbounds=(0, 2000), label="skip periods", doc=(
         "periods left out first (the transient)"))
 
 
-def classify_section(X: np.ndarray, scale: np.ndarray, periodic_forcing: bool = True, tol: float = 1e-4) -> str:
+def _geometric_decay(e: np.ndarray) -> float | None:
+    """Rate ``s`` (per period, < 0) at which a sequence is still shrinking at its end, else None.
+
+    Compares the root-mean-square size of ``e`` over the record's last quarter with the quarter
+    before, and that one with the first half (rms, not the values: beats between two decaying
+    modes make ``e`` itself swing by a factor of ten).  A decay towards a repeating state keeps
+    shrinking; an approach to a closed curve (a torus) or a chaotic set levels off (ratio ~ 1).
+    """
+    e = np.asarray(e, float)
+    if len(e) < 24 or not np.all(np.isfinite(e)):
+        return None
+    q = len(e) // 4
+    rms = lambda v: float(np.sqrt(np.mean(v**2)))
+    r_half, r_a, r_b = rms(e[:len(e) - 2 * q]), rms(e[-2 * q:-q]), rms(e[-q:])
+    if r_b <= 0 or r_a <= 0 or not (r_b < 0.8 * r_a and r_a < r_half):
+        return None
+    return math.log(r_b / r_a) / q
+
+
+def _spectral_concentration(Y: np.ndarray) -> float:
+    """Share of the section sequence's power (about its mean) in its strongest tenth of frequencies.
+
+    A quasi-periodic section is a smooth function of ``k ρ`` (ρ irrational): its power sits in
+    a few lines (ρ and its harmonics), share near 1; a chaotic or random sequence spreads it (a
+    white sequence puts about a third in its strongest tenth).
+    """
+    Z = Y - Y.mean(axis=0)
+    w = np.hanning(len(Z))[:, None]
+    P = np.abs(np.fft.rfft(Z * w, axis=0)) ** 2
+    total = P.sum()
+    if total <= 0:
+        return 1.0
+    nb = max(3, int(math.ceil(0.1 * len(P))))
+    top = np.sort(P, axis=0)[::-1][:nb].sum()
+    return float(top / total)
+
+
+def classify_section(X: np.ndarray, scale: np.ndarray, periodic_forcing: bool = True, tol: float = 1e-4,
+                     max_period: int = 8) -> str:
     """Plain-language kind of a stroboscopic section.
+
+    In order: periodic with period qT (the last half of the points repeats every q points, q =
+    1 … ``max_period``); still settling onto such a response (the return distance
+    ``|x_{k+q} − x_k|`` shrinks geometrically to the record's end); quasi-periodic (the points
+    lie on a smooth closed curve: their sequence is a sum of a few frequencies,
+    :func:`_spectral_concentration` ≥ 0.9); otherwise irregular (chaotic, or a transient too
+    slow to tell).
 
     Parameters
     ----------
@@ -119,40 +170,67 @@ def classify_section(X: np.ndarray, scale: np.ndarray, periodic_forcing: bool = 
         False when the strobe period is not a period of the forcing (incommensurate Ω/Ω₁).
     tol : float
         Relative repetition tolerance of ``x_{k+q} = x_k``.
+    max_period : int
+        Largest period multiple q looked for.
 
     Returns
     -------
     str
-        ``"periodic (period T)"``, ``"periodic (period qT)"``, a decaying-transient note, or
-        ``"quasi-periodic ..."``.
+        ``"periodic: … (period T)"``, ``"periodic with period qT: …"``, ``"transient still settling
+        …"``, ``"quasi-periodic: …"`` or ``"irregular …"``.
     """
+    X = np.asarray(X, float)
     n = len(X)
     if n < 8:
         return "too few section points to tell periodic from quasi-periodic motion (raise 'section periods')"
-    tail = X[n // 2:]
-    for q in (1, 2, 3, 4):
-        if len(tail) <= q:
+    Y = X / np.asarray(scale, float)
+    tail = Y[n // 2:]
+    for q in range(1, max_period + 1):
+        if len(tail) < 2 * q:  # each of the q points seen at least twice
             break
-        d = np.max(np.abs(tail[q:] - tail[:-q]) / scale)
+        d = np.max(np.abs(tail[q:] - tail[:-q]))
         if d < tol:
+            # a shorter period q' | q whose points differ by little more than the tolerance: a
+            # response just settled, not a subharmonic (its q points would be far apart)
+            q = min(m for m in range(1, q + 1) if q % m == 0 and np.max(np.abs(tail[m:] - tail[:-m])) < 20 * tol)
             if not periodic_forcing:
                 return ("the section repeats although Ω/Ω₁ is irrational: the pivot forcing has no effect "
                         "at this resolution")
             return "periodic: the section is one point (period T)" if q == 1 else (
                 f"periodic with period {q}T: the section repeats every {q} points (subharmonic response)")
-    # a decaying transient: the step between section points shrinks geometrically (light damping:
-    # by ~exp(-c T/2) per period, slow), a quasi-periodic section keeps its spread -- fit the rate
-    d = np.max(np.abs(np.diff(X, axis=0)) / scale, axis=1)
-    ok = d > 0
-    if np.count_nonzero(ok) >= 8:
-        k = np.arange(len(d))[ok]
-        slope = float(np.polyfit(k, np.log(d[ok]), 1)[0])
-        if math.exp(slope * len(d)) < 0.7:
-            more = math.log(tol / d[-1]) / slope if d[-1] > tol else 0.0
-            return ("transient still decaying: the section spirals in towards a fixed point (about "
-                    f"{more:.0f} more periods to settle at this rate; raise 'skip periods' to see where it settles)")
     why = "" if periodic_forcing else " (Ω/Ω₁ is irrational: the forcing itself is quasi-periodic)"
-    return "quasi-periodic or chaotic: the section points do not repeat" + why
+    # settling onto a period-q response: the q-step return distance shrinks geometrically (light
+    # damping: by ~exp(-c qT/2) per q periods, slow); the smallest such q
+    for q in range(1, max_period + 1):
+        if n - q < 12:
+            break
+        e = np.max(np.abs(Y[q:] - Y[:-q]), axis=1)
+        s = _geometric_decay(e)
+        if s is None:
+            continue
+        last = float(np.max(e[-max(q, 8):]))
+        more = max(0.0, math.log(tol / last) / s) if last > tol else 0.0
+        target = "one point (period T)" if q == 1 else f"a period-{q}T response ({q} points)"
+        return (f"transient still settling: the section approaches {target}, the distance shrinking by "
+                f"{100 * (1 - math.exp(s)):.2g} % per period; about {more:.0f} more periods to settle at this "
+                "rate (raise 'skip periods' to see where it settles)" + why)
+    if len(tail) < 64:
+        return ("not periodic; too few section points to tell a closed curve (quasi-periodic) from scattered "
+                "points (chaotic) (raise 'section periods')" + why)
+    if _spectral_concentration(tail) >= 0.9:
+        # a spiral tightening too slowly to show over the record has a few frequencies too: say so
+        # when the return distances still shrink a little
+        q4 = n // 4
+        shrink = min(float(np.sqrt(np.mean(e[-q4:] ** 2)) / max(np.sqrt(np.mean(e[-2 * q4:-q4] ** 2)), 1e-300))
+                     for e in (np.max(np.abs(Y[q:] - Y[:-q]), axis=1) for q in range(1, max_period + 1)))
+        if shrink < 0.95:
+            return ("quasi-periodic, or a transient settling too slowly to tell over these periods: the section "
+                    f"points lie on a closed curve that still shrinks ({100 * (1 - shrink):.0f} % over the last "
+                    f"{q4} periods; raise 'skip periods' to tell)" + why)
+        return ("quasi-periodic: the section points fill a closed curve without repeating (two "
+                "incommensurate frequencies)" + why)
+    return ("irregular: the section points neither repeat nor lie on a closed curve (chaotic motion, "
+            "or a transient too slow to tell; raise 'skip periods')" + why)
 
 
 def _empty_points() -> dict:
@@ -232,7 +310,10 @@ class FullCurves:
         self._flush_posted = False
         self._t0 = 0.0
         self._n_target = 1
+        self._method = "orbits"
         self._shown = 0
+        self._last_lam = None
+        self._reach = 0.0
         self._running = False
         self._closed = False
         self._section_args = None
@@ -240,6 +321,13 @@ class FullCurves:
                                                                    thread_name_prefix="pendabsorb-full")
         self._build_overlay()
         self._build_section()
+        self.opts.param.watch(self._on_method, ["method"])
+
+    def _on_method(self, event):
+        """A method switch takes that method's default ``points`` unless the student set their own."""
+        old, new = METHODS.get(event.old), METHODS.get(event.new)
+        if old in DEFAULT_POINTS and self.opts.points == DEFAULT_POINTS[old]:
+            self.opts.points = DEFAULT_POINTS[new]
 
     # ------------------------------------------------------------------------------------
     # figures and widgets
@@ -409,28 +497,33 @@ class FullCurves:
         self._clear()
         self.point_log = []
         lim = limits.current()
-        try:
-            if method == "orbits":
-                lim.check(continuation_points=n)
-            else:
-                lim.check(sweep_points=n)
-        except ParameterError as exc:
+        cap = lim.max_continuation_points if method == "orbits" else lim.max_sweep_points
+        if n > cap:
             self.counts["capped"] += 1
-            self.message.object = f"**Not computed (server cap):** {exc}"
+            what, var = (("orbits per continuation (max_continuation_points)", "PENDABSORB_MAX_CONTINUATION_POINTS")
+                         if method == "orbits" else
+                         ("values per sweep direction (max_sweep_points)", "PENDABSORB_MAX_SWEEP_POINTS"))
+            self.message.object = (f"**Not computed:** points = {n} is more than this server allows: at most "
+                                   f"{cap:,} {what}. Lower 'points' (the operator sets the limit with {var}).")
             return
         self.counts["runs"] += 1
         self._run_target = tgt
         self._running = True
         self._t0 = time.monotonic()
         self._n_target = n if method == "orbits" else 2 * n
+        self._method = method
         self._shown = 0
+        self._last_lam = None
+        self._reach = 0.0
         with self._hold():
             self.b_compute.disabled = True
             self.b_cancel.disabled = False
-            self.progress.max = self._n_target
+            # a continuation's point count is not known in advance (folds add orbits): its bar
+            # shows how far along the range it got; a sweep's shows values done of 2n
+            self.progress.max = 1000 if method == "orbits" else self._n_target
             self.progress.value = 0
             self.progress.active = True
-            self.progress_text.object = f"0 / {self._n_target} points, 0.0 s elapsed"
+            self.progress_text.object = self._progress_words(0.0)
             self.message.object = (f"Computing the full equations ({self.opts.method}) over "
                                    f"{tgt.vary} = {tgt.start:.5g} … {tgt.stop:.5g}…")
         self._spawn(self._work, gen, tgt, method, n, self._cancel, lim)
@@ -483,14 +576,14 @@ class FullCurves:
     # ------------------------------------------------------------------------------------
     # the overlay: work (worker thread) and its application (document thread)
     # ------------------------------------------------------------------------------------
-    def _emit(self, gen, cancel, deadline, cap, count, lam, phi, u, stable, branch):
-        """One computed point (worker thread): queue it, then check cancel, the cap and the budget.
+    def _emit(self, gen, cancel, deadline, cap, count, lam, phi, u, stable, branch) -> str | None:
+        """One computed point (worker thread): queue it, then say whether the run must stop.
 
-        ``count`` is the run's one-element point counter.  Raising here unwinds the run (the
-        points already queued are still shown).
+        ``count`` is the run's one-element point counter.  Returns None to go on, or why to stop:
+        ``"cancelled"`` (Cancel, or superseded), ``"budget"`` (compute budget spent), ``"cap"``
+        (the server's continuation cap reached).  The point is queued first: every point
+        computed is shown and counted, so the summary and the progress agree.
         """
-        if cancel.is_set() or gen != self._gen:
-            raise _Cancelled
         self.point_log.append((gen, float(lam), float(phi), float(u), bool(stable)))
         with self._lock:
             self._pending.append((float(lam), float(phi), float(u), bool(stable), branch))
@@ -499,12 +592,24 @@ class FullCurves:
         if post:
             self._post(self._flush, gen)
         count[0] += 1
-        if cap is not None and count[0] >= cap:
-            # folds add steps beyond the requested points: the server's cap still holds
-            raise ParameterError("continuation_points", count[0],
-                                 f"continuation_points <= {cap:,} (max_continuation_points of this server)",
-                                 "the operator sets it with PENDABSORB_MAX_CONTINUATION_POINTS")
-        deadline.check("the full-equation curve")
+        if cancel.is_set() or gen != self._gen:
+            return "cancelled"
+        if deadline.expired:
+            return "budget"
+        if cap is not None and count[0] >= cap:  # folds add steps beyond the requested points
+            return "cap"
+        return None
+
+    def _sym(self) -> str:
+        tgt = self._run_target
+        return SYMBOL.get(tgt.vary, tgt.vary) if tgt else "λ"
+
+    def _progress_words(self, elapsed: float) -> str:
+        """The progress line: orbits so far and where (continuation), or values of 2n (sweep)."""
+        if getattr(self, "_method", "orbits") == "orbits":
+            at = "" if self._last_lam is None else f", at {self._sym()} = {self._last_lam:.4g}"
+            return f"{self._shown} periodic orbits{at}, {elapsed:.1f} s elapsed"
+        return f"{self._shown} / {self._n_target} sweep values (up, then down), {elapsed:.1f} s elapsed"
 
     def _flush(self, gen):
         """Stream the queued points (document thread)."""
@@ -520,17 +625,25 @@ class FullCurves:
         new = {"x": lam.astype(float), "phi": phi.astype(float), "u": u.astype(float),
                "fill": st.astype(float), "stable": st.astype(float), "branch": br.astype(float)}
         self._shown += len(batch)
+        self._last_lam = float(lam[-1])
         self.counts["points_streamed"] += len(batch)
+        tgt = self._run_target
+        if tgt is not None and tgt.stop != tgt.start:
+            frac = np.clip(np.abs(lam - tgt.start) / abs(tgt.stop - tgt.start), 0.0, 1.0)
+            self._reach = max(self._reach, float(frac.max()))
         with self._hold():
             self.points.stream(new)
-            self.progress.value = min(self._shown, self.progress.max)
-            self.progress_text.object = (f"{self._shown} / {self._n_target} points, "
-                                         f"{time.monotonic() - self._t0:.1f} s elapsed")
+            if self._method == "orbits":
+                self.progress.value = int(round(1000 * self._reach))
+            else:
+                self.progress.value = min(self._shown, self.progress.max)
+            self.progress_text.object = self._progress_words(time.monotonic() - self._t0)
 
     def _work(self, gen, tgt: Target, method, n, cancel, lim):
         deadline = lim.deadline()
         t0 = time.monotonic()
-        out = {"target": tgt, "method": method, "result": None, "labels": [], "comparison": None}
+        out = {"target": tgt, "method": method, "result": None, "labels": [], "comparison": None, "stop": None,
+               "budget_s": lim.compute_budget_s, "cap": lim.max_continuation_points}
         try:
             if method == "orbits":
                 out.update(self._work_orbits(gen, tgt, n, cancel, deadline, lim.max_continuation_points))
@@ -538,38 +651,59 @@ class FullCurves:
                 out.update(self._work_sweep(gen, tgt, n, cancel, deadline))
         except _Cancelled:
             out.update(status="cancelled", message="cancelled")
-        except limits.BudgetExceeded as exc:
-            self.counts["capped"] += 1
-            out.update(status="capped", message=f"stopped: {exc}")
+        except limits.BudgetExceeded:
+            out.update(status="capped", stop="budget", message="")
         except ParameterError as exc:
-            if "continuation_points" in str(exc):
-                self.counts["capped"] += 1
-                out.update(status="capped", message=f"stopped: {exc}")
-            else:
-                out.update(status="failed", message=str(exc))
+            out.update(status="failed", message=str(exc))
         except Exception as exc:  # shown in the page, never a silently dead worker
             out.update(status="failed", message=f"internal error: {type(exc).__name__}: {exc}")
+        if out["status"] == "capped":
+            self.counts["capped"] += 1
         out["seconds"] = time.monotonic() - t0
-        if out["status"] in ("done", "cancelled", "capped") and out["result"] is not None and gen == self._gen:
+        if out["status"] in ("done", "cancelled", "capped", "partial") and gen == self._gen:
             out["comparison"] = self._comparison(out)
         self._post(self._finish, gen, out)
 
     def _work_orbits(self, gen, tgt, n, cancel, deadline, cap):
         emit = partial(self._emit, gen, cancel, deadline, cap, [0])
+        stop = []
 
         def on_point(lam, d):
             if cancel.is_set() or gen != self._gen:
+                stop.append("cancelled")
                 return False  # the continuation stops here and returns the branch so far
-            emit(lam, d.get("phi_amp", np.nan), d.get("u_amp", np.nan), d.get("stable", False), 0)
+            why = emit(lam, d.get("phi_amp", np.nan), d.get("u_amp", np.nan), d.get("stable", False), 0)
+            if why is not None:
+                stop.append(why)
+                return False
             return None
 
         br = follow_orbits(tgt.params, model=tgt.model, vary=tgt.vary, start=tgt.start, stop=tgt.stop, points=n,
                            on_point=on_point)
         labels = [(float(br.lam[i]), float(br.phi_amp[i]), ABBREV.get(lab, lab)) for i, lab in br.labels]
-        status = "cancelled" if br.status == "cancelled" else ("done" if br.success else "partial")
-        return {"result": br, "labels": labels, "status": status,
-                "message": f"{len(br)} periodic orbits ({br.n_steps} continuation steps, {br.n_integrations} "
-                           f"integrations); {br.message}"}
+        why = stop[0] if stop else None
+        sym = SYMBOL.get(tgt.vary, tgt.vary)
+        end = f"{sym} = {float(br.lam[-1]):.4g}" if len(br) else ""
+        counts = f"{len(br)} periodic orbits ({br.n_steps} continuation steps, {br.n_integrations} integrations)"
+        # the continuation's own status, said in words (its messages are for logs)
+        if why in ("budget", "cap"):
+            status, words = "capped", ""
+        elif why == "cancelled" or br.status == "cancelled":
+            status, words = "cancelled", f"cancelled at {end}" if end else "cancelled"
+        elif br.success:
+            status, words = "done", f"reached the end of the range at {end}"
+        elif br.status == "start_failed":
+            status, words = "failed", (f"no periodic orbit found at the start of the range, {sym} = {tgt.start:.4g} "
+                                       "(the shooting did not converge there)")
+        elif br.status == "step_too_small":
+            status, words = "partial", (f"the branch could not be followed past {end} (the continuation step "
+                                        "became too small there)")
+        elif br.status == "max_steps":
+            status, words = "partial", f"the continuation used all its steps and stopped at {end}"
+        else:
+            status, words = "partial", f"the branch ended at {end}"
+        return {"result": br, "labels": labels, "status": status, "stop": why,
+                "message": f"{counts}; {words}" if words else counts}
 
     def _work_sweep(self, gen, tgt, n, cancel, deadline):
         emit = partial(self._emit, gen, cancel, deadline, None, [0])
@@ -577,25 +711,33 @@ class FullCurves:
         opts = SweepOptions()
         x = None
         parts = []
-        try:
-            for b, order in enumerate((values, values[::-1])):
-                lam_l, phi_l, u_l, st_l, rp_l = [], [], [], [], []
-                parts.append((lam_l, phi_l, u_l, st_l, rp_l))
-                for lam in order:
-                    # one value per call, the state carried on by hand, so every point can stream
-                    res = sweep(tgt.params, model=tgt.model, vary=tgt.vary, values=[float(lam)], direction="up",
-                                y0=x, options=opts)
-                    p = res.up
-                    x = None if not np.all(np.isfinite(p.states[0])) else p.states[0]
-                    lam_l.append(float(lam))
-                    phi_l.append(float(p.phi_amp[0]))
-                    u_l.append(float(p.u_amp[0]))
-                    st_l.append(bool(p.settled[0]))
-                    rp_l.append(int(p.response_periods[0]))
-                    emit(lam, p.phi_amp[0], p.u_amp[0], p.settled[0], b)
-            status = "done"
-        except _Cancelled:  # keep the points so far: they are shown, and compared below
-            status = "cancelled"
+        why = None
+        for b, order in enumerate((values, values[::-1])):
+            lam_l, phi_l, u_l, st_l, rp_l = [], [], [], [], []
+            parts.append((lam_l, phi_l, u_l, st_l, rp_l))
+            for lam in order:
+                if cancel.is_set() or gen != self._gen:
+                    why = "cancelled"
+                    break
+                # one value per call, the state carried on by hand, so every point can stream
+                res = sweep(tgt.params, model=tgt.model, vary=tgt.vary, values=[float(lam)], direction="up",
+                            y0=x, options=opts)
+                p = res.up
+                x = None if not np.all(np.isfinite(p.states[0])) else p.states[0]
+                lam_l.append(float(lam))
+                phi_l.append(float(p.phi_amp[0]))
+                u_l.append(float(p.u_amp[0]))
+                st_l.append(bool(p.settled[0]))
+                rp_l.append(int(p.response_periods[0]))
+                why = emit(lam, p.phi_amp[0], p.u_amp[0], p.settled[0], b)
+                if why is not None:
+                    break
+            if why is not None:
+                break
+        status = {"cancelled": "cancelled", "budget": "capped"}.get(why, "done")
+        # a jump (and the fold it stands for) only from both passes complete over the same values:
+        # a pass cut short ends anywhere, and its last step is no jump
+        complete = status == "done" and len(parts) == 2 and all(len(q[0]) == n for q in parts)
         branches, labels = [], []
         for b, (lam_l, phi_l, u_l, st_l, rp_l) in enumerate(parts):
             if not lam_l:
@@ -604,29 +746,37 @@ class FullCurves:
             if j is None:
                 branches.append(_SweepAsBranch(lam_l, phi_l, u_l, st_l))
             else:
-                # two pieces, so the comparison never interpolates across the jump; the jump (the
+                # two pieces, so the comparison never interpolates across the step; a jump (the
                 # last point before it) stands for the fold the sweep fell off
-                branches.append(_SweepAsBranch(lam_l[:j + 1], phi_l[:j + 1], u_l[:j + 1], st_l[:j + 1], [j]))
+                folds = [j] if complete else []
+                branches.append(_SweepAsBranch(lam_l[:j + 1], phi_l[:j + 1], u_l[:j + 1], st_l[:j + 1], folds))
                 branches.append(_SweepAsBranch(lam_l[j + 1:], phi_l[j + 1:], u_l[j + 1:], st_l[j + 1:]))
-                labels.append((float(lam_l[j]), float(phi_l[j]), "jump ↑" if b == 0 else "jump ↓"))
+                if complete:
+                    labels.append((float(lam_l[j]), float(phi_l[j]), "jump ↑" if b == 0 else "jump ↓"))
             rp = np.asarray(rp_l)
             for i in np.flatnonzero((rp[1:] == 2) & (rp[:-1] == 1)):
                 labels.append((float(lam_l[i + 1]), float(phi_l[i + 1]), "PD"))
-        n_done = sum(len(p[0]) for p in parts)
-        n_set = sum(int(np.sum(p[3])) for p in parts)
-        message = (f"{n_done} of {2 * n} sweep points (up, then down), {n_set} settled" +
-                   ("; cancelled" if status == "cancelled" else ""))
-        return {"result": branches, "labels": labels, "status": status, "message": message}
+        n_done = sum(len(q[0]) for q in parts)
+        n_set = sum(int(np.sum(q[3])) for q in parts)
+        message = f"{n_done} of {2 * n} sweep values (up, then down), {n_set} settled"
+        if status == "cancelled":
+            message += "; cancelled, so no jump is marked (that needs both passes complete)"
+        return {"result": branches, "labels": labels, "status": status, "stop": why, "message": message}
 
     def _comparison(self, out) -> dict | None:
         """``compare_with_mst`` against each branch of the MST curve on the page (worker thread)."""
         curve = self._mst_curve()
         tgt = out["target"]
-        if curve is None or getattr(curve, "vary", tgt.vary) != tgt.vary or not getattr(curve, "branches", None):
-            return None
         full = out["result"]
+        if curve is None or not getattr(curve, "branches", None):
+            out["why_not"] = "no multiple-scales curve on the page to compare with (yet)"
+            return None
+        if getattr(curve, "vary", tgt.vary) != tgt.vary:
+            out["why_not"] = "the multiple-scales curve on the page is drawn against another parameter"
+            return None
         refine = out["method"] == "orbits"
-        if refine and len(full) < 2:
+        if full is None or (refine and len(full) < 2) or (not refine and not full):
+            out["why_not"] = "too few full-equation points to compare with the multiple-scales curve"
             return None
         comps = []
         for b in curve.branches:
@@ -636,6 +786,7 @@ class FullCurves:
             except Exception:  # a comparison that fails leaves the overlay as it is
                 continue
         if not comps:
+            out["why_not"] = "the comparison with the multiple-scales curve failed on these points"
             return None
         gaps = [c["max_rel_gap"] for c in comps if c["n_compared"]]
         worst = max(comps, key=lambda c: c["max_rel_gap"] if c["n_compared"] else -1.0)
@@ -653,11 +804,11 @@ class FullCurves:
         if gen != self._gen or self.last is None:
             return
         self.last["comparison"] = comp
-        self.discrepancy.object = self._discrepancy_text(comp)
+        self.discrepancy.object = self._discrepancy_text(comp, self.last.get("why_not"))
 
-    def _discrepancy_text(self, comp) -> str:
+    def _discrepancy_text(self, comp, why_not=None) -> str:
         if comp is None:
-            return "Discrepancy to the multiple-scales curve: no MST branch to compare with (yet)."
+            return f"Full equations vs multiple scales: not compared: {why_not or 'nothing to compare yet'}."
         tgt = self._run_target or (self.last or {}).get("target")
         v = tgt.vary if tgt else "λ"
         gap = comp["max_rel_gap"]
@@ -688,15 +839,28 @@ class FullCurves:
             self.progress.active = False
             if out["status"] == "done":
                 self.progress.value = self.progress.max
-            word = {"done": "done", "cancelled": "cancelled", "capped": "stopped at a server cap",
+            elif self._method == "orbits" and out["status"] == "partial":
+                self.progress.value = int(round(1000 * self._reach))
+            word = {"done": "done", "cancelled": "cancelled", "capped": "stopped at the server's limit",
                     "partial": "done (branch ended early)", "failed": "failed"}.get(out["status"], out["status"])
-            self.progress_text.object = (f"{self._shown} / {self._n_target} points, {out['seconds']:.1f} s elapsed "
-                                         f"— {word}")
-            kept = " The points computed so far are kept." if out["status"] in ("cancelled", "capped") else ""
+            self.progress_text.object = f"{self._progress_words(out['seconds'])} — {word}"
+            n = self._shown
+            if out["status"] == "capped":
+                if out.get("stop") == "cap":
+                    why = (f"stopped after {out['cap']:,} orbits, the server's limit on continuation steps per "
+                           f"request; the {n} points so far are kept")
+                else:
+                    why = (f"stopped after {out['budget_s']:g} s, the server's compute budget per request; the "
+                           f"{n} points so far are kept (lower 'points', or ask the operator to raise the budget)")
+                text = f"{out['message']}; {why}" if out.get("message") else why
+            elif out["status"] == "cancelled":
+                text = f"{out['message']}; the {n} points so far are kept"
+            else:
+                text = out["message"]
             prefix = "**Full equations:**" if out["status"] != "failed" else "**Full equations failed:**"
-            self.message.object = f"{prefix} {out['message']}.{kept}"
+            self.message.object = f"{prefix} {text}."
             if out["status"] != "failed":
-                self.discrepancy.object = self._discrepancy_text(out["comparison"])
+                self.discrepancy.object = self._discrepancy_text(out["comparison"], out.get("why_not"))
 
     # ------------------------------------------------------------------------------------
     # Poincaré section and spectrum
