@@ -232,3 +232,12 @@ def test_compute_budget_stops_a_run_with_a_message_and_is_not_cached(monkeypatch
     assert service.cached(req) is None
     monkeypatch.setenv("PENDABSORB_COMPUTE_BUDGET_S", "86400")
     assert service.run(req).status == "ok"
+
+
+def test_a_too_long_run_is_refused_with_the_cap_in_force(monkeypatch):
+    """t_end = 1e9 beyond both the hard bound (1e5 s) and this server's cap: the message names the
+    cap the operator set, not the hard bound (a student reads the number and tries it)."""
+    monkeypatch.setenv("PENDABSORB_MAX_T_END", "5000")
+    with pytest.raises(ParameterError) as info:
+        svc.RunRequest(Parameters(), t_end=1e9)
+    assert "5000" in str(info.value) and "1e+05" not in str(info.value) and "1e5" not in str(info.value)

@@ -242,12 +242,20 @@ class RunRequest:
 
     def __post_init__(self):
         _check_model(self.model)
-        if not (isinstance(self.t_end, (int, float)) and math.isfinite(self.t_end) and 0 < self.t_end <= 1e5):
-            raise ParameterError("t_end", self.t_end, "0 < t_end <= 1e5 s")
-        if not (isinstance(self.points, (int, np.integer)) and 2 <= self.points <= 200_000):
-            raise ParameterError("points", self.points, "an integer in [2, 200000]")
-        # the operator's caps of a shared server (PENDABSORB_MAX_T_END, ...), named when hit
-        limits.current().check(t_end=self.t_end, points=self.points)
+        # the operator's caps of a shared server (PENDABSORB_MAX_T_END, ...) come first, so a value
+        # beyond both is refused with the bound in force on this server, not the hard one
+        caps = limits.current()
+        max_t_end = min(1e5, caps.max_t_end)
+        max_points = min(200_000, caps.max_points)
+        if not (isinstance(self.t_end, (int, float)) and math.isfinite(self.t_end) and 0 < self.t_end):
+            raise ParameterError("t_end", self.t_end, f"0 < t_end <= {max_t_end:g} s")
+        if not (isinstance(self.points, (int, np.integer)) and 2 <= self.points):
+            raise ParameterError("points", self.points, f"an integer in [2, {max_points}]")
+        caps.check(t_end=self.t_end, points=self.points)
+        if self.t_end > 1e5:
+            raise ParameterError("t_end", self.t_end, f"0 < t_end <= {max_t_end:g} s")
+        if self.points > 200_000:
+            raise ParameterError("points", self.points, f"an integer in [2, {max_points}]")
         if not (0 < self.rtol < 1):
             raise ParameterError("rtol", self.rtol, "0 < rtol < 1")
         if not (0 < self.atol < 1):
