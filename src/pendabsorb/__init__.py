@@ -7,8 +7,14 @@ The integrator (and with it numba, ~0.15-0.3 s to import) loads on first use of
 -- ``pendabsorb serve`` above all, whose port should open at once -- starts without it.
 """
 
-from .errors import ParameterError, PendabsorbError
-from .parameters import MODEL_NOTES, MODELS, Parameters, Reduced, Scaled
+from .numba_cache import ensure_writable_cache
+
+# before any module imports numba: with no writable cache directory every cached kernel fails to
+# compile ("no locator available"); fall back to a private temporary cache (pendabsorb.numba_cache)
+ensure_writable_cache()
+
+from .errors import ParameterError, PendabsorbError  # noqa: E402
+from .parameters import MODEL_NOTES, MODELS, Parameters, Reduced, Scaled  # noqa: E402
 
 _LAZY = {"SimulationOptions": "integrate", "Trajectory": "integrate", "simulate": "integrate"}
 

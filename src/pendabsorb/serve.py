@@ -53,6 +53,7 @@ log = logging.getLogger("pendabsorb.serve")
 
 FULL_PATH = "/full"
 _ORIGIN_RE = re.compile(r"^(\*|[A-Za-z0-9.\-\[\]:*]+)$")
+_FRAMER_RE = re.compile(r"^https?://[A-Za-z0-9.\-*]+(:\d{1,5})?$")
 _SCHED_RE = re.compile(r"^(tcp|tls|inproc|ucx)://[A-Za-z0-9.\-_\[\]:]+$")
 
 
@@ -105,6 +106,9 @@ class ServeOptions:
         Panel OAuth provider (``github``, ``google``, ``azure``, ``gitlab``, ``okta``, ``generic``, ...);
         its key, secret and cookie secret come from Panel's ``PANEL_OAUTH_*`` / ``PANEL_COOKIE_SECRET``
         variables only, never from the command line (where ``ps`` would show them).
+    frame_ancestors : tuple of str
+        Origins (``https://lms.example.org``) allowed to show the lab in a frame, beyond the lab
+        itself (CSP ``frame-ancestors``); none by default.
     """
 
     app: str | None = None
@@ -121,6 +125,7 @@ class ServeOptions:
     use_xheaders: bool = False
     dask_scheduler: str | None = None
     oauth_provider: str | None = None
+    frame_ancestors: tuple[str, ...] = ()
     title: str = field(default="pendabsorb lab")
 
     def __post_init__(self):
@@ -163,6 +168,12 @@ class ServeOptions:
                 raise ParameterError("--oauth-provider", self.oauth_provider,
                                      "a Panel OAuth provider name, e.g. github")
             set_("oauth_provider", prov or None)
+        framers = tuple(f.strip() for f in self.frame_ancestors if f.strip())
+        for f in framers:
+            if not _FRAMER_RE.match(f):
+                raise ParameterError("--frame-ancestors", f, "an origin such as https://lms.example.org (scheme and "
+                                     "host, optional :port, no path)")
+        set_("frame_ancestors", framers)
         if self.app is not None:
             p = Path(self.app)
             if p.suffix != ".py" or not p.is_file():
@@ -207,6 +218,7 @@ _ENV = {
     "PENDABSORB_USE_XHEADERS": "use_xheaders",
     "PENDABSORB_DASK_SCHEDULER": "dask_scheduler",
     "PENDABSORB_OAUTH_PROVIDER": "oauth_provider",
+    "PENDABSORB_FRAME_ANCESTORS": "frame_ancestors",
 }
 _TRUE = ("1", "true", "yes", "on")
 _FALSE = ("0", "false", "no", "off", "")
@@ -229,7 +241,7 @@ def options_from_env(environ: Mapping[str, str] | None = None, **overrides) -> S
         raw = env.get(var)
         if raw is None:
             continue
-        if name == "allow_websocket_origin":
+        if name in ("allow_websocket_origin", "frame_ancestors"):
             values[name] = tuple(o for o in raw.split(",") if o.strip())
         elif name == "use_xheaders":
             r = raw.strip().lower()
@@ -245,7 +257,7 @@ def options_from_env(environ: Mapping[str, str] | None = None, **overrides) -> S
             raise ParameterError(k, v, "one of " + ", ".join(sorted(names)))
         if v is None:
             continue
-        if k == "allow_websocket_origin":
+        if k in ("allow_websocket_origin", "frame_ancestors"):
             v = tuple(v)
         values[k] = v
     try:
@@ -284,23 +296,69 @@ def find_app(explicit: str | None = None) -> str:
 class SessionGauge:
     """Live-session count shared by forked workers: one slot per worker in shared memory.
 
-    Each worker writes only its own slot (Tornado's task id), so no lock is needed and a
-    worker restarted after a crash starts its slot afresh at 0.
+    Each worker writes only its own slot (Tornado's task id), and a worker restarted after a
+    crash starts its slot afresh at 0.  A page load *reserves* its place (:meth:`reserve`) under
+    a lock shared by the workers, before its session is built, so a class arriving together
+    cannot overshoot the cap: workers that read the total at the same moment would otherwise
+    admit one visitor each beyond it.  The session's creation then takes the reservation over
+    (:meth:`created`), and a reservation whose session never came (a failed build) lapses
+    after ``pending_s``.
     """
 
-    def __init__(self, slots: int):
+    def __init__(self, slots: int, pending_s: float = 60.0):
+        import multiprocessing
         from multiprocessing.sharedctypes import RawArray, RawValue
 
         self._slots = RawArray(ctypes.c_long, max(1, slots))
         self.stopping = RawValue(ctypes.c_int, 0)
+        self._lock = multiprocessing.get_context("fork").Lock()
         self._slot = 0
+        self._pending: list[float] = []  # this worker's reservations (monotonic times), oldest first
+        self.pending_s = pending_s
+        self.live: set[str] = set()  # ids of this worker's sessions
 
     def bind(self, slot: int) -> None:
         self._slot = slot
         self._slots[slot] = 0
+        self._pending = []
+        self.live = set()
 
     def add(self, n: int) -> None:
         self._slots[self._slot] = max(0, self._slots[self._slot] + n)
+
+    def _lapse(self, now: float) -> None:
+        while self._pending and now - self._pending[0] > self.pending_s:
+            self._pending.pop(0)
+            self.add(-1)
+
+    def reserve(self, cap: int, clock=None) -> bool:
+        """Take a place for a page load if fewer than ``cap`` are taken (live + reserved), atomically
+        across workers; ``False`` when the lab is full."""
+        import time
+
+        now = (clock or time.monotonic)()
+        with self._lock:
+            self._lapse(now)
+            if self.total >= cap:
+                return False
+            self.add(1)
+            self._pending.append(now)
+            return True
+
+    def created(self, session_id: str | None = None) -> None:
+        """A session was built: it takes over a reservation of this worker, or takes a place of its own."""
+        with self._lock:
+            if self._pending:
+                self._pending.pop(0)
+            else:
+                self.add(1)
+        if session_id:
+            self.live.add(session_id)
+
+    def destroyed(self, session_id: str | None = None) -> None:
+        with self._lock:
+            self.add(-1)
+        self.live.discard(session_id)
 
     @property
     def total(self) -> int:
@@ -490,16 +548,41 @@ def _trim_soon(delay_s: float = 2.0) -> None:
     _gc_state["trim"] = loop.call_later(delay_s, trim)
 
 
+def _websocket_session_id(request) -> str | None:
+    """The session id a websocket upgrade request asks for (from its token), or ``None`` for a page load."""
+    path = getattr(request, "path", "") or ""
+    if not path.endswith("/ws"):
+        return None
+    from bokeh.util.token import get_session_id
+
+    headers = getattr(request, "headers", {}) or {}
+    proto = headers.get("Sec-Websocket-Protocol") or headers.get("Sec-WebSocket-Protocol") or ""
+    parts = [p.strip() for p in str(proto).split(",")]
+    token = parts[1] if len(parts) == 2 and parts[0] == "bokeh" else ""
+    try:
+        return get_session_id(token) if token else ""
+    except Exception:  # noqa: BLE001 - a forged token: Bokeh refuses the connection itself
+        return ""
+
+
 def _install_session_gate(opts: ServeOptions, gauge: SessionGauge) -> None:
-    """Count sessions and refuse new page loads beyond ``max_sessions`` (before any is built)."""
+    """Count sessions and refuse new page loads beyond ``max_sessions`` (before any is built).
+
+    Panel runs the authorize callback for the page *and again for its websocket* (so that a token
+    cannot open an app its user may not see).  The websocket of a session admitted at its page
+    load is always let through: counting it again refused the connections of visitors admitted
+    together once the cap was reached by their own sessions (a class arriving at once got 3-4 of
+    5 places).  A websocket naming a session this worker does not hold (a token kept past its
+    session's idle clean-up would rebuild it) needs a free place like a page load.
+    """
     import panel as pn
 
     def created(session_context):
-        gauge.add(1)
+        gauge.created(getattr(session_context, "id", None))
         _sessions_grew()
 
     def destroyed(session_context):
-        gauge.add(-1)
+        gauge.destroyed(getattr(session_context, "id", None))
         _trim_soon()
 
     pn.state.on_session_created(created)
@@ -508,16 +591,409 @@ def _install_session_gate(opts: ServeOptions, gauge: SessionGauge) -> None:
     previous = pn.config.authorize_callback  # an operator's OAuth rule, if any, still applies
 
     def authorize(user_info, path):
-        if gauge.total >= opts.max_sessions:
-            return FULL_PATH
-        if previous is None:
-            return True
-        import inspect
+        if previous is not None:
+            import inspect
 
-        n = len(inspect.signature(previous).parameters)
-        return previous(user_info) if n == 1 else previous(user_info, path)
+            n = len(inspect.signature(previous).parameters)
+            ok = previous(user_info) if n == 1 else previous(user_info, path)
+            if not ok or isinstance(ok, str):
+                return ok
+        doc = pn.state.curdoc
+        ctx = getattr(doc, "session_context", None) if doc is not None else None
+        request = getattr(ctx, "request", None) if ctx is not None else None
+        sid = _websocket_session_id(request) if request is not None else None
+        if sid and sid in gauge.live:
+            return True
+        # a page load, or a websocket that would build its session: that creation takes the place over
+        return True if gauge.reserve(opts.max_sessions) else FULL_PATH
 
     pn.config.authorize_callback = authorize
+
+
+# ---- web hardening: headers, /components, /readiness, logins, logs ----------------------------
+SERVER_HEADER = "pendabsorb"
+COMPONENT_MODULES = ("panel", "bokeh", "panel_material_ui", "pendabsorb")  # what the page loads from /components
+
+
+def security_headers(opts: ServeOptions) -> dict:
+    """Headers sent with every HTTP response (see README: Running the lab for a class).
+
+    ``frame-ancestors`` stops other sites from framing the lab (click-jacking) unless the operator
+    names them (``--frame-ancestors``); ``X-Frame-Options`` says the same to older browsers, which
+    cannot list other origins, so it is left out when some are named.  Scripts and styles are not
+    restricted: Bokeh's page is built by inline scripts.
+    """
+    framers = " ".join(("'self'",) + opts.frame_ancestors)
+    h = {"Content-Security-Policy": f"frame-ancestors {framers}",
+         "X-Content-Type-Options": "nosniff",
+         "Referrer-Policy": "same-origin",
+         "Server": SERVER_HEADER}
+    if not opts.frame_ancestors:
+        h["X-Frame-Options"] = "SAMEORIGIN"
+    return h
+
+
+def _make_header_transform(opts: ServeOptions):
+    from tornado.web import OutputTransform
+
+    headers = security_headers(opts)
+
+    class SecurityHeaders(OutputTransform):
+        """Adds :func:`security_headers` to every response (and replaces Tornado's versioned ``Server``)."""
+
+        def transform_first_chunk(self, status_code, hdrs, chunk, finishing):
+            for k, v in headers.items():
+                hdrs[k] = v
+            return status_code, hdrs, chunk
+
+    return SecurityHeaders
+
+
+def _make_components_handler():
+    """Panel's ``/components`` route, behind the login when one is configured, for the page's own packages.
+
+    Panel >= 1.9.6 no longer imports the module named in the URL (it looks it up in ``sys.modules``);
+    this also limits the route to the packages the page loads resources from, and runs the login
+    check Panel's static-file routes run, which its ``/components`` route skipped.
+    """
+    from panel.io.server import AuthenticatedStaticFileHandler, ComponentResourceHandler
+    from tornado.web import HTTPError
+
+    class GuardedComponentHandler(AuthenticatedStaticFileHandler, ComponentResourceHandler):
+        def parse_url_path(self, path: str) -> str:
+            top = path.split("/", 1)[0].split(".", 1)[0]
+            if top not in COMPONENT_MODULES:
+                raise HTTPError(404)
+            return super().parse_url_path(path)
+
+        def write_error(self, status_code, **kwargs):  # no traceback page, whatever went wrong
+            self.set_header("Content-Type", "text/plain; charset=utf-8")
+            self.finish(f"{status_code}\n")
+
+        def log_exception(self, typ, value, tb):
+            if isinstance(value, HTTPError):
+                return
+            log.error("components: %s: %s", typ.__name__, _short(str(value)))
+
+    return GuardedComponentHandler
+
+
+class ReadinessProbe:
+    """Whether this process can serve a page: the numba kernels load and the app builds a document.
+
+    ``/liveness`` only says the process answers; a server whose kernels cannot compile (no
+    writable numba cache) or whose app raises answered it while every page was blank.  The probe
+    runs once per process on the first ``/readiness`` request (a tiny integration in a thread, and
+    one document built from the app on the event loop, not counted as a session); a success is
+    kept for the life of the process (code and kernels do not change under it), a failure is
+    retried at most every ``retry_s`` seconds.
+    """
+
+    def __init__(self, retry_s: float = 5.0):
+        self.retry_s = retry_s
+        self.ok = False
+        self.reason = "not checked yet"
+        self._last = -1e9
+        self._running = None
+
+    @staticmethod
+    def _kernels() -> None:
+        from . import Parameters, simulate
+
+        traj = simulate(Parameters(), t_end=0.05, points=3)
+        if len(traj.t) != 3:
+            raise RuntimeError("the integrator returned no samples")
+
+    @staticmethod
+    def _build(application) -> None:
+        from panel.io.document import _cleanup_doc
+        from panel.io.session import generate_session
+
+        session = generate_session(application)
+        doc = session.document
+        try:
+            failed = [h for h in application.handlers if getattr(h, "failed", False)]
+            if failed:
+                raise RuntimeError(_short(str(getattr(failed[0], "error", "") or "the app failed to build")))
+            if not doc.roots:
+                raise RuntimeError("the app built an empty page")
+        finally:
+            _cleanup_doc(doc, destroy=True)
+
+    async def check(self, application) -> tuple[bool, str]:
+        import asyncio
+        import time
+
+        if self.ok:
+            return True, "ready"
+        if self._running is not None:
+            return await asyncio.shield(self._running)
+        if time.monotonic() - self._last < self.retry_s:
+            return False, self.reason
+        self._running = asyncio.ensure_future(self._run(application))
+        try:
+            return await asyncio.shield(self._running)
+        finally:
+            self._running = None
+
+    async def _run(self, application) -> tuple[bool, str]:
+        import asyncio
+        import time
+
+        try:
+            await asyncio.get_running_loop().run_in_executor(None, self._kernels)
+            self._build(application)
+            self.ok, self.reason = True, "ready"
+        except Exception as exc:  # noqa: BLE001 - any failure means "not ready", said in one line
+            self.ok, self.reason = False, _short(f"{type(exc).__name__}: {exc}")
+            log.error("readiness: not ready: %s", self.reason)
+        self._last = time.monotonic()
+        return self.ok, self.reason
+
+
+def _make_readiness_handler():
+    import json
+
+    from tornado import web
+
+    class ReadinessHandler(web.RequestHandler):
+        """``/readiness``: 200 ``{"ready": true}`` when :class:`ReadinessProbe` passes, else 503 with the reason."""
+
+        def initialize(self, probe):
+            self.probe = probe
+
+        async def get(self):
+            contexts = list(getattr(self.application, "_applications", {}).values())
+            if not contexts:
+                ok, why = False, "no application"
+            else:
+                ok, why = await self.probe.check(contexts[0].application)
+            self.set_status(200 if ok else 503)
+            self.set_header("Cache-Control", "no-store")
+            self.set_header("Content-Type", "application/json")
+            self.write(json.dumps({"ready": ok, "reason": why}))
+
+    return ReadinessHandler
+
+
+class LoginThrottle:
+    """Failed logins per address: after ``free`` failures, each further failure locks the address out
+    for ``2**(n - free)`` s (at most ``max_s``); a success clears it.  Per process, bounded in size."""
+
+    def __init__(self, free: int = 5, max_s: float = 300.0, size: int = 10_000, clock=None):
+        import time
+
+        self.free, self.max_s, self.size = free, max_s, size
+        self.clock = clock or time.monotonic
+        self._seen: dict[str, tuple[int, float]] = {}  # address -> (failures, locked until)
+
+    def wait(self, addr: str) -> float:
+        n, until = self._seen.get(addr, (0, 0.0))
+        return max(0.0, until - self.clock())
+
+    def record(self, addr: str, ok: bool) -> None:
+        if ok:
+            self._seen.pop(addr, None)
+            return
+        n, _ = self._seen.pop(addr, (0, 0.0))
+        n += 1
+        until = self.clock() + min(2.0 ** (n - self.free), self.max_s) if n >= self.free else 0.0
+        self._seen[addr] = (n, until)
+        while len(self._seen) > self.size:  # oldest first (dicts keep insertion order)
+            self._seen.pop(next(iter(self._seen)))
+
+
+def _make_basic_auth_provider(use_xheaders: bool):
+    """Panel's basic-auth provider with a login form that carries an XSRF token, cookies marked
+    SameSite (and Secure over TLS), and failed logins slowed per address (:class:`LoginThrottle`)."""
+    from panel.auth import BasicAuthProvider, BasicLoginHandler
+
+    throttle = LoginThrottle()
+
+    class LabLoginHandler(BasicLoginHandler):
+        def write(self, chunk):
+            if isinstance(chunk, str) and "<form" in chunk and 'name="_xsrf"' not in chunk:
+                head, sep, tail = chunk.partition("<form")
+                tag_end = tail.index(">") + 1
+                chunk = head + sep + tail[:tag_end] + self.xsrf_form_html() + tail[tag_end:]
+            return super().write(chunk)
+
+        def set_cookie(self, name, value, *args, **kwargs):
+            kwargs.setdefault("samesite", "Lax")
+            kwargs.setdefault("httponly", name != "_xsrf")
+            if self.request.protocol == "https":
+                kwargs["secure"] = True
+            return super().set_cookie(name, value, *args, **kwargs)
+
+        def post(self):
+            wait = throttle.wait(self.request.remote_ip)
+            if wait > 0:
+                self.set_status(429)
+                self.set_header("Retry-After", str(int(wait) + 1))
+                self.set_header("Content-Type", "text/plain; charset=utf-8")
+                self.finish(f"Too many failed logins from this address: try again in {int(wait) + 1} s.\n")
+                return
+            return super().post()
+
+        def _validate(self, username, password):
+            ok = bool(super()._validate(username, password))
+            throttle.record(self.request.remote_ip, ok)
+            if not ok:
+                log.warning("failed login from %s", self.request.remote_ip)
+            return ok
+
+    class LabBasicAuthProvider(BasicAuthProvider):
+        @property
+        def login_handler(self):
+            LabLoginHandler._login_endpoint = self._login_endpoint
+            LabLoginHandler._login_template = self._login_template
+            return LabLoginHandler
+
+    return LabBasicAuthProvider
+
+
+# ---- logs: one short line per rejected browser message, tracebacks only for the server's faults ----
+LOG_LINE_MAX = 2000  # characters of one log message
+VALUE_MAX = 200  # characters of a rejected value shown in the log
+REJECTS_PER_CONNECTION = 20  # rejected messages within REJECT_WINDOW_S that close a connection
+REJECT_WINDOW_S = 10.0
+
+
+def _short(text: str, n: int = VALUE_MAX) -> str:
+    text = str(text)
+    return text if len(text) <= n else f"{text[:n]}... ({len(text):,} characters)"
+
+
+def _install_log_limits() -> None:
+    """Cap every log record's message (``LOG_LINE_MAX``) and each traceback line (300 characters).
+
+    A browser can send a 1 MiB string; Bokeh's own log lines quote the message and the error, each
+    holding it: ten such messages grew the log by 63 MB.  Applied to every record, whoever logs it.
+    """
+    import traceback
+
+    old = logging.getLogRecordFactory()
+    if getattr(old, "_pendabsorb", False):
+        return
+
+    def factory(*args, **kwargs):
+        rec = old(*args, **kwargs)
+        try:
+            text = rec.getMessage()
+        except Exception:  # noqa: BLE001 - a bad format string is the logger's business
+            return rec
+        if len(text) > LOG_LINE_MAX:
+            rec.msg, rec.args = _short(text, LOG_LINE_MAX), ()
+        if rec.exc_info and rec.exc_info[1] is not None and not rec.exc_text:
+            lines = "".join(traceback.format_exception(*rec.exc_info)).rstrip("\n").splitlines()
+            rec.exc_text = "\n".join(_short(line, 300) for line in lines)
+        return rec
+
+    factory._pendabsorb = True
+    logging.setLogRecordFactory(factory)
+
+
+def _server_fault(exc: BaseException) -> bool:
+    """Whether an error handling a browser's message is this server's own fault -- this package's or
+    the app's code in the traceback -- rather than a message Bokeh refused (validation,
+    deserialization, an unknown event or reference, however Bokeh words it)."""
+    tb = exc.__traceback__
+    here = str(Path(__file__).resolve().parent)
+    me = str(Path(__file__).resolve())
+    while tb is not None:
+        fn = tb.tb_frame.f_code.co_filename
+        if (fn.startswith(here) and fn != me) or fn.endswith("app.py"):
+            return True
+        tb = tb.tb_next
+    return False
+
+
+def _note_reject(connection) -> None:
+    """Count a rejected message on its connection; close the connection beyond the rate limit."""
+    import time
+
+    now = time.monotonic()
+    times = getattr(connection, "_pendabsorb_rejects", None)
+    if times is None:
+        times = []
+        connection._pendabsorb_rejects = times
+    times.append(now)
+    while times and now - times[0] > REJECT_WINDOW_S:
+        times.pop(0)
+    if len(times) > REJECTS_PER_CONNECTION:
+        sock = getattr(connection, "_socket", None)
+        log.warning("closing a browser connection: %d rejected messages in %g s", len(times), REJECT_WINDOW_S)
+        if sock is not None:
+            sock.close(1008, "too many rejected messages")
+
+
+def _install_message_guard() -> None:
+    """Bokeh's message handler, logging a rejected browser message once, briefly, without traceback.
+
+    Bokeh logged each failed PATCH-DOC with the whole message, the error and a traceback (about six
+    copies of a 1 MiB value); now a value Bokeh refuses is one warning line with the value cut at
+    ``VALUE_MAX`` characters, the error sent back to the browser is cut too, and a connection
+    sending more than ``REJECTS_PER_CONNECTION`` rejected messages in ``REJECT_WINDOW_S`` is
+    closed.  Errors raised by this server's own code keep their traceback (log lines capped).
+    """
+    from bokeh.protocol.exceptions import ProtocolError
+    from bokeh.server.protocol_handler import ProtocolHandler
+
+    if getattr(ProtocolHandler.handle, "_pendabsorb", False):
+        return
+
+    async def handle(self, message, connection):
+        handler = self._handlers.get(message.msgtype)
+        if handler is None:
+            raise ProtocolError(f"{_short(message.msgtype, 40)} message not expected on server")
+        try:
+            return await handler(message, connection)
+        except Exception as exc:  # noqa: BLE001 - what Bokeh's own handler catches, logged better
+            text = _short(f"{type(exc).__name__}: {exc}")
+            if _server_fault(exc):
+                log.error("error handling a %s message: %s", message.msgtype, text, exc_info=True)
+            else:
+                log.warning("rejected a %s message from a browser: %s", message.msgtype, text)
+                _note_reject(connection)
+            return connection.error(message, text)
+
+    handle._pendabsorb = True
+    ProtocolHandler.handle = handle
+
+    class RefusedWebsocket(logging.Filter):
+        """Tornado's "Uncaught exception" for a websocket Bokeh refused in ``open`` (a forged, garbled
+        or expired token: ProtocolError, KeyError, UnicodeDecodeError, ...): one line, no traceback."""
+
+        def filter(self, record):
+            exc = record.exc_info[1] if record.exc_info else None
+            if exc is None or not str(record.msg).startswith("Uncaught exception"):
+                return True
+            try:
+                text = record.getMessage()
+            except Exception:  # noqa: BLE001
+                return True
+            if " /ws" in text.split("\n", 1)[0] and not _server_fault(exc):
+                record.msg, record.args = "refused a websocket: %s", (_short(f"{type(exc).__name__}: {exc}"),)
+                record.exc_info = record.exc_text = None
+                record.levelno, record.levelname = logging.WARNING, "WARNING"
+            return True
+
+    logging.getLogger("tornado.application").addFilter(RefusedWebsocket())
+
+    class UnparsedMessage(logging.Filter):
+        """Bokeh's "Unhandled exception receiving a message" (frames that are not a Bokeh message, e.g.
+        a header that is not JSON): one line, no traceback; Bokeh closes the connection itself."""
+
+        def filter(self, record):
+            if str(record.msg).startswith("Unhandled exception receiving a message"):
+                exc = record.exc_info[1] if record.exc_info else None
+                record.msg, record.args = "refused a websocket frame that is not a Bokeh message: %s", (
+                    _short(f"{type(exc).__name__}: {exc}" if exc is not None else "?"),)
+                record.exc_info = record.exc_text = None
+                record.levelno, record.levelname = logging.WARNING, "WARNING"
+            return True
+
+    logging.getLogger("bokeh.server.views.ws").addFilter(UnparsedMessage())
 
 
 # ---- process control --------------------------------------------------------------------------
@@ -714,7 +1190,10 @@ def serve(opts: ServeOptions) -> int:
         If no app file is found.
     """
     _collect_less()
+    _install_log_limits()
     from panel.io.server import get_server
+
+    _install_message_guard()
 
     app_path = find_app(opts.app)
     for w in opts.warnings():
@@ -787,7 +1266,12 @@ def serve(opts: ServeOptions) -> int:
 
 def _auth_kwargs(opts: ServeOptions) -> dict:
     """Panel's OAuth / basic-auth settings: provider from the option or PANEL_OAUTH_PROVIDER,
-    secrets from Panel's own environment variables (read by ``panel.config``)."""
+    secrets from Panel's own environment variables (read by ``panel.config``).
+
+    Basic auth without ``PANEL_COOKIE_SECRET`` failed every request with a 500 ("You must define
+    the 'cookie_secret' setting"): a secret is made for this start instead (before the workers
+    fork, so all share it), and one line says so -- logins then end when the server restarts.
+    """
     from panel.auth import AUTH_PROVIDERS
     from panel.config import config
 
@@ -800,12 +1284,24 @@ def _auth_kwargs(opts: ServeOptions) -> dict:
                                  "Panel signs its login cookies with it")
         return {"oauth_provider": provider}
     if config.basic_auth:
-        return {"basic_auth": config.basic_auth}
+        if not config.cookie_secret:
+            config.cookie_secret = secrets.token_urlsafe(32)
+            print("pendabsorb serve: PANEL_BASIC_AUTH is set without PANEL_COOKIE_SECRET: using a secret made for "
+                  "this start (logins end when the server restarts; set PANEL_COOKIE_SECRET to keep them)",
+                  file=sys.stderr, flush=True)
+        provider_cls = _make_basic_auth_provider(opts.use_xheaders)
+        return {"auth_provider": provider_cls(), "cookie_secret": config.cookie_secret}
     return {}
 
 
 def _get_server(get_server, opts: ServeOptions, app_path: str, secret: str, gauge: SessionGauge):
-    return get_server(
+    probe = ReadinessProbe()
+    patterns = [
+        (FULL_PATH, _make_full_handler(), dict(opts=opts, gauge=gauge)),
+        (r"/readiness", _make_readiness_handler(), dict(probe=probe)),
+        (r"/components/(.*)", _make_components_handler(), {}),
+    ]
+    server = get_server(
         {"/": app_path},
         port=opts.port,
         address=opts.address,
@@ -823,15 +1319,21 @@ def _get_server(get_server, opts: ServeOptions, app_path: str, secret: str, gaug
         secret_key=secret.encode(),
         sign_sessions=True,
         generate_session_ids=True,
-        extra_patterns=[(FULL_PATH, _make_full_handler(), dict(opts=opts, gauge=gauge))],
+        xsrf_cookies=True,
+        # the login form's _xsrf cookie: SameSite here, Secure per request over TLS (LabLoginHandler)
+        xsrf_cookie_kwargs={"samesite": "Lax"},
+        extra_patterns=patterns,
         **_auth_kwargs(opts),
     )
+    server._tornado.transforms.append(_make_header_transform(opts))
+    return server
 
 
 def describe(opts: ServeOptions) -> dict:
     """The effective configuration (for ``--dry-run`` and tests)."""
     d = {f_.name: getattr(opts, f_.name) for f_ in fields(opts)}
     d["allow_websocket_origin"] = list(opts.allow_websocket_origin)
+    d["frame_ancestors"] = list(opts.frame_ancestors)
     return d
 
 

@@ -1,0 +1,221 @@
+"""Security of the served lab: dependency audit, the /components route, headers, logins, logs.
+
+The audit reads ``requirements.lock`` and ``pyproject.toml`` against ``tests/data/advisories.toml``
+(pip-audit needs a vulnerability database CI cannot reach).  Servers run as subprocesses on
+127.0.0.1 against the fixture app (tests/fixtures/serve_app.py).
+"""
+
+import importlib.metadata
+import json
+import re
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+from packaging.requirements import Requirement
+from packaging.version import Version
+
+sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
+
+import serving  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+ADVISORIES = tomllib.loads((ROOT / "tests" / "data" / "advisories.toml").read_text())["advisory"]
+
+
+def _norm(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _lock() -> dict:
+    pins = {}
+    for line in (ROOT / "requirements.lock").read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, _, ver = line.partition("==")
+            pins[_norm(name)] = Version(ver.strip())
+    return pins
+
+
+def _direct() -> dict:
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    return {_norm(r.name): r for r in map(Requirement, deps)}
+
+
+# ---- dependency audit ------------------------------------------------------------------------
+@pytest.mark.parametrize("adv", ADVISORIES, ids=lambda a: f"{a['package']}>={a['fixed_in']}")
+def test_pinned_and_installed_versions_include_the_security_fixes(adv):
+    name, fixed = _norm(adv["package"]), Version(adv["fixed_in"])
+    lock = _lock()
+    assert name in lock, f"{name} is not in requirements.lock: drop the stale advisory or pin it"
+    assert lock[name] >= fixed, f"requirements.lock pins {name}=={lock[name]}, before the fix in {fixed}: {adv['what']}"
+    installed = Version(importlib.metadata.version(name))
+    assert installed >= fixed, f"the test environment has {name} {installed}, before {fixed}: {adv['what']}"
+    if adv.get("bound"):
+        req = _direct().get(name)
+        assert req is not None, f"{name} is marked bound but is not a direct dependency in pyproject.toml"
+        lows = [Version(s.version) for s in req.specifier if s.operator in (">=", "==", "~=")]
+        assert lows and max(lows) >= fixed, f"pyproject.toml allows {req}, which admits {name} before {fixed}"
+
+
+# ---- one plain server: headers, /components, hostile websocket messages ------------------------
+HEADERS = {"content-security-policy": "frame-ancestors 'self'", "x-content-type-options": "nosniff",
+           "referrer-policy": "same-origin", "x-frame-options": "SAMEORIGIN"}
+
+
+def _hdrs(pairs) -> dict:
+    return {k.lower(): v for k, v in pairs}
+
+
+def _assert_safe_headers(pairs, where):
+    h = _hdrs(pairs)
+    for k, v in HEADERS.items():
+        assert h.get(k) == v, f"{where}: {k} is {h.get(k)!r}"
+    assert "server" not in h or not re.search(r"\d|tornado", h["server"], re.I), f"{where}: Server {h['server']!r}"
+
+
+def _canary(tmp_path) -> tuple[Path, Path]:
+    """A module that leaves a file behind when something imports it."""
+    marker = tmp_path / "imported"
+    mod = tmp_path / "canarymods"
+    mod.mkdir()
+    (mod / "pendabsorb_canary.py").write_text(f"open({str(marker)!r}, 'w').write('imported')\nclass X:\n"
+                                              "    __css__ = ['/etc/passwd']\n")
+    return mod, marker
+
+
+COMPONENT_PROBES = [
+    "/components/pendabsorb_canary/X/__css__/a.css",  # a module nobody imported: must stay unimported
+    "/components/sympy/X/__css__/a.css",
+    "/components/scipy.signal/X/__css__/a.css",
+    "/components/this",
+    "/components/..%2f..%2fetc%2fpasswd",
+    "/components/../../etc/passwd",
+    "/components/os/path/__css__/a.css",
+    "/components/panel/Column/__css__/..%2f..%2f..%2fetc%2fpasswd",
+    "/components/panel/Column/_stylesheets/../../../../etc/passwd",
+    "/components/" + "a/" * 2000,
+]
+
+HTTP_PROBES = ["/", "/liveness", "/readiness", "/full", "/nothing-here", "/static/../../etc/passwd",
+               "/ws", "/favicon.ico", "/autoload.js"]
+
+
+def test_headers_and_the_components_route_refuse_cleanly(tmp_path):
+    mods, marker = _canary(tmp_path)
+    import os
+
+    env = {"PYTHONPATH": os.pathsep.join([str(mods)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep)
+                                                        if p])}
+    with serving.Server(env=env) as s:
+        handled = 0
+        for path in HTTP_PROBES + COMPONENT_PROBES:
+            st, hdrs, body = serving.request("GET", s.url.rstrip("/") + path)
+            _assert_safe_headers(hdrs, path)
+            assert (st < 500 or (path == "/full" and st == 503)) and "Traceback" not in body, (path, st, body[:300])
+            if path.startswith("/components/"):
+                assert st in (400, 403, 404), (path, st)
+            handled += 1
+        assert handled == len(HTTP_PROBES) + len(COMPONENT_PROBES)
+        assert not marker.exists(), "a GET of /components imported the module named in its URL"
+        out = s.output()
+        assert "Traceback" not in out and "Beautiful is better than ugly" not in out, out[-3000:]
+        assert serving.get(s.url + "readiness")[0] == 200
+
+
+def _patch(sid, attr, new, kind="ModelChanged"):
+    return {"events": [{"kind": kind, "model": {"id": sid}, "attr": attr, "new": new}]}
+
+
+# (what, message type, content) a browser never sends; each must be refused in one short log line
+WS_CASES = [
+    ("1 MiB string as a slider value", "PATCH-DOC", lambda sid: _patch(sid, "value", "x" * (1 << 20))),
+    ("list as a slider value", "PATCH-DOC", lambda sid: _patch(sid, "value", [1, 2, 3])),
+    ("dict as a slider value", "PATCH-DOC", lambda sid: _patch(sid, "value", {"a": 1})),
+    ("string for the slider's end", "PATCH-DOC", lambda sid: _patch(sid, "end", "far")),
+    ("unknown attribute", "PATCH-DOC", lambda sid: _patch(sid, "__class__", 1)),
+    ("unknown model id", "PATCH-DOC", lambda sid: _patch("p999999999", "value", 1.0)),
+    ("unknown event kind", "PATCH-DOC", lambda sid: _patch(sid, "value", 1.0, kind="Explode")),
+    ("events not a list", "PATCH-DOC", lambda sid: {"events": "x" * 100_000}),
+    ("deeply nested value", "PATCH-DOC", lambda sid: _patch(sid, "value", json_nest(200))),
+]
+
+# frames that are not a Bokeh message at all: the connection is closed, with one log line
+WS_MALFORMED = [
+    ("integer of 5000 digits", lambda sid: ['{"msgid":"1","msgtype":"PATCH-DOC"}', "{}",
+                                            json.dumps(_patch(sid, "value", 1)).replace("1}", "9" * 5000 + "}")]),
+    ("header not JSON", lambda sid: ["not json", "{}", "{}"]),
+    ("content not JSON", lambda sid: ['{"msgid":"1","msgtype":"PATCH-DOC"}', "{}", "{" * 10_000]),
+    ("unknown message type", lambda sid: ['{"msgid":"1","msgtype":"' + "Z" * 5000 + '"}', "{}", "{}"]),
+    ("binary frame first", lambda sid: [b"\x00\xff" * 1000]),
+    ("header without msgtype", lambda sid: ['{"msgid":"1"}', "{}", "{}"]),
+    ("buffers announced, none sent", lambda sid: ['{"msgid":"1","msgtype":"PATCH-DOC","num_buffers":3}', "{}",
+                                                  "{}", "next"]),
+]
+
+
+def json_nest(n):
+    v = 1
+    for _ in range(n):
+        v = [v]
+    return v
+
+
+def test_hostile_websocket_messages_are_logged_once_briefly_and_an_abusive_connection_is_closed():
+    with serving.Server() as s:
+        page = serving.get(s.url)[2]
+        raw = serving.RawSocket(s.url, serving.session_token(page))
+        sid = raw.model_id("Slider")
+        before = len(s.output())
+        handled = 0
+        for what, mtype, content in WS_CASES:
+            raw.send(mtype, content(sid), msgid=what)
+            reply = raw.read()
+            assert reply is not None, f"{what}: the connection closed on the first bad message"
+            assert reply[0]["msgtype"] in ("ERROR", "OK"), (what, reply[0])
+            handled += 1
+        # the same session still works for the page's own messages
+        raw.send("PATCH-DOC", _patch(sid, "value", 2.5), msgid="fine")
+        assert raw.read()[0]["msgtype"] == "OK"
+        for what, frames in WS_MALFORMED:
+            page = serving.get(s.url)[2]
+            bad = serving.RawSocket(s.url, serving.session_token(page))
+            bid = bad.model_id("Slider")
+            bad.send_frames(frames(bid))
+            assert bad.read() is None, f"{what}: the server answered instead of closing the connection"
+            bad.close()
+            handled += 1
+        log = s.output()[before:]
+        assert "Traceback" not in log, log[:3000]
+        assert len(log) < 60_000, f"{len(log)} characters of log for {len(WS_CASES) + len(WS_MALFORMED)} messages"
+        assert max(len(line) for line in log.splitlines()) < 600
+        # an abusive connection: more rejected messages than the limit in a short time closes it
+        from tornado.websocket import WebSocketClosedError
+
+        for k in range(200):
+            try:
+                raw.send("PATCH-DOC", _patch(sid, "value", "x" * 1000), msgid=f"abuse{k}")
+            except WebSocketClosedError:
+                break
+            if raw.read() is None:
+                break
+        else:
+            pytest.fail("200 rejected messages in a row did not close the connection")
+        assert k < 50
+        raw.close()
+        # refused websockets: a forged token, garbage, an unsigned token of a made-up session
+        from bokeh.util.token import generate_jwt_token, generate_session_id
+
+        forged = generate_jwt_token(generate_session_id(secret_key=None, signed=False), secret_key=None, signed=False)
+        for token in (forged, "not-a-token", "eyJhIjoxfQ.eyJiIjoyfQ.c2ln", "x" * 5000):
+            try:
+                sock = serving.RawSocket(s.url, token, timeout=10)
+            except Exception:  # noqa: BLE001 - refused at the handshake, however tornado reports it
+                sock = None
+            assert sock is None or sock.ack is None, f"token {token[:20]!r} opened a session"
+            handled += 1
+        log = s.output()[before:]
+        assert "Traceback" not in log, log[-3000:]
+        assert serving.get(s.url + "liveness")[0] == 200
+        assert handled == len(WS_CASES) + len(WS_MALFORMED) + 4
