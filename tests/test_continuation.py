@@ -100,3 +100,47 @@ def test_chord_corrector_same_folds():
     assert np.max(np.abs(b1.x[:, 0] ** 3 - b1.x[:, 0] - b1.lam)) < 1e-9
     with pytest.raises(ParameterError):
         ContinuationOptions(corrector="broyden")
+
+
+# ---- branch points ---------------------------------------------------------------------------------
+def pitchfork(x, lam):
+    """Normal form x' = lam x - x^3: the trivial branch x = 0 meets x = +-sqrt(lam) at lam = 0."""
+    return np.array([lam * x[0] - x[0] ** 3])
+
+
+def test_pitchfork_branch_point_located_and_switched():
+    from pendabsorb.continuation import branch_switch
+
+    opts = ContinuationOptions(ds=0.05, detect_branch_points=True)
+    br = continuation(pitchfork, [0.0], -1.0, 1.0, opts, name="mu")
+    assert br.status == "done" and "mu = 1" in br.message
+    assert not br.folds()
+    (i,) = br.branch_points()
+    assert abs(br.lam[i]) < 1e-9 and abs(br.x[i, 0]) < 1e-12  # analytic: lam = 0, x = 0
+    for side in (1, -1):
+        x, lam, t = branch_switch(pitchfork, br, i, side=side)
+        assert abs(lam - x[0] ** 2) < 1e-10 and side * x[0] > 0
+        sw = continuation(pitchfork, x, lam, 1.0, opts, tangent0=t, bounds=(-1.0, 1.0))
+        assert sw.status == "done" and sw.lam[-1] == 1.0
+        np.testing.assert_allclose(sw.x[:, 0] ** 2, sw.lam, atol=1e-9)  # on x = +-sqrt(lam)
+        assert not sw.branch_points()
+
+
+def test_transcritical_branch_point_and_folds_are_not_branch_points():
+    from pendabsorb.continuation import branch_switch
+
+    def trans(x, lam):  # x = 0 and x = lam cross at lam = 0
+        return np.array([lam * x[0] - x[0] ** 2])
+
+    def jac(x, lam):  # analytic: forward differences would move the branch point by their step (1e-7)
+        return np.array([[lam - 2 * x[0]]]), np.array([x[0]])
+
+    opts = ContinuationOptions(ds=0.05, detect_branch_points=True)
+    br = continuation(trans, [0.0], -1.0, 1.0, opts, jacobian=jac)
+    (i,) = br.branch_points()
+    assert abs(br.lam[i]) < 1e-9
+    x, lam, t = branch_switch(trans, br, i, jacobian=jac)
+    assert abs(x[0] - lam) < 1e-10 and abs(lam) > 0.01
+    # an S-curve folds twice and has no branch point
+    s = continuation(s_curve, [-1.3], -1.0, 1.0, opts)
+    assert len(s.folds()) == 2 and not s.branch_points()

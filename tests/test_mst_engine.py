@@ -94,7 +94,8 @@ def test_eigenvalues_and_routh_hurwitz_agree(name, span):
         assert np.array_equal(br.stable, br.stable_rh), name
         n += len(br.values)
     rows = curve.rows()
-    assert len(rows) == n and set(rows[0]) == {vary, "branch", "phi_amp", "u_amp", "a1", "a2", "stable", "label"}
+    assert len(rows) == n and set(rows[0]) == {vary, "branch", "phi_amp", "u_amp", "a1", "a2", "stable", "label",
+                                                "valid"}
     print(f"{name}: {len(curve.branches)} branches, {n} points, "
           f"{sum(int(b.stable.sum()) for b in curve.branches)} stable, folds "
           f"{sum(lab == 'fold' for b in curve.branches for lab in b.labels)}")

@@ -9,7 +9,12 @@ full equations (:mod:`pendabsorb.orbits`).  The algorithm is Keller's pseudo-arc
 * new tangent from ``[J_x J_lam; t_k^T] t = [0; 1]``, normalised, which keeps the orientation;
 * step control: grow after fast Newton convergence, halve after a failure or a sharp turn;
 * folds: the lam-component of the tangent changes sign; the fold is located by a safeguarded
-  secant (Illinois) iteration on that component along the arclength of the step.
+  secant (Illinois) iteration on that component along the arclength of the step;
+* simple branch points (``detect_branch_points``): the test function
+  ``tau = det [J_x J_lam; t^T]`` changes sign (it keeps its sign at a fold, where only ``J_x``
+  is singular); located by the same secant iteration on ``tau``.  :func:`branch_switch` gives
+  a point and tangent on the bifurcating branch (the null vector of ``[J_x J_lam]`` orthogonal
+  to the branch's tangent) to start :func:`continuation` there with ``tangent0``.
 
 Problem (``residual``), algorithm options (:class:`ContinuationOptions`) and the result
 (:class:`Branch`) are separate objects.  This module imports numpy only.
@@ -25,7 +30,7 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["ContinuationOptions", "Branch", "continuation", "newton"]
+__all__ = ["ContinuationOptions", "Branch", "continuation", "newton", "branch_switch"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +64,11 @@ class ContinuationOptions:
     corrector : {"newton", "chord"}
         ``chord`` keeps the previous point's Jacobian through the corrector and evaluates one
         Jacobian per accepted point (worth it when a Jacobian costs several residuals).
+    detect_branch_points : bool
+        Locate simple branch points (sign change of ``det [J_x J_lam; t^T]``) and insert them
+        with the label ``"BP"``; their tangents are kept in :attr:`Branch.bp_tangents`.
+    bp_tol : float
+        Bracket width (scaled arclength) to which a branch point is located.
     """
 
     ds: float = 0.02
@@ -75,9 +85,11 @@ class ContinuationOptions:
     fold_tol: float = 1e-9
     max_turn: float = 0.5
     corrector: str = "newton"
+    detect_branch_points: bool = False
+    bp_tol: float = 1e-10
 
     def __post_init__(self):
-        for name in ("ds", "ds_min", "ds_max", "newton_tol", "fd_step", "lam_scale", "fold_tol", "max_turn"):
+        for name in ("ds", "ds_min", "ds_max", "newton_tol", "fd_step", "lam_scale", "fold_tol", "max_turn", "bp_tol"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ParameterError(name, v, f"a finite {name} > 0")
@@ -125,6 +137,9 @@ class Branch:
         The requested start and end values.
     options : ContinuationOptions
         The options that made the branch.
+    bp_tangents : dict
+        Index of each located branch point -> the branch's unit tangent there, in the scaled
+        variables ``(x/x_scale, lam/lam_scale)`` (what :func:`branch_switch` needs).
     """
 
     lam: np.ndarray
@@ -142,6 +157,7 @@ class Branch:
     lam0: float
     lam_end: float
     options: ContinuationOptions = field(repr=False)
+    bp_tangents: dict = field(default_factory=dict, repr=False)
 
     @property
     def success(self) -> bool:
@@ -150,6 +166,10 @@ class Branch:
     def folds(self) -> list[int]:
         """Indices of the located folds."""
         return [i for i, lab in self.labels if lab == "fold"]
+
+    def branch_points(self) -> list[int]:
+        """Indices of the located simple branch points."""
+        return [i for i, lab in self.labels if lab == "BP"]
 
     def __len__(self) -> int:
         return len(self.lam)
@@ -314,7 +334,8 @@ def newton(residual: Callable, x0, lam: float, options: ContinuationOptions | No
 
 
 def continuation(residual: Callable, x0, lam0: float, lam_end: float, options: ContinuationOptions | None = None,
-                 jacobian: Callable | None = None, monitor: Callable | None = None) -> Branch:
+                 jacobian: Callable | None = None, monitor: Callable | None = None, *, name: str = "lam",
+                 tangent0=None, bounds: tuple | None = None) -> Branch:
     """Follow the solution branch of ``residual(x, lam) = 0`` from ``lam0`` towards ``lam_end``.
 
     Parameters
@@ -334,6 +355,16 @@ def continuation(residual: Callable, x0, lam0: float, lam_end: float, options: C
         ``monitor(x, lam) -> dict`` called at every accepted point; a ``"stable"`` key fills
         :attr:`Branch.stable`, a ``"label"`` key (str or None) adds a label, a true ``"stop"``
         key ends the branch there (status ``"cancelled"``: progress/cancel for a UI).
+    name : str
+        What the parameter is called in the messages ("reached the end of the range at
+        Omega1 = 2.6").
+    tangent0 : array_like (n+1,), optional
+        Initial direction in the scaled variables (e.g. from :func:`branch_switch`); ``x0`` is
+        then taken as a point on the branch (no correction at fixed lam0), and the branch ends
+        where it leaves the range between ``lam0`` and ``lam_end`` (or ``bounds``), either side.
+    bounds : (float, float), optional
+        With ``tangent0``: the range of lam the branch may cover (e.g. the range of the branch
+        it bifurcates from); default ``(lam0, lam_end)``.
 
     Returns
     -------
@@ -345,15 +376,28 @@ def continuation(residual: Callable, x0, lam0: float, lam_end: float, options: C
     x0 = np.atleast_1d(np.asarray(x0, dtype=float))
     if x0.ndim != 1 or x0.size == 0 or not np.all(np.isfinite(x0)):
         raise ParameterError("x0", x0, "a non-empty 1-D array of finite numbers")
-    for name, v in (("lam0", lam0), ("lam_end", lam_end)):
+    for what, v in (("lam0", lam0), ("lam_end", lam_end)):
         if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v)):
-            raise ParameterError(name, v, "a finite real number")
+            raise ParameterError(what, v, "a finite real number")
     if lam0 == lam_end:
         raise ParameterError("lam_end", lam_end, f"lam_end != lam0 = {lam0!r}")
-    return _continuation_impl(residual, x0, float(lam0), float(lam_end), opts, jacobian, monitor)
+    if tangent0 is not None:
+        tangent0 = np.asarray(tangent0, dtype=float).ravel()
+        if tangent0.shape != (x0.size + 1,) or not np.all(np.isfinite(tangent0)) or not np.any(tangent0):
+            raise ParameterError("tangent0", tangent0, f"{x0.size + 1} finite numbers, not all zero")
+    if bounds is not None:
+        try:
+            bounds = (float(min(bounds)), float(max(bounds)))
+        except (TypeError, ValueError):
+            raise ParameterError("bounds", bounds, "two finite numbers") from None
+        if not (all(math.isfinite(v) for v in bounds) and bounds[0] <= lam0 <= bounds[1]):
+            raise ParameterError("bounds", bounds, f"two finite numbers around lam0 = {lam0!r}")
+    return _continuation_impl(residual, x0, float(lam0), float(lam_end), opts, jacobian, monitor, str(name), tangent0,
+                              bounds)
 
 
-def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> Branch:
+def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor, name="lam", tangent0=None,
+                       bounds=None) -> Branch:
     n = len(x0)
     P = _Counted(residual, jacobian, n, opts)
     L0, Lend = lam0 / P.ls, lam_end / P.ls
@@ -362,11 +406,15 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
     n_newton = 0
     n_rej = 0
 
-    X, it, ok = _newton_fixed(P, x0 / P.xs, L0, opts)
-    n_newton += it
+    if tangent0 is None:
+        X, it, ok = _newton_fixed(P, x0 / P.xs, L0, opts)
+        n_newton += it
+    else:
+        X, ok = x0 / P.xs, True
     pts: list[np.ndarray] = []
     infos: list[dict] = []
     labels: list[tuple[int, str]] = []
+    bp_t: dict = {}
 
     stop_flag: list = []  # set when the monitor asks to stop (a cancelled request)
 
@@ -391,23 +439,31 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
             stable = np.array([bool(d["stable"]) for d in infos])
         return Branch(lam=lams, x=xs, stable=stable, labels=sorted(labels), info=tuple(infos), status=status,
                       message=message, n_steps=max(len(pts) - 1, 0), n_rejected=n_rej, n_newton=n_newton,
-                      n_residual=P.n_res, n_jacobian=P.n_jac, lam0=lam0, lam_end=lam_end, options=opts)
+                      n_residual=P.n_res, n_jacobian=P.n_jac, lam0=lam0, lam_end=lam_end, options=opts,
+                      bp_tangents=bp_t)
 
     if not ok:
         return Branch(lam=np.empty(0), x=np.empty((0, n)), stable=None, labels=[], info=(), status="start_failed",
-                      message=f"Newton did not converge at lam0 = {lam0:g} from the given x0", n_steps=0,
+                      message=f"Newton did not converge at {name} = {lam0:g} from the given starting point",
+                      n_steps=0,
                       n_rejected=0, n_newton=n_newton, n_residual=P.n_res, n_jacobian=P.n_jac, lam0=lam0,
                       lam_end=lam_end, options=opts)
     z = np.append(X, L0)
     accept(z)
     J = P.J(z)
-    e = np.zeros(n + 1)
-    e[-1] = sgn
-    t = _tangent(J, e)
-    if t[-1] * sgn < 0:
-        t = -t
+    if tangent0 is None:
+        e = np.zeros(n + 1)
+        e[-1] = sgn
+        t = _tangent(J, e)
+        if t[-1] * sgn < 0:
+            t = -t
+    else:
+        t = _tangent(J, tangent0 / np.linalg.norm(tangent0))
     ds = opts.ds
     lo, hi = min(L0, Lend), max(L0, Lend)
+    if tangent0 is not None and bounds is not None:
+        lo, hi = bounds[0] / P.ls, bounds[1] / P.ls
+    tau = _bp_test(J, t) if opts.detect_branch_points else 0.0
     cos_turn = math.cos(opts.max_turn)
 
     Jz = J  # Jacobian at the current point z (the chord corrector's matrix)
@@ -423,8 +479,8 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
             ds *= 0.5
             if ds < opts.ds_min:
                 x, lam = P.unscale(z)
-                return finish("step_too_small", f"step fell below ds_min = {opts.ds_min:g} at lam = {lam:.10g} "
-                                                "(a branch point, a sharp turn or a failing residual)")
+                return finish("step_too_small", f"stopped at {name} = {lam:.10g}: the step fell below ds_min = "
+                                                f"{opts.ds_min:g} (a branch point, a sharp turn or a failing residual)")
         # fold: the lam-component of the oriented tangent changes sign
         if opts.locate_folds and t[-1] * t_new[-1] < 0:
             zf, nn = _locate_fold(P, z, t, ds, opts, Jz)
@@ -433,12 +489,22 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
                 accept(zf, "fold")
             elif zf is None:
                 labels.append((len(pts), "fold"))  # bracketed but not located: label the next point
+        if opts.detect_branch_points:
+            tau_c = _bp_test(Jc, t_new)
+            if tau * tau_c < 0:
+                zb, tb, nn = _locate_bp(P, z, t, ds, tau, opts, Jz)
+                n_newton += nn
+                if zb is not None and lo <= zb[-1] <= hi:
+                    accept(zb, "BP")
+                    bp_t[len(pts) - 1] = tb
+            tau = tau_c
         Lc = zc[-1]
-        # end: first crossing of lam_end, or of lam0 after folding back
+        # end: first crossing of lam_end, or of lam0 after folding back (or, started along
+        # tangent0, of either end of the range)
         crossed = None
         if (Lc - Lend) * (z[-1] - Lend) <= 0 and Lc != z[-1] and z[-1] != Lend:
             crossed = Lend
-        elif opts.direction == 1 and not (lo <= Lc <= hi):
+        elif (opts.direction == 1 or tangent0 is not None) and not (lo <= Lc <= hi):
             crossed = lo if Lc < lo else hi
         if crossed is not None:
             w = (crossed - z[-1]) / (Lc - z[-1])
@@ -447,18 +513,19 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor) -> 
             n_newton += it
             accept(np.append(Xe, crossed) if ok_e else zc)
             x, lam = P.unscale(pts[-1])
-            return finish("done", f"reached lam = {lam:.10g} after {len(pts) - 1} steps")
+            return finish("done", f"reached the end of the range at {name} = {lam:.10g} after {len(pts) - 1} steps")
         z, t, Jz = zc, t_new, Jc
         accept(z)
         if stop_flag:
             x, lam = P.unscale(z)
-            return finish("cancelled", f"stopped by the monitor at lam = {lam:.10g} after {len(pts) - 1} steps")
+            return finish("cancelled", f"stopped on request at {name} = {lam:.10g} after {len(pts) - 1} steps")
         if it <= 3:
             ds = min(ds * 1.6, opts.ds_max)
         elif it >= 6:
             ds = max(ds * 0.6, opts.ds_min)
     x, lam = P.unscale(z)
-    return finish("max_steps", f"max_steps = {opts.max_steps} reached at lam = {lam:.10g}")
+    return finish("max_steps", f"stopped at {name} = {lam:.10g}: the step cap max_steps = {opts.max_steps} was reached "
+                               "before the end of the range")
 
 
 def _locate_fold(P: _Counted, z, t, ds, opts, Jz=None):
@@ -495,3 +562,117 @@ def _locate_fold(P: _Counted, z, t, ds, opts, Jz=None):
             fa *= 0.5  # Illinois: halve the stale end's value so the bracket shrinks from both sides
         b, fb = c, fc
     return zbest, n_newton
+
+
+def _bp_test(J: np.ndarray, t: np.ndarray) -> float:
+    """det [J_x J_lam; t^T]: changes sign at a simple branch point, keeps it at a fold."""
+    return float(np.linalg.det(np.vstack([J, t[None, :]])))
+
+
+def _locate_bp(P: _Counted, z, t, ds, tau0, opts, Jz=None):
+    """Zero of the branch-point test function on the arc from ``z`` (arclength 0) to ``ds``.
+
+    Illinois secant on ``tau(s)``; next to the branch point the corrector's bordered matrix is
+    nearly singular (the hyperplane cuts both branches), so a failed corrector there ends the
+    iteration with the best bracket end.  Returns (z, tangent, newton iterations).
+    """
+    n_newton = 0
+
+    def g(s):
+        nonlocal n_newton
+        zc, it, ok, Jc = _correct(P, z + s * t, t, z, s, opts)
+        n_newton += it
+        if not ok:
+            return None, None, None
+        tc = _tangent(Jc, t)
+        return _bp_test(Jc, tc), zc, tc
+
+    a, fa, ea = 0.0, tau0, (z, t)
+    b = ds
+    fb, zb, tb = g(b)
+    if fb is None or fa * fb > 0:
+        return None, None, n_newton
+    eb = (zb, tb)
+    for _ in range(80):
+        if abs(b - a) <= opts.bp_tol:
+            break
+        c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (min(a, b) < c < max(a, b)):
+            c = 0.5 * (a + b)
+        fc, zc, tc = g(c)
+        if fc is None:
+            c = 0.5 * (a + b)
+            fc, zc, tc = g(c)
+        if fc is None:
+            if abs(b - a) > 1e-6:
+                return None, None, n_newton
+            # the bracket is tiny: the zero on the chord between its ends is as good as a corrected point
+            w = fa / (fa - fb) if fa != fb else 0.5
+            zi = ea[0] + w * (eb[0] - ea[0])
+            ti = ea[1] + w * (eb[1] - ea[1])
+            return zi, ti / np.linalg.norm(ti), n_newton
+        if fc == 0.0:
+            return zc, tc, n_newton
+        if fc * fb < 0:
+            a, fa, ea = b, fb, eb
+        else:
+            fa *= 0.5
+        b, fb, eb = c, fc, (zc, tc)
+    zbest, tbest = eb if abs(fb) <= abs(fa) else ea
+    return zbest, tbest, n_newton
+
+
+def branch_switch(residual: Callable, branch: Branch, index: int, h: float | None = None, jacobian=None,
+                  side: int = +1):
+    """A point and tangent on the branch bifurcating at the located branch point ``index``.
+
+    The null space of ``[J_x J_lam]`` at a simple branch point is two-dimensional: the branch's
+    own tangent and a second direction ``phi`` orthogonal to it.  The point is corrected on the
+    hyperplane ``phi . (z - z*) = side * h`` from ``z* + side h phi`` (scaled variables of the
+    branch's options); for a pitchfork ``phi`` is the new branch's tangent, for a transcritical
+    branch point the corrector finds the crossing branch on that hyperplane.
+
+    Parameters
+    ----------
+    residual, jacobian :
+        As for :func:`continuation`.
+    branch : Branch
+        Continued with ``detect_branch_points=True``.
+    index : int
+        One of ``branch.branch_points()``.
+    h : float, optional
+        Distance from the branch point (scaled); default ``2 * options.ds``.
+    side : {+1, -1}
+        Which side of the branch point.
+
+    Returns
+    -------
+    (x, lam, tangent0) or None
+        ``tangent0`` (scaled) for :func:`continuation`; None when the corrector fell back onto
+        the original branch or did not converge.
+    """
+    if index not in branch.bp_tangents:
+        raise ParameterError("index", index, f"the index of a located branch point: {branch.branch_points()}")
+    if side not in (1, -1):
+        raise ParameterError("side", side, "+1 or -1")
+    opts = branch.options
+    n = branch.x.shape[1]
+    P = _Counted(residual, jacobian, n, opts)
+    z0 = np.append(branch.x[index] / P.xs, branch.lam[index] / P.ls)
+    t0 = np.asarray(branch.bp_tangents[index])
+    J = P.J(z0)
+    V = np.linalg.svd(J)[2]
+    cands = [v - (v @ t0) * t0 for v in V[-2:]]
+    phi = max(cands, key=np.linalg.norm)
+    phi = side * phi / np.linalg.norm(phi)
+    h = 2.0 * opts.ds if h is None else float(h)
+    z, it, ok, Jc = _correct(P, z0 + h * phi, phi, z0, h, opts)
+    if not ok:
+        return None
+    # fell back onto the original branch: its points near z0 lie along t0, not phi
+    near = np.column_stack([branch.x / P.xs[None, :], branch.lam / P.ls])
+    if np.min(np.linalg.norm(near - z[None, :], axis=1)) < 0.25 * h:
+        return None
+    t = _tangent(Jc, phi)
+    x, lam = P.unscale(z)
+    return x, lam, t

@@ -400,10 +400,50 @@ def unwrap_rows(ph, r0, r1):
 
 
 @njit(cache=True)
+def solve_small(A, b, out, W):
+    """out = A^-1 b by Gaussian elimination with partial pivoting (n <= 5, no allocation: ``W`` is
+    an (n, n+1) work array).  Returns the determinant of A (0.0 when A is singular; out is then
+    left undefined)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            W[i, j] = A[i, j]
+        W[i, n] = b[i]
+    det = 1.0
+    for c in range(n):
+        p = c
+        for i in range(c + 1, n):
+            if abs(W[i, c]) > abs(W[p, c]):
+                p = i
+        if W[p, c] == 0.0:
+            return 0.0
+        if p != c:
+            det = -det
+            for j in range(c, n + 1):
+                tmp = W[c, j]
+                W[c, j] = W[p, j]
+                W[p, j] = tmp
+        det *= W[c, c]
+        for i in range(c + 1, n):
+            f = W[i, c] / W[c, c]
+            if f != 0.0:
+                for j in range(c, n + 1):
+                    W[i, j] -= f * W[c, j]
+    for i in range(n - 1, -1, -1):
+        acc = W[i, n]
+        for j in range(i + 1, n):
+            acc -= W[i, j] * out[j]
+        out[i] = acc / W[i, i]
+    return det
+
+
+@njit(cache=True)
 def newton_starts(starts, modc, amp, mono, lam, tol, maxit, out, ok):
     """Newton from each row of ``starts`` on dB/dt = 0; converged roots in ``out``, flags in ``ok``."""
     r = np.empty(4)
     J = np.empty((4, 4))
+    W = np.empty((4, 5))
+    dx = np.empty(4)
     for s in range(starts.shape[0]):
         x = starts[s].copy()
         ok[s] = False
@@ -416,9 +456,10 @@ def newton_starts(starts, modc, amp, mono, lam, tol, maxit, out, ok):
                 ok[s] = True
                 break
             mod_jac(x, modc, amp, mono, lam, J)
-            if abs(np.linalg.det(J)) < 1e-300:
+            for q in range(4):
+                r[q] = -r[q]
+            if abs(solve_small(J, r, dx, W)) < 1e-300:
                 break
-            dx = np.linalg.solve(J, -r)
             big = 0.0
             for q in range(4):
                 big = max(big, abs(dx[q]))
@@ -544,12 +585,34 @@ def _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx,
 
 
 @njit(cache=True)
-def arclength(x0, lam0, lam_end, tm, tl, lo, h, amp, mono, xs, ls, ds, ds_max, ds_min, max_steps, out_x, out_l,
-              out_fold):
+def _bordered_det(Jz, t, A):
+    """det [Jz; t] (5x5): the branch-point test function (changes sign at a simple branch point,
+    not at a fold, when the tangent t keeps its orientation)."""
+    A[:4, :] = Jz
+    A[4, :] = t
+    return np.linalg.det(A)
+
+
+@njit(cache=True)
+def arclength(x0, lam0, lam_end, t0, lam_lo, lam_hi, tm, tl, lo, h, amp, mono, xs, ls, ds, ds_max, ds_min, max_steps,
+              cos_turn, stops, stop_r, out_x, out_l, out_fold, out_tau):
     """Keller pseudo-arclength continuation of dB/dt = 0 in (x/xs, lam/ls); returns (points, status).
 
-    status 0: reached lam_end (or folded back to lam0), 1: max_steps, 2: step too small, 3: start failed.
+    Two ways to start:
+
+    * ``t0`` all zero (a seed): ``x0`` is corrected at fixed ``lam0``, the first tangent points
+      towards ``lam_end``, and the branch ends at the first crossing of ``lam_end`` or (folded
+      back) of ``lam0``;
+    * ``t0`` given (scaled tangent, a switched branch): ``(x0, lam0)`` is already on the branch,
+      the branch follows ``t0`` and ends at the first crossing of ``lam_lo`` or ``lam_hi``, or when
+      it comes within ``stop_r`` (scaled) of a row ``(x, lam)`` of ``stops`` after having left
+      the start by more than ``2 stop_r`` -- that row (a known branch point) is then the last point.
+
+    status 0: reached an end, 1: max_steps, 2: step too small, 3: start failed, 4: joined a stop point.
+    Step control: grow by 1.3 up to ``ds_max`` after fast Newton convergence, halve after a
+    failure or when consecutive tangents turn by more than ``arccos(cos_turn)``.
     Folds: sign change of the lam-component of the unit tangent, flagged at the point nearer the turn.
+    ``out_tau`` receives ``det [J; t]`` at every point (see :func:`_bordered_det`).
     """
     nm = tm.shape[1]
     modc = np.empty(nm, dtype=np.complex128)
@@ -562,45 +625,69 @@ def arclength(x0, lam0, lam_end, tm, tl, lo, h, amp, mono, xs, ls, ds, ds_max, d
     R = np.empty(4)
     Jz = np.empty((4, 5))
     A = np.zeros((5, 5))
+    Ad = np.zeros((5, 5))
     b = np.zeros(5)
     z = np.empty(5)
+    dz = np.empty(5)
+    tn = np.empty(5)
+    W5 = np.empty((5, 6))
     for q in range(4):
         z[q] = x0[q] / xs
     z[4] = lam0 / ls
-    # corrector at fixed lam0
-    ok = False
-    for _ in range(30):
-        _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
-        dx = np.linalg.solve(Jz[:, :4].copy(), -R)
-        for q in range(4):
-            z[q] += dx[q]
-        if np.max(np.abs(dx)) < 1e-12:
-            ok = True
-            break
-    if not ok:
-        return 0, 3
+    seeded = True
+    for q in range(5):
+        if t0[q] != 0.0:
+            seeded = False
+    if seeded:
+        # corrector at fixed lam0
+        ok = False
+        for _ in range(30):
+            _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
+            dx = np.linalg.solve(Jz[:, :4].copy(), -R)
+            for q in range(4):
+                z[q] += dx[q]
+            if np.max(np.abs(dx)) < 1e-12:
+                ok = True
+                break
+        if not ok:
+            return 0, 3
     sgn = 1.0 if lam_end > lam0 else -1.0
-    # initial tangent: [Jz; e5] t = [0; 1]
     _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
     A[:4, :] = Jz
-    A[4, :] = 0.0
-    A[4, 4] = 1.0
     b[:] = 0.0
     b[4] = 1.0
-    t = np.linalg.solve(A, b)
-    t /= np.sqrt(np.sum(t * t))
-    if t[4] * sgn < 0:
-        t = -t
+    if seeded:
+        # initial tangent: [Jz; e5] t = [0; 1]
+        A[4, :] = 0.0
+        A[4, 4] = 1.0
+        t = np.linalg.solve(A, b)
+        t /= np.sqrt(np.sum(t * t))
+        if t[4] * sgn < 0:
+            t = -t
+    else:
+        t = t0 / np.sqrt(np.sum(t0 * t0))
+        A[4, :] = t
+        t = np.linalg.solve(A, b)  # the exact tangent at x0, oriented along t0
+        t /= np.sqrt(np.sum(t * t))
     n = 0
     for q in range(4):
         out_x[n, q] = z[q] * xs
     out_l[n] = z[4] * ls
     out_fold[n] = False
+    out_tau[n] = _bordered_det(Jz, t, Ad)
     n += 1
     status = 1
     zk = z.copy()
     zn = np.empty(5)
     Lend, L0 = lam_end / ls, lam0 / ls
+    Llo, Lhi = lam_lo / ls, lam_hi / ls
+    ns_ = stops.shape[0]
+    zs = np.empty((ns_, 5))
+    for k in range(ns_):
+        for q in range(4):
+            zs[k, q] = stops[k, q] / xs
+        zs[k, 4] = stops[k, 4] / ls
+    travelled = 0.0
     for _step in range(max_steps):
         conv = False
         its = 0
@@ -618,7 +705,8 @@ def arclength(x0, lam0, lam_end, tm, tl, lo, h, amp, mono, xs, ls, ds, ds_max, d
                 for q in range(5):
                     s += t[q] * (zn[q] - zk[q])
                 b[4] = -(s - ds)
-                dz = np.linalg.solve(A, b)
+                if solve_small(A, b, dz, W5) == 0.0:
+                    break
                 for q in range(5):
                     zn[q] += dz[q]
                 if np.max(np.abs(dz)) < 1e-11:
@@ -635,13 +723,29 @@ def arclength(x0, lam0, lam_end, tm, tl, lo, h, amp, mono, xs, ls, ds, ds_max, d
         A[4, :] = t
         b[:] = 0.0
         b[4] = 1.0
-        tn = np.linalg.solve(A, b)
+        if solve_small(A, b, tn, W5) == 0.0:
+            ds *= 0.5  # exactly on a branch point: step again, smaller
+            if ds < ds_min:
+                return n, 2
+            continue
         tn /= np.sqrt(np.sum(tn * tn))
+        turn = 0.0
+        for q in range(5):
+            turn += tn[q] * t[q]
+        if turn < cos_turn and ds > 4.0 * ds_min:
+            ds *= 0.5  # a sharp turn: retry smaller, so peaks and folds stay resolved
+            continue
         fold = tn[4] * t[4] < 0
-        crossed_end = (zn[4] - Lend) * (zk[4] - Lend) <= 0.0 and zn[4] != zk[4]
-        crossed_start = n > 2 and (zn[4] - L0) * (zk[4] - L0) < 0.0
-        if crossed_end or crossed_start:
+        travelled += ds
+        if seeded:
+            crossed_end = (zn[4] - Lend) * (zk[4] - Lend) <= 0.0 and zn[4] != zk[4]
+            crossed_start = n > 2 and (zn[4] - L0) * (zk[4] - L0) < 0.0
             Lt = Lend if crossed_end else L0
+        else:
+            crossed_end = (zn[4] - Lhi) * (zk[4] - Lhi) <= 0.0 and zn[4] != zk[4]
+            crossed_start = (zn[4] - Llo) * (zk[4] - Llo) <= 0.0 and zn[4] != zk[4]
+            Lt = Lhi if crossed_end else Llo
+        if crossed_end or crossed_start:
             w = (Lt - zk[4]) / (zn[4] - zk[4])
             for q in range(4):
                 z[q] = zk[q] + w * (zn[q] - zk[q])
@@ -657,13 +761,34 @@ def arclength(x0, lam0, lam_end, tm, tl, lo, h, amp, mono, xs, ls, ds, ds_max, d
                 out_x[n, q] = z[q] * xs
             out_l[n] = z[4] * ls
             out_fold[n] = False
+            _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
+            out_tau[n] = _bordered_det(Jz, tn, Ad)
             n += 1
             status = 0
+            break
+        joined = -1
+        if travelled > 2.0 * stop_r:
+            for k in range(ns_):
+                d2 = 0.0
+                for q in range(5):
+                    d2 += (zn[q] - zs[k, q]) ** 2
+                if d2 < stop_r * stop_r:
+                    joined = k
+                    break
+        if joined >= 0:
+            for q in range(4):
+                out_x[n, q] = stops[joined, q]
+            out_l[n] = stops[joined, 4]
+            out_fold[n] = False
+            out_tau[n] = 0.0
+            n += 1
+            status = 4
             break
         for q in range(4):
             out_x[n, q] = zn[q] * xs
         out_l[n] = zn[4] * ls
         out_fold[n] = False
+        out_tau[n] = _bordered_det(Jz, tn, Ad)
         if fold:
             # flag whichever of the two points has the smaller |t_lam|
             if abs(tn[4]) < abs(t[4]):
@@ -681,9 +806,94 @@ def arclength(x0, lam0, lam_end, tm, tl, lo, h, amp, mono, xs, ls, ds, ds_max, d
 
 
 @njit(cache=True)
+def common_period(x, la, serc, mono, freq, w, qmax):
+    """Common period of the steady response at the fixed point x, in periods of its slowest generator.
+
+    Every series term oscillates at ``(p1-q1) nu1 + (p2-q2) nu2 + n3 Omega + n4 Omega1`` with
+    ``nu_j = omega_j + lam_j``; the generators are those of the four that a non-zero term uses.
+    Each generator's ratio to the slowest one is matched by a fraction p/q with q <= qmax; the
+    response repeats after lcm(q) periods of the slowest.  Returns (T, periods); periods = -1 when
+    some ratio is not such a fraction (quasi-periodic response: the caller reads a long window).
+    """
+    z = np.empty(4, dtype=np.complex128)
+    z[0] = x[0] + 1j * x[1]
+    z[1] = np.conj(z[0])
+    z[2] = x[2] + 1j * x[3]
+    z[3] = np.conj(z[2])
+    g = np.empty(4)
+    g[0] = abs(w[0] + la[0])
+    g[1] = abs(w[1] + la[1])
+    g[2] = abs(w[2])
+    g[3] = abs(w[3])
+    cmax = 0.0
+    nk = serc.shape[0]
+    for k in range(nk):
+        cmax = max(cmax, abs(serc[k] * _mono(z, mono, k)))
+    used = np.zeros(4, dtype=np.bool_)
+    for k in range(nk):
+        if abs(serc[k] * _mono(z, mono, k)) <= 1e-12 * cmax:
+            continue
+        if mono[k, 0] != mono[k, 1]:
+            used[0] = True
+        if mono[k, 2] != mono[k, 3]:
+            used[1] = True
+        if freq[k, 2] != 0:
+            used[2] = True
+        if freq[k, 3] != 0:
+            used[3] = True
+    f0 = 1e300
+    for b in range(4):
+        if used[b] and g[b] > 1e-9 and g[b] < f0:
+            f0 = g[b]
+    if f0 == 1e300:
+        f0 = w[0]
+        return 2 * np.pi / f0, 1
+    m = 1
+    for b in range(4):
+        if not used[b] or g[b] <= 1e-9:
+            continue
+        r = g[b] / f0
+        qb = 0
+        for q in range(1, qmax + 1):
+            pq = r * q
+            if abs(pq - np.round(pq)) <= 1e-9 * max(1.0, pq):
+                qb = q
+                break
+        if qb == 0:
+            return 2 * np.pi / f0, -1
+        # lcm(m, qb)
+        a_, b_ = m, qb
+        while b_:
+            a_, b_ = b_, a_ % b_
+        m = m * qb // a_
+    return 2 * np.pi * m / f0, m
+
+
+MAX_DENOMINATOR = 12
+"""Largest denominator of a frequency ratio taken as rational (as :func:`pendabsorb.sweeps.strobe_period`)."""
+LONG_WINDOW = 12
+"""Periods of the slowest generator read when the drive frequencies are not commensurate."""
+
+
+@njit(cache=True)
+def steady_amplitudes(x, la, serc, var, mono, freq, w, ns, out):
+    """Half peak-to-peak over the common period (``ns`` samples per period of the slowest generator)."""
+    T, m = common_period(x, la, serc, mono, freq, w, MAX_DENOMINATOR)
+    if m < 0:
+        m = LONG_WINDOW
+        T = T * m
+    steady_half_ptp(x, la, serc, var, mono, freq, w, T, ns * m, out)
+
+
+@njit(cache=True)
 def branch_properties(xs_, ls_, n, tm, tl, ts, tw, lo, h, amp, mono, svar, smono, sfreq, eps_tab, ns,
-                      stable, stable_rh, phi_amp, u_amp):
-    """Eigen-stability, Routh-Hurwitz verdict and half peak-to-peak amplitudes at each branch point."""
+                      jac, stable_rh, phi_amp, u_amp):
+    """Jacobian, Routh-Hurwitz verdict and half peak-to-peak amplitudes at each branch point.
+
+    The eigenvalues are left to the caller (``numpy.linalg.eigvals`` on the stack ``jac`` runs
+    the real LAPACK routine on all points at once, several times faster than a complex
+    eigen-solve per point here).
+    """
     nm = tm.shape[1]
     nsr = ts.shape[1]
     modc = np.empty(nm, dtype=np.complex128)
@@ -700,11 +910,7 @@ def branch_properties(xs_, ls_, n, tm, tl, ts, tw, lo, h, amp, mono, svar, smono
         x = xs_[p]
         _interp(tm, tl, lo, h, lam, modc, la, dm, dl)
         mod_jac(x, modc, amp, mono, la, J)
-        ev = np.linalg.eigvals(J.astype(np.complex128))
-        mx = -1e300
-        for q in range(4):
-            mx = max(mx, ev[q].real)
-        stable[p] = mx < 0.0
+        jac[p] = J
         s = np.max(np.abs(J))
         if s == 0.0:
             s = 1.0
@@ -726,15 +932,6 @@ def branch_properties(xs_, ls_, n, tm, tl, ts, tw, lo, h, amp, mono, svar, smono
         for q in range(4):
             w[q] = (1.0 - wt) * tw[i, q] + wt * tw[i + 1, q]
         e = (1.0 - wt) * eps_tab[i] + wt * eps_tab[i + 1]
-        f1 = abs(w[0] + la[0]) if np.hypot(x[0], x[1]) > 1e-7 else 0.0
-        f2 = abs(w[1] + la[1]) if np.hypot(x[2], x[3]) > 1e-7 else 0.0
-        fmin = 1e300
-        if f1 > 1e-9:
-            fmin = f1
-        if f2 > 1e-9 and f2 < fmin:
-            fmin = f2
-        if fmin == 1e300:
-            fmin = w[0]
-        steady_half_ptp(x, la, serc, svar, smono, sfreq, w, 2 * np.pi / fmin, ns, amps)
+        steady_amplitudes(x, la, serc, svar, smono, sfreq, w, ns, amps)
         phi_amp[p] = e * amps[0]
         u_amp[p] = e * amps[2]

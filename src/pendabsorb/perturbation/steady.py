@@ -80,23 +80,17 @@ def stability(J: np.ndarray) -> tuple:
                                           "stable": rh_stable}
 
 
-def _period(ev: Evaluated, x) -> float:
-    """One period of the slowest active fundamental (omega_j + lam_j of the non-zero amplitudes)."""
-    f = []
-    if math.hypot(x[0], x[1]) > _AMP_TOL:
-        f.append(abs(ev.omega[0] + ev.lam[0]))
-    if math.hypot(x[2], x[3]) > _AMP_TOL:
-        f.append(abs(ev.omega[1] + ev.lam[1]))
-    f = [v for v in f if v > 1e-9] or [ev.omega[0]]
-    return 2 * math.pi / min(f)
-
-
 def response_amplitudes(ev: Evaluated, x: np.ndarray, samples: int = 96) -> tuple:
-    """Half peak-to-peak of the reconstructed phi (rad) and u - u_s (m) at the fixed point x."""
+    """Half peak-to-peak of the reconstructed phi (rad) and u - u_s (m) at the fixed point x.
+
+    Read over the common period of every frequency in the response (with two drive frequencies
+    Omega and Omega1 the response repeats only after the common period; see
+    :func:`numeric.common_period`), ``samples`` per period of the slowest one.
+    """
     out = np.empty(4)
     c = ev.case
-    N.steady_half_ptp(np.ascontiguousarray(x, dtype=float), ev.lam, ev.serc, c.SER_VAR, c.SER_MONO, c.SER_FREQ,
-                      ev.omega, _period(ev, x), samples, out)
+    N.steady_amplitudes(np.ascontiguousarray(x, dtype=float), ev.lam, ev.serc, c.SER_VAR, c.SER_MONO, c.SER_FREQ,
+                        np.ascontiguousarray(ev.omega, dtype=float), samples, out)
     return ev.eps * float(out[0]), ev.eps * float(out[2])
 
 
@@ -130,19 +124,21 @@ def _find_fixed_points(case: Case, ev: Evaluated, starts=_STARTS):
     ok = np.zeros(len(starts), dtype=np.bool_)
     scale = max(1e-30, float(np.max(np.abs(ev.modc))) if len(ev.modc) else 1.0)
     N.newton_starts(starts, ev.modc, case.MOD_AMP, case.MOD_MONO, ev.lam, 1e-12 * max(scale, 1e-6), 40, out, ok)
-    roots = []
-    for x in out[ok]:
-        # semi-trivial roots: snap tiny amplitudes to exactly zero
-        x = x.copy()
-        if math.hypot(x[0], x[1]) < 1e-9:
-            x[0] = x[1] = 0.0
-        if math.hypot(x[2], x[3]) < 1e-9:
-            x[2] = x[3] = 0.0
-        if math.hypot(x[0], x[1]) > 50 or math.hypot(x[2], x[3]) > 50:
-            continue
-        if not any(np.max(np.abs(x - y)) < 1e-6 * max(1.0, np.max(np.abs(y))) for y in roots):
-            roots.append(x)
-    return roots
+    X = out[ok].copy()
+    # semi-trivial roots: snap tiny amplitudes to exactly zero
+    r1, r2 = np.hypot(X[:, 0], X[:, 1]), np.hypot(X[:, 2], X[:, 3])
+    X[r1 < 1e-9, :2] = 0.0
+    X[r2 < 1e-9, 2:] = 0.0
+    X = X[(r1 <= 50) & (r2 <= 50)]
+    if len(X) == 0:
+        return []
+    # duplicates: within 1e-6 (relative) of an earlier root
+    D = np.max(np.abs(X[:, None, :] - X[None, :, :]), axis=2) / np.maximum(1.0, np.max(np.abs(X), axis=1))[None, :]
+    keep = []
+    for i in range(len(X)):
+        if not any(D[i, j] < 1e-6 for j in keep):
+            keep.append(i)
+    return [X[i] for i in keep]
 
 
 def _state(case: Case, ev: Evaluated, x: np.ndarray) -> SteadyState:
@@ -179,9 +175,51 @@ def steady_states(params: Parameters, *, model: str = "centered", resonance: str
 
 # ------------------------------------------------------------------------------------------
 # resonance curves
+AMPLITUDE_RANGE = 2.0
+"""Scaled amplitude a_j up to which a steady state is inside the expansion's range.
+
+Chosen from a measurement (README, "Validity"): the gap between the MST steady states and the
+periodic orbits of the full equations grows like (eps a1)^2; at eps = 0.05 it passes about 1 %
+near a1 = 2."""
+
+
 @dataclass(frozen=True)
 class ResonanceBranch:
-    """One continued branch: arrays along it (``values`` = the varied parameter)."""
+    """One continued branch: arrays along it (``values`` = the varied parameter).
+
+    Attributes
+    ----------
+    values, phi_amp, u_amp, a1, a2 : ndarray
+        Varied parameter; half peak-to-peak of phi (rad) and u - u_s (m) over the common period;
+        scaled amplitudes.
+    stable, stable_rh : ndarray of bool
+        Eigenvalue and Routh-Hurwitz verdicts (both False at a located branch point, where an
+        eigenvalue is zero).
+    labels : list of str
+        Per point: ``""``, ``"fold"`` or ``"BP"`` (simple branch point, located).
+    kind : list of str
+        ``trivial``, ``semi-trivial`` or ``coupled`` per point.
+    status, message : str
+        How the continuation ended (``done`` when it reached the ends of the range, or a branch
+        point for a switched branch).
+    index : int
+        The branch's number (the ``branch`` column).
+    parent : int
+        Number of the branch it bifurcates from (-1: seeded from a fixed point).
+    origin : str
+        ``seed`` (fixed points at the ends and a few interior values), ``switch`` (started at a
+        branch point) or ``search`` (found by the global search at sampled values: not connected
+        to the seeds, e.g. an isola).
+    depth : int
+        Switching level (0 for seeded branches).
+    valid : ndarray of bool
+        Per point: the scaled amplitudes are inside the expansion's range (a1, a2 <= AMPLITUDE_RANGE).
+    notes : list of dict
+        Each stretch outside the range: ``from``, ``to`` (point indices, inclusive) and
+        ``reason`` in words, e.g. "a1 = 4.4: amplitude beyond the expansion's range (a1 ≲ 2)".
+    x : ndarray (n, 4)
+        The fixed points ``(Re B1, Im B1, Re B2, Im B2)``.
+    """
 
     values: np.ndarray
     phi_amp: np.ndarray
@@ -190,14 +228,38 @@ class ResonanceBranch:
     a2: np.ndarray
     stable: np.ndarray
     stable_rh: np.ndarray
-    labels: list  # one string per point: "" or "fold"
+    labels: list  # one string per point: "", "fold" or "BP"
     kind: list
     status: str
     message: str
+    index: int = 0
+    parent: int = -1
+    origin: str = "seed"
+    depth: int = 0
+    valid: np.ndarray | None = None
+    notes: list | None = None
+    x: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
 class ResonanceCurve:
+    """Every traced branch of the steady states along ``vary``.
+
+    Attributes
+    ----------
+    branches : list of ResonanceBranch
+        Numbered by ``ResonanceBranch.index`` (its position in the list).
+    branch_points : list of dict
+        One per located simple branch point: ``value`` (of ``vary``), ``x`` (Re B1, Im B1, Re B2,
+        Im B2), ``a1``, ``a2``, ``phi_amp``, ``u_amp``, ``branch`` (where it was found), ``index``
+        (its point on that branch), ``on`` (every (branch, index) that passes through it) and
+        ``children`` (branches switched onto there).
+    validity : list of str
+        Plain-words warnings for the whole curve (parameters, and amplitude beyond the range).
+    counts : dict
+        ``branches``, ``points``, ``steps``, ``branch_points``.
+    """
+
     vary: str
     start: float
     stop: float
@@ -209,20 +271,28 @@ class ResonanceCurve:
     resonance: str
     validity: list = field(default_factory=list)
     counts: dict = field(default_factory=dict)
+    branch_points: list = field(default_factory=list)
+    depth: int = 0
 
     def rows(self) -> list:
         out = []
         for bi, br in enumerate(self.branches):
+            valid = br.valid if br.valid is not None else np.ones(len(br.values), bool)
             for i in range(len(br.values)):
                 out.append({self.vary: float(br.values[i]), "branch": bi, "phi_amp": float(br.phi_amp[i]),
                             "u_amp": float(br.u_amp[i]), "a1": float(br.a1[i]), "a2": float(br.a2[i]),
-                            "stable": bool(br.stable[i]), "label": br.labels[i]})
+                            "stable": bool(br.stable[i]), "label": br.labels[i], "valid": bool(valid[i])})
         return out
 
     def summary(self) -> dict:
         return {"vary": self.vary, "start": self.start, "stop": self.stop, "model": self.model,
                 "resonance": self.resonance, "status": self.status, "message": self.message,
-                "branches": len(self.branches), "validity": list(self.validity), "counts": dict(self.counts)}
+                "branches": len(self.branches), "validity": list(self.validity), "counts": dict(self.counts),
+                "depth": self.depth,
+                "branch_info": [{"branch": b.index, "parent": b.parent, "origin": b.origin, "depth": b.depth,
+                                 "status": b.status, "message": b.message} for b in self.branches],
+                "branch_points": [{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in bp.items()}
+                                  for bp in self.branch_points]}
 
 
 def _inputs_along(case: Case, params: Parameters, vary: str, values: np.ndarray) -> np.ndarray:
@@ -346,7 +416,8 @@ class _Table:
 
 
 def resonance_curve(params: Parameters, *, model: str = "centered", resonance: str = "primary", vary: str = "Omega1",
-                    start: float, stop: float, points: int = 400, engine: str = "compiled") -> ResonanceCurve:
+                    start: float, stop: float, points: int = 400, engine: str = "compiled",
+                    depth: int = 2) -> ResonanceCurve:
     """Steady-state branches of the modulation equations along ``vary`` in [start, stop].
 
     Branches are seeded with every fixed point at a few parameter values and followed by
@@ -367,8 +438,10 @@ def resonance_curve(params: Parameters, *, model: str = "centered", resonance: s
         raise ParameterError("engine", engine, "'compiled' or 'shared'")
     case = get_case(model, resonance)
     _check_vary(case, vary, start, stop, points)
+    if not (isinstance(depth, (int, np.integer)) and 0 <= depth <= 5):
+        raise ParameterError("depth", depth, "an integer in [0, 5] (levels of branch switching)")
     if engine == "compiled":
-        return _curve_compiled(case, params, vary, float(start), float(stop), int(points))
+        return _curve_compiled(case, params, vary, float(start), float(stop), int(points), int(depth))
     return _curve_impl(case, params, vary, float(start), float(stop), int(points))
 
 
@@ -397,7 +470,50 @@ def _on_traced(traced, x, lam, window) -> bool:
     return False
 
 
-def _curve_compiled(case, params, vary, start, stop, points):
+def _amplitude_notes(a1, a2):
+    """Per point: inside the expansion's range; and each stretch outside it with the reason in words."""
+    valid = (a1 <= AMPLITUDE_RANGE) & (a2 <= AMPLITUDE_RANGE)
+    notes = []
+    if valid.all():
+        return valid, notes
+    bad = np.flatnonzero(~valid)
+    cuts = np.flatnonzero(np.diff(bad) > 1)
+    for i0, i1 in zip(np.r_[bad[0], bad[cuts + 1]], np.r_[bad[cuts], bad[-1]]):
+        m1, m2 = float(np.max(a1[i0:i1 + 1])), float(np.max(a2[i0:i1 + 1]))
+        name, val = ("a1", m1) if m1 >= m2 else ("a2", m2)
+        notes.append({"from": int(i0), "to": int(i1),
+                      "reason": f"{name} = {val:.2g}: amplitude beyond the expansion's range "
+                                f"({name} \u2272 {AMPLITUDE_RANGE:g})"})
+    return valid, notes
+
+
+def _range_warning(vary, branches) -> list:
+    """One plain-words line for the stretches of curve outside the expansion's range."""
+    bad = [(b, ~b.valid) for b in branches if b.valid is not None and not b.valid.all()]
+    if not bad:
+        return []
+    a_max = max(float(np.max(np.maximum(b.a1, b.a2)[m])) for b, m in bad)
+    vals = np.concatenate([b.values[m] for b, m in bad])
+    which = ", ".join(str(b.index) for b, _ in bad)
+    return [f"a = {a_max:.2g}: amplitude beyond the expansion's range (a1, a2 \u2272 {AMPLITUDE_RANGE:g}) on "
+            f"branch {which} for {vary} in [{vals.min():.6g}, {vals.max():.6g}]: the third-order solution is not "
+            "reliable there (drawn as outside the range)."]
+
+
+def _search_values(start, stop, n):
+    """Parameter values of the global search, ends first (the seeds of the first branches)."""
+    inner = list(np.linspace(start, stop, 5)[1:-1])
+    extra = [v for v in np.linspace(start, stop, n) if min(abs(v - w) for w in [start, stop] + inner) > 1e-12 * (
+        abs(stop - start))]
+    return [(start, "seed"), (stop, "seed")] + [(v, "seed") for v in inner] + [(v, "search") for v in extra]
+
+
+SEARCH_SAMPLES = 9
+"""Parameter values at which the global search looks for fixed points off the traced branches."""
+
+
+def _curve_compiled(case, params, vary, start, stop, points, depth=2, samples=SEARCH_SAMPLES):
+    from .branches import Tracer
     from .solution import _half_series, fold_series
 
     lo, hi = min(start, stop), max(start, stop)
@@ -406,69 +522,76 @@ def _curve_compiled(case, params, vary, start, stop, points):
     fold, svar, smono, sfreq = _half_series(case)
     ts = np.ascontiguousarray(fold_series(fold, tab.serc))
     amp, mono = case.MOD_AMP, case.MOD_MONO
-    ds = 1.0 / points
-    max_steps = 8 * points
-    seeds_lam = [start, stop] + list(np.linspace(start, stop, 5)[1:-1])
-    traced, branches = [], []
-    n_steps = 0
-
-    def on_traced(x, lam):
-        return _on_traced(traced, x, lam, 6 * span * ds)
-
-    for lam_s in seeds_lam:
+    tr = Tracer(case, tab, start, stop, points, depth)
+    for lam_s, origin in _search_values(start, stop, samples):
         ev = tab.evaluated(case, lam_s)
         for x in _find_fixed_points(case, ev, _STARTS_FEW):
-            if on_traced(x, lam_s):
+            a = 2 * math.hypot(x[0], x[1]) + 2 * math.hypot(x[2], x[3])
+            if tr.on_traced(x, lam_s, 2e-3 * max(1.0, a)):
                 continue
-            xs_ = max(1.0, float(np.max(np.abs(x))))
-            parts = []
-            for end in (stop, start):
-                if end == lam_s:
-                    parts.append(None)
-                    continue
-                ox = np.empty((max_steps + 3, 4))
-                ol = np.empty(max_steps + 3)
-                of = np.zeros(max_steps + 3, dtype=np.bool_)
-                n, st = N.arclength(np.ascontiguousarray(x), lam_s, end, tab.modc, tab.lam, tab.lo, tab.h, amp, mono,
-                                    xs_, span, ds, 1.5 * ds, 1e-6 * ds, max_steps, ox, ol, of)
-                n_steps += n
-                parts.append((ol[:n], ox[:n], of[:n], _STATUS[st]))
-            fw, bw = parts
-            pieces = []
-            if bw is not None and len(bw[0]):
-                pieces.append((bw[0][::-1], bw[1][::-1], bw[2][::-1]))
-            if fw is not None and len(fw[0]):
-                sl = slice(1, None) if pieces else slice(None)
-                pieces.append((fw[0][sl], fw[1][sl], fw[2][sl]))
-            if not pieces:
-                continue
-            lamv = np.concatenate([p_[0] for p_ in pieces])
-            xsb = np.ascontiguousarray(np.vstack([p_[1] for p_ in pieces]))
-            folds = np.concatenate([p_[2] for p_ in pieces])
-            sts = [p_[3] for p_ in (fw, bw) if p_ is not None]
-            status = "done" if all(v == "done" for v in sts) else "/".join(sts)
-            nb = len(lamv)
-            st, st_rh = np.empty(nb, np.bool_), np.empty(nb, np.bool_)
-            pa, ua = np.empty(nb), np.empty(nb)
-            N.branch_properties(xsb, lamv, nb, tab.modc, tab.lam, ts, np.ascontiguousarray(tab.omega), tab.lo, tab.h,
-                                amp, mono, svar, smono, sfreq, np.ascontiguousarray(tab.eps, dtype=float), 64, st,
-                                st_rh, pa, ua)
-            a1 = 2 * np.hypot(xsb[:, 0], xsb[:, 1])
-            a2 = 2 * np.hypot(xsb[:, 2], xsb[:, 3])
-            br = ResonanceBranch(values=lamv, phi_amp=pa, u_amp=ua, a1=a1, a2=a2, stable=st, stable_rh=st_rh,
-                                 labels=["fold" if f else "" for f in folds],
-                                 kind=[_kind(u, v) for u, v in zip(a1, a2)], status=status,
-                                 message="reached both ends" if status == "done" else f"stopped: {status}")
-            branches.append(br)
-            traced.append((br.values, br.a1, br.a2))
+            tr.seed(x, lam_s, origin)
+    # branch points into the point lists, then the properties of every point
+    branches, bp_rows = [], []
+    for bi, rb in enumerate(tr.raw):
+        lamv, xsb, folds = list(rb["lam"]), list(rb["x"]), list(rb["fold"])
+        is_bp = [False] * len(lamv)
+        is_bp[0] = rb["ends"][0]
+        is_bp[-1] = rb["ends"][1] or is_bp[-1]
+        bp_at = {}
+        for k, j, x, lam in sorted(rb["bps"], key=lambda r: -r[0]):
+            lamv.insert(k + 1, lam)
+            xsb.insert(k + 1, x)
+            folds.insert(k + 1, False)
+            is_bp.insert(k + 1, True)
+            bp_at = {kk + (1 if kk > k else 0): jj for kk, jj in bp_at.items()}
+            bp_at[k + 1] = j
+        lamv = np.asarray(lamv, dtype=float)
+        xsb = np.ascontiguousarray(np.vstack(xsb))
+        nb = len(lamv)
+        jac, st_rh = np.empty((nb, 4, 4)), np.empty(nb, np.bool_)
+        pa, ua = np.empty(nb), np.empty(nb)
+        N.branch_properties(xsb, lamv, nb, tab.modc, tab.lam, ts, np.ascontiguousarray(tab.omega), tab.lo, tab.h,
+                            amp, mono, svar, smono, sfreq, np.ascontiguousarray(tab.eps, dtype=float), 64, jac,
+                            st_rh, pa, ua)
+        st = np.max(np.linalg.eigvals(jac).real, axis=1) < 0.0
+        bpm = np.array(is_bp)
+        st[bpm] = False  # an eigenvalue is zero there: not asymptotically stable (and both verdicts agree)
+        st_rh[bpm] = False
+        a1 = 2 * np.hypot(xsb[:, 0], xsb[:, 1])
+        a2 = 2 * np.hypot(xsb[:, 2], xsb[:, 3])
+        valid, notes = _amplitude_notes(a1, a2)
+        labels = ["BP" if q else ("fold" if f else "") for q, f in zip(is_bp, folds)]
+        branches.append(ResonanceBranch(values=lamv, phi_amp=pa, u_amp=ua, a1=a1, a2=a2, stable=st, stable_rh=st_rh,
+                                        labels=labels, kind=[_kind(u, v) for u, v in zip(a1, a2)],
+                                        status=rb["status"], message=rb["message"], index=bi, parent=rb["parent"],
+                                        origin=rb["origin"], depth=rb["depth"], valid=valid, notes=notes, x=xsb))
+        for k, j in bp_at.items():
+            bp_rows.append((j, bi, k))
+    bps = []
+    for j, p in enumerate(tr.bps):
+        on = [(bi, k) for jj, bi, k in bp_rows if jj == j]
+        for bi, br in enumerate(branches):  # switched branches start (and may end) at the branch point
+            for k in (0, len(br.values) - 1):
+                if br.labels[k] == "BP" and abs(br.values[k] - p["lam"]) <= 1e-9 * span and np.allclose(
+                        tr.raw[bi]["x"][0 if k == 0 else -1], p["x"], atol=1e-9):
+                    on.append((bi, k))
+        bi0, k0 = min(on) if on else (p["branch"], 0)
+        br0 = branches[bi0]
+        bps.append({"value": float(p["lam"]), "x": np.asarray(p["x"], float), "a1": float(br0.a1[k0]),
+                    "a2": float(br0.a2[k0]), "phi_amp": float(br0.phi_amp[k0]), "u_amp": float(br0.u_amp[k0]),
+                    "branch": int(p["branch"]), "index": int(k0), "on": sorted(set(on)),
+                    "children": list(p["children"])})
     ev0 = evaluate(case, params)
-    warn = validity_warnings(params, ev0)
+    warn = validity_warnings(params, ev0) + _range_warning(vary, branches)
     ok = all(b.status == "done" for b in branches)
-    counts = {"branches": len(branches), "points": int(sum(len(b.values) for b in branches)), "steps": int(n_steps)}
+    counts = {"branches": len(branches), "points": int(sum(len(b.values) for b in branches)),
+              "steps": int(tr.n_steps), "branch_points": len(bps)}
+    msg = f"{len(branches)} branch(es)" + (f", {len(bps)} branch point(s)" if bps else "")
     return ResonanceCurve(vary=vary, start=start, stop=stop, branches=branches,
                           status="ok" if ok and branches else ("warning" if branches else "failed"),
-                          message=f"{len(branches)} branch(es)" + ("" if ok else "; some branches stopped early"),
-                          params=params, model=case.model, resonance=case.resonance, validity=warn, counts=counts)
+                          message=msg + ("" if ok else "; some branches stopped early"),
+                          params=params, model=case.model, resonance=case.resonance, validity=warn, counts=counts,
+                          branch_points=bps, depth=depth)
 
 
 def _curve_impl(case, params, vary, start, stop, points):
@@ -495,7 +618,7 @@ def _curve_impl(case, params, vary, start, stop, points):
 
     ds = 1.0 / points
     opts = C.ContinuationOptions(ds=ds, ds_min=1e-6 * ds, ds_max=1.5 * ds, max_steps=8 * points, lam_scale=span,
-                                 newton_tol=1e-11, max_turn=0.3)
+                                 newton_tol=1e-11, max_turn=0.3, detect_branch_points=True)
     branches = []
     seeds_lam = [start, stop] + list(np.linspace(start, stop, 5)[1:-1])
     traced = []  # (values, a1, a2) of traced branches, to skip seeds already on one
@@ -514,7 +637,7 @@ def _curve_impl(case, params, vary, start, stop, points):
             for end in (stop, start):
                 if end == lam_s:
                     continue
-                b = C.continuation(residual, x, lam_s, end, o, jacobian=jacobian)
+                b = C.continuation(residual, x, lam_s, end, o, jacobian=jacobian, name=vary)
                 parts.append(b)
             if not parts:
                 continue
@@ -525,28 +648,31 @@ def _curve_impl(case, params, vary, start, stop, points):
                 xs = np.vstack([bk.x[::-1], f.x[1:]])
                 nb = len(bk.lam)
                 folds = [nb - 1 - i for i in bk.folds()] + [nb - 1 + i for i in f.folds() if i > 0]
+                bps = [nb - 1 - i for i in bk.branch_points()] + [nb - 1 + i for i in f.branch_points() if i > 0]
                 status = "done" if (f.success and bk.success) else f"{f.status}/{bk.status}"
                 msg = f.message if not f.success else bk.message
             else:
                 b = parts[0]
-                lamv, xs, folds, status, msg = b.lam, b.x, b.folds(), b.status, b.message
+                lamv, xs, folds, bps, status, msg = b.lam, b.x, b.folds(), b.branch_points(), b.status, b.message
                 if lam_s == stop:
                     lamv, xs = lamv[::-1], xs[::-1]
                     folds = [len(lamv) - 1 - i for i in folds]
-            branches.append(_branch_arrays(case, tab, lamv, xs, folds, status, msg))
+                    bps = [len(lamv) - 1 - i for i in bps]
+            branches.append(_branch_arrays(case, tab, lamv, xs, folds, status, msg, bps, len(branches)))
             br = branches[-1]
             traced.append((br.values, br.a1, br.a2))
     ev0 = evaluate(case, params)
-    warn = validity_warnings(params, ev0)
+    warn = validity_warnings(params, ev0) + _range_warning(vary, branches)
     ok = all(b.status == "done" for b in branches)
-    counts.update({"branches": len(branches), "points": int(sum(len(b.values) for b in branches))})
+    counts.update({"branches": len(branches), "points": int(sum(len(b.values) for b in branches)),
+                   "branch_points": sum(lab == "BP" for b in branches for lab in b.labels)})
     return ResonanceCurve(vary=vary, start=start, stop=stop, branches=branches,
                           status="ok" if ok and branches else ("warning" if branches else "failed"),
                           message=f"{len(branches)} branch(es)" + ("" if ok else "; some branches stopped early"),
                           params=params, model=case.model, resonance=case.resonance, validity=warn, counts=counts)
 
 
-def _branch_arrays(case, tab, lamv, xs, folds, status, msg):
+def _branch_arrays(case, tab, lamv, xs, folds, status, msg, bps=(), index=0):
     n = len(lamv)
     phi_amp, u_amp, a1, a2 = (np.empty(n) for _ in range(4))
     st, st_rh = np.empty(n, bool), np.empty(n, bool)
@@ -565,5 +691,11 @@ def _branch_arrays(case, tab, lamv, xs, folds, status, msg):
     for i in folds:
         if 0 <= i < n:
             labels[i] = "fold"
+    for i in bps:
+        if 0 <= i < n:
+            labels[i] = "BP"
+            st[i] = st_rh[i] = False  # a zero eigenvalue: not asymptotically stable
+    valid, notes = _amplitude_notes(a1, a2)
     return ResonanceBranch(values=np.asarray(lamv, float), phi_amp=phi_amp, u_amp=u_amp, a1=a1, a2=a2, stable=st,
-                           stable_rh=st_rh, labels=labels, kind=kinds, status=status, message=msg)
+                           stable_rh=st_rh, labels=labels, kind=kinds, status=status, message=msg, index=index,
+                           valid=valid, notes=notes, x=np.asarray(xs, float))
