@@ -273,6 +273,8 @@ def test_default_sweep_completes_and_marks_its_jumps(app):
     fc.opts.points = 77
     fc.opts.method = "settled up/down sweep"
     assert fc.opts.points == 77  # a value the student chose stays
+    fc.opts.param.update(method="periodic orbits + Floquet stability", points=24)  # as a page address sets them
+    assert fc.opts.points == 24
 
 
 def test_budget_stop_is_explained_and_keeps_the_comparison(app, monkeypatch):

@@ -321,11 +321,16 @@ class FullCurves:
                                                                    thread_name_prefix="pendabsorb-full")
         self._build_overlay()
         self._build_section()
-        self.opts.param.watch(self._on_method, ["method"])
+        self.opts.param.watch(self._on_method, ["method", "points"])
 
-    def _on_method(self, event):
-        """A method switch takes that method's default ``points`` unless the student set their own."""
-        old, new = METHODS.get(event.old), METHODS.get(event.new)
+    def _on_method(self, *events):
+        """A method switch takes that method's default ``points`` unless the student set their own
+        (or the same change sets ``points`` too, as a page address does)."""
+        names = {e.name for e in events}
+        if "method" not in names or "points" in names:
+            return
+        ev = next(e for e in events if e.name == "method")
+        old, new = METHODS.get(ev.old), METHODS.get(ev.new)
         if old in DEFAULT_POINTS and self.opts.points == DEFAULT_POINTS[old]:
             self.opts.points = DEFAULT_POINTS[new]
 
