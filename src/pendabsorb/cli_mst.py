@@ -13,11 +13,17 @@ import sys
 
 from .errors import ParameterError
 
-LABEL_CODES = {"": 0, "fold": 1}
+LABEL_CODES = {"": 0, "fold": 1, "BP": 2, "PD": 3, "NS": 4}
+"""Numeric codes of the point labels in JSON output (fixed, so files from different runs compare)."""
+MST_MODELS = ("printed", "centered", "exact")
+"""The equation sets the multiple-scales engine derives (``perturbation.cases.MST_MODELS``; spelled out
+here so that building the parser does not import the engine)."""
 
 
 def _rows_to_columns(rows, vary):
     cols = {vary: [], "branch": [], "phi_amp": [], "u_amp": [], "a1": [], "a2": [], "stable": [], "label": []}
+    if rows and "valid" in rows[0]:
+        cols["valid"] = []
     labels = []
     for r in rows:
         for k in cols:
@@ -25,7 +31,7 @@ def _rows_to_columns(rows, vary):
                 lab = r.get("label") or ""
                 labels.append(lab)
                 cols[k].append(LABEL_CODES.setdefault(lab, len(LABEL_CODES)))
-            elif k == "stable":
+            elif k in ("stable", "valid"):
                 cols[k].append(1.0 if r.get(k) else 0.0)
             else:
                 v = r.get(k)
@@ -40,6 +46,8 @@ def _write_rows(path, rows, vary, meta):
     names = [vary, "branch", "phi_amp", "u_amp", "a1", "a2", "stable", "label"]
     if rows and "multipliers" in rows[0]:  # full-equation methods add the Floquet multipliers
         names.append("multipliers")
+    if rows and "valid" in rows[0]:  # the MST adds: inside the expansion's range (1) or not (0)
+        names.append("valid")
     if path.endswith(".json"):
         if "multipliers" in names:
             meta = dict(meta, multipliers=[str(r.get("multipliers", "")) for r in rows])
@@ -60,7 +68,7 @@ def _write_rows(path, rows, vary, meta):
                 v = r.get(k)
                 if k in ("label", "multipliers"):
                     vals.append(str(v or ""))
-                elif k == "stable":
+                elif k in ("stable", "valid"):
                     vals.append("1" if v else "0")
                 elif k == "branch":
                     vals.append(str(int(v)))
@@ -83,15 +91,21 @@ def _cmd_resonance(args) -> int:
         raise ParameterError("--from/--to", (args.start, args.stop), "both given, finite and different")
     meta = {"vary": args.vary, "from": args.start, "to": args.stop, "points": args.points, "model": model,
             "method": args.method}
+    summary = ""
     if args.method == "mst":
         from . import perturbation as P
 
+        _positive_int("--depth", args.depth, 0, 5)
         curve = P.resonance_curve(params, model=model, resonance=args.resonance, vary=args.vary, start=args.start,
-                                  stop=args.stop, points=args.points)
+                                  stop=args.stop, points=args.points, depth=args.depth)
         rows = curve.rows()
         meta["mst"] = curve.summary()
         meta["equations"] = P.modulation_equations(model, args.resonance).as_dict()["latex"]
         status, message = curve.status, curve.message
+        for line in curve.validity:
+            if "beyond the expansion's range" in line:  # one line: where the curve leaves the expansion's range
+                print(f"pendabsorb: warning: {line}", file=sys.stderr)
+        summary = f": {len(curve.branches)} branch(es), {len(curve.branch_points)} branch point(s) (label BP)"
     else:
         try:
             from .orbits import resonance_orbits, resonance_rows
@@ -115,7 +129,7 @@ def _cmd_resonance(args) -> int:
     if status != "ok":
         print(f"pendabsorb: warning: {message}", file=sys.stderr)
     if args.out != "-":
-        print(f"wrote {len(rows)} rows to {args.out}", file=sys.stderr)
+        print(f"wrote {len(rows)} rows to {args.out}{summary}", file=sys.stderr)
     return 0
 
 
@@ -136,7 +150,6 @@ def _cmd_modulation(args) -> int:
 
 def register(sub) -> None:
     from .cli import add_parameter_options
-    from .parameters import MODELS
 
     sp = sub.add_parser("resonance", help="resonance curves: MST steady states (or full-equation orbits/sweeps)")
     add_parameter_options(sp)
@@ -146,12 +159,15 @@ def register(sub) -> None:
     sp.add_argument("--to", dest="stop", type=float, default=None, help="last value of the varied parameter")
     sp.add_argument("--points", type=int, default=400, help="about this many points per branch")
     sp.add_argument("--method", choices=("mst", "orbits", "sweep"), default="mst")
+    sp.add_argument("--depth", type=int, default=2,
+                    help="mst: levels of branch switching at branch points (0: label them only; default 2)")
     sp.add_argument("--out", default="-", help="output .csv, .json (with the equations in LaTeX) or - (CSV)")
     sp.set_defaults(func=_cmd_resonance)
 
     sp = sub.add_parser("modulation", help="print the modulation equations and Routh-Hurwitz conditions")
     sp.add_argument("--resonance", default="primary", help="resonance set, e.g. primary,internal-1to1")
-    sp.add_argument("--model", choices=MODELS, default=None, help="equation set (default centered)")
+    sp.add_argument("--model", choices=MST_MODELS, default=None,
+                    help="equation set of the multiple-scales solution (default centered)")
     sp.add_argument("--latex", action="store_true", help="LaTeX instead of plain text")
     sp.add_argument("--json", action="store_true", help="LaTeX blocks and text as JSON")
     sp.set_defaults(func=_cmd_modulation)

@@ -2,7 +2,8 @@
 
 Public API: :func:`solve` (time solution), :func:`modulate` (its slow flow, solved once, for a
 consumer that evaluates the series chunk by chunk), :func:`modulation_equations` (LaTeX/text),
-:func:`steady_states`, :func:`resonance_curve`, :data:`RESONANCES`.
+:func:`steady_states`, :func:`resonance_curve` (every branch, branch points labelled),
+:func:`bifurcation_diagram`, :data:`RESONANCES`.
 This package imports numpy, scipy, numba and sympy only (sympy only when deriving).
 """
 
@@ -10,9 +11,18 @@ from .sets import RESONANCES
 from .solution import Modulation, MSTSolution, modulate, solve
 
 __all__ = ["RESONANCES", "MSTSolution", "Modulation", "modulate", "solve"]
-from .steady import ResonanceBranch, ResonanceCurve, SteadyState, resonance_curve, steady_states  # noqa: E402
+from .steady import (  # noqa: E402
+    AMPLITUDE_RANGE,
+    ResonanceBranch,
+    ResonanceCurve,
+    SteadyState,
+    bifurcation_diagram,
+    resonance_curve,
+    steady_states,
+)
 
-__all__ += ["ResonanceBranch", "ResonanceCurve", "SteadyState", "resonance_curve", "steady_states"]
+__all__ += ["AMPLITUDE_RANGE", "ResonanceBranch", "ResonanceCurve", "SteadyState", "bifurcation_diagram",
+            "resonance_curve", "steady_states"]
 from .equations import ModulationEquations, modulation_equations  # noqa: E402
 
 __all__ += ["ModulationEquations", "modulation_equations"]

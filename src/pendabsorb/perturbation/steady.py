@@ -175,12 +175,17 @@ def steady_states(params: Parameters, *, model: str = "centered", resonance: str
 
 # ------------------------------------------------------------------------------------------
 # resonance curves
-AMPLITUDE_RANGE = 2.0
-"""Scaled amplitude a_j up to which a steady state is inside the expansion's range.
+AMPLITUDE_RANGE = {"a1": 2.5, "a2": 5.0}
+"""Scaled amplitudes up to which a steady state counts as inside the expansion's range.
 
-Chosen from a measurement (README, "Validity"): the gap between the MST steady states and the
-periodic orbits of the full equations grows like (eps a1)^2; at eps = 0.05 it passes about 1 %
-near a1 = 2."""
+From a measurement (``python bench/mst.py --validity``): MST steady states against periodic
+orbits of the full equations (shooting from the MST state), pivot-pendulum preset, centered
+model, eps = 0.05, b_hat = 4, at the same Omega along the stable upper branch: the phi
+amplitude is off by 0.2 % at a1 = 2.0, 0.6 % at 2.5, 1.1 % at 2.9, 1.7 % at 3.3, 3.4 % at 4.3 and
+4.0 % at 4.6 (the error grows like a1^4 to a1^5).  a1 <= 2.5 keeps it below about 0.6 %.  The
+absorber amplitude is less critical: on the 1:1 absorber-active branch (a2 = 3.1 .. 3.9) the MST
+is within 0.35 % of the full equations' settled sweeps (tests/data/oracle_1to1.csv); a2 is
+flagged beyond 5, the ordering's plain O(1) bound, not measured further."""
 
 
 @dataclass(frozen=True)
@@ -213,7 +218,7 @@ class ResonanceBranch:
     depth : int
         Switching level (0 for seeded branches).
     valid : ndarray of bool
-        Per point: the scaled amplitudes are inside the expansion's range (a1, a2 <= AMPLITUDE_RANGE).
+        Per point: the scaled amplitudes are inside the expansion's range (:data:`AMPLITUDE_RANGE`).
     notes : list of dict
         Each stretch outside the range: ``from``, ``to`` (point indices, inclusive) and
         ``reason`` in words, e.g. "a1 = 4.4: amplitude beyond the expansion's range (a1 ≲ 2)".
@@ -418,11 +423,15 @@ class _Table:
 def resonance_curve(params: Parameters, *, model: str = "centered", resonance: str = "primary", vary: str = "Omega1",
                     start: float, stop: float, points: int = 400, engine: str = "compiled",
                     depth: int = 2) -> ResonanceCurve:
-    """Steady-state branches of the modulation equations along ``vary`` in [start, stop].
+    """Every steady-state branch of the modulation equations along ``vary`` in [start, stop].
 
-    Branches are seeded with every fixed point at a few parameter values and followed by
-    pseudo-arclength continuation, folds flagged.  Each point carries eigenvalue stability and
-    the Routh-Hurwitz verdict.
+    Branches are seeded with every fixed point at the ends and a few interior values and
+    followed by pseudo-arclength continuation, folds flagged.  Simple branch points (e.g. the
+    pitchfork a2 = 0 -> a2 != 0 of the 1:1 absorber) are located and labelled ``BP``, and the
+    bifurcating branches followed from them (``depth`` levels); a global multistart search at
+    sampled parameter values adds branches not connected to the others (isolas).  Each point
+    carries eigenvalue stability, the Routh-Hurwitz verdict and whether its amplitudes are
+    inside the expansion's range (``valid``).  See :mod:`pendabsorb.perturbation.branches`.
 
     Parameters
     ----------
@@ -430,7 +439,15 @@ def resonance_curve(params: Parameters, *, model: str = "centered", resonance: s
         ``compiled`` (default): the same Keller predictor-corrector as
         :mod:`pendabsorb.continuation`, compiled with numba over the tabulated coefficients
         (a 400-point curve in milliseconds); ``shared``: the shared Python continuation itself
-        (folds located by its secant iteration) -- slower, used to cross-check.
+        (folds and branch points located by its secant iterations, no switching) -- slower,
+        used to cross-check.
+    depth : int
+        Levels of branch switching at branch points (0: locate and label them only).
+
+    Returns
+    -------
+    ResonanceCurve
+        ``branches`` (numbered, with ``parent``/``origin``), ``branch_points``, ``validity``.
     """
     if not isinstance(params, Parameters):
         raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
@@ -443,6 +460,24 @@ def resonance_curve(params: Parameters, *, model: str = "centered", resonance: s
     if engine == "compiled":
         return _curve_compiled(case, params, vary, float(start), float(stop), int(points), int(depth))
     return _curve_impl(case, params, vary, float(start), float(stop), int(points))
+
+
+def bifurcation_diagram(params: Parameters, *, model: str = "centered", resonance: str = "primary",
+                        vary: str = "Omega1", start: float, stop: float, points: int = 400,
+                        depth: int = 3) -> ResonanceCurve:
+    """The automatic bifurcation diagram: every branch over the range, in one call.
+
+    :func:`resonance_curve` with deeper switching (``depth`` levels) and a denser global search
+    (twice as many sampled parameter values): branches, their stability, folds and branch points.
+    """
+    if not isinstance(params, Parameters):
+        raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
+    if not (isinstance(depth, (int, np.integer)) and 0 <= depth <= 5):
+        raise ParameterError("depth", depth, "an integer in [0, 5] (levels of branch switching)")
+    case = get_case(model, resonance)
+    _check_vary(case, vary, start, stop, points)
+    return _curve_compiled(case, params, vary, float(start), float(stop), int(points), int(depth),
+                           2 * SEARCH_SAMPLES - 1)
 
 
 AFFINE = ("sigma1", "F", "a", "b")
@@ -472,7 +507,8 @@ def _on_traced(traced, x, lam, window) -> bool:
 
 def _amplitude_notes(a1, a2):
     """Per point: inside the expansion's range; and each stretch outside it with the reason in words."""
-    valid = (a1 <= AMPLITUDE_RANGE) & (a2 <= AMPLITUDE_RANGE)
+    r1, r2 = AMPLITUDE_RANGE["a1"], AMPLITUDE_RANGE["a2"]
+    valid = (a1 <= r1) & (a2 <= r2)
     notes = []
     if valid.all():
         return valid, notes
@@ -480,10 +516,9 @@ def _amplitude_notes(a1, a2):
     cuts = np.flatnonzero(np.diff(bad) > 1)
     for i0, i1 in zip(np.r_[bad[0], bad[cuts + 1]], np.r_[bad[cuts], bad[-1]]):
         m1, m2 = float(np.max(a1[i0:i1 + 1])), float(np.max(a2[i0:i1 + 1]))
-        name, val = ("a1", m1) if m1 >= m2 else ("a2", m2)
+        name, val, lim = ("a1", m1, r1) if m1 / r1 >= m2 / r2 else ("a2", m2, r2)
         notes.append({"from": int(i0), "to": int(i1),
-                      "reason": f"{name} = {val:.2g}: amplitude beyond the expansion's range "
-                                f"({name} \u2272 {AMPLITUDE_RANGE:g})"})
+                      "reason": f"{name} = {val:.2g}: amplitude beyond the expansion's range ({name} \u2272 {lim:g})"})
     return valid, notes
 
 
@@ -492,12 +527,15 @@ def _range_warning(vary, branches) -> list:
     bad = [(b, ~b.valid) for b in branches if b.valid is not None and not b.valid.all()]
     if not bad:
         return []
-    a_max = max(float(np.max(np.maximum(b.a1, b.a2)[m])) for b, m in bad)
+    r1, r2 = AMPLITUDE_RANGE["a1"], AMPLITUDE_RANGE["a2"]
+    m1 = max(float(np.max(b.a1[m])) for b, m in bad)
+    m2 = max(float(np.max(b.a2[m])) for b, m in bad)
+    name, val, lim = ("a1", m1, r1) if m1 / r1 >= m2 / r2 else ("a2", m2, r2)
     vals = np.concatenate([b.values[m] for b, m in bad])
     which = ", ".join(str(b.index) for b, _ in bad)
-    return [f"a = {a_max:.2g}: amplitude beyond the expansion's range (a1, a2 \u2272 {AMPLITUDE_RANGE:g}) on "
-            f"branch {which} for {vary} in [{vals.min():.6g}, {vals.max():.6g}]: the third-order solution is not "
-            "reliable there (drawn as outside the range)."]
+    return [f"{name} = {val:.2g}: amplitude beyond the expansion's range ({name} \u2272 {lim:g}) on branch "
+            f"{which} for {vary} in [{vals.min():.6g}, {vals.max():.6g}]; the third-order solution is not reliable "
+            "there."]
 
 
 def _search_values(start, stop, n):
