@@ -232,7 +232,7 @@ def test_cli_resonance_and_modulation(tmp_path, capsys):
     assert main(["resonance", "--preset", "primary", "--resonance", "primary", "--vary", "sigma1", "--from", "-2",
                  "--to", "2", "--points", "40", "--out", str(out)]) == 0
     head = out.read_text().splitlines()[0]
-    assert head == "sigma1,branch,phi_amp,u_amp,a1,a2,stable,label"
+    assert head == "sigma1,branch,phi_amp,u_amp,a1,a2,stable,label,valid"
     js = tmp_path / "r.json"
     assert main(["resonance", "--preset", "primary", "--vary", "Omega1", "--from", "2.4", "--to", "2.7",
                  "--points", "40", "--out", str(js)]) == 0
