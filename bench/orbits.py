@@ -4,21 +4,37 @@ Baseline in the same process: the same shooting done with scipy (``solve_ivp`` D
 ``models.rhs_python``, monodromy by forward differences, Newton at each branch point from the
 neighbour's orbit), measured on a few branch points and extrapolated per point.
 
+Second part, against the single-branch tracker of ``BASELINE_REV`` (its orbits.py loaded from git
+into this process as ``pendabsorb._orbits_baseline``):
+
+* the 1:1 tuned absorber above threshold (the oracle's case): a whole curve with branch
+  switching (:func:`pendabsorb.orbits.resonance_orbits`) over the time of the old single branch
+  on the same range (target <= 3x; CPU seconds, least of three, and RHS evaluations);
+* the narrow linear peak of issue 16 case c at ``--points 200``: steps of the new step control
+  over the old one's (target <= 1.5x), with the peak's relative error of both.
+
 Run: ``python bench/orbits.py``
 """
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from pendabsorb import models
-from pendabsorb.orbits import OrbitOptions, follow_orbits
+from pendabsorb.orbits import OrbitOptions, follow_orbits, resonance_orbits
 from pendabsorb.presets import preset
+
+BASELINE_REV = "4bc6042"  # the last single-branch tracker (pendabsorb.continuation with a fixed step scale)
 
 
 def scipy_shoot(p, model, x, T, rtol, atol, tol=1e-10, max_iter=20):
@@ -75,5 +91,65 @@ def main():
           f"{el_sp / (el / len(br)):.0f}x")
 
 
+def load_baseline():
+    """The old orbits module, or None when git cannot show it."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        src = subprocess.run(["git", "show", f"{BASELINE_REV}:src/pendabsorb/orbits.py"], cwd=root,
+                             capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    path = Path(tempfile.mkdtemp()) / "orbits_baseline.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location("pendabsorb._orbits_baseline", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _least(fn, n=3):
+    best, out = math.inf, None
+    for _ in range(n):
+        c = time.process_time()
+        out = fn()
+        best = min(best, time.process_time() - c)
+    return best, out
+
+
+def switching():
+    old = load_baseline()
+    if old is None:
+        print(f"baseline {BASELINE_REV} not available (git show failed): switching ratios skipped")
+        return
+    p = preset("internal-1to1", "centered", eps=0.05).with_values(f_hat=6.0, c1_hat=0.5, c2_hat=0.5)
+    w1 = p.omega_linear("centered")[0]
+    kw = dict(model="centered", vary="Omega1", start=0.9975 * w1, stop=1.0005 * w1, points=200)
+    old.follow_orbits(p, **kw)  # warm-up
+    t_old, b_old = _least(lambda: old.follow_orbits(p, **kw))
+    t_new, c = _least(lambda: resonance_orbits(p, **kw))
+    rhs_new = max(B.n_rhs for B in c.branches)  # one shooting object serves every branch: running count
+    print(f"1:1 absorber, Omega1/omega1 in [0.9975, 1.0005], points=200 (load {os.getloadavg()[0]:.1f}):")
+    print(f"  old single branch: {t_old:.2f} s CPU, {len(b_old)} orbits, {b_old.n_rhs} RHS evaluations, "
+          f"labels {sorted({lab for _, lab in b_old.labels})}")
+    print(f"  new, with switching: {t_new:.2f} s CPU, {len(c.branches)} branches "
+          f"({', '.join(str(len(B)) for B in c.branches)} orbits), {rhs_new} RHS evaluations; {c.message}")
+    print(f"  ratio new/old: {t_new / t_old:.2f}x CPU, {rhs_new / b_old.n_rhs:.2f}x RHS (target <= 3x)")
+    q = preset("primary", "linear", eps=0.05).with_values(c1_hat=0.5, c2_hat=0.5, f_hat=2)
+    r = q.reduced
+    I0 = r.inertia0["linear"]
+    k = q.g * (1 / r.ellc + r.beta * r.u_s["linear"])
+    wp = math.sqrt((2 * k * I0 - r.c1**2) / (2 * I0**2))
+    peak = r.f / abs(k - I0 * wp * wp + 1j * r.c1 * wp)
+    kw = dict(model="linear", vary="Omega1", start=2.4883, stop=2.6483)
+    for pts in (60, 200):
+        bo = old.follow_orbits(q, points=pts, **kw)
+        bn = follow_orbits(q, points=pts, **kw)
+        print(f"case c, points={pts}: old {bo.n_steps} steps, peak error {bo.phi_amp.max() / peak - 1:+.2e}; new "
+              f"{bn.n_steps} steps, peak error {bn.phi_amp.max() / peak - 1:+.2e}; steps ratio "
+              f"{bn.n_steps / bo.n_steps:.2f}x" + (" (target <= 1.5x)" if pts == 200 else ""))
+
+
 if __name__ == "__main__":
     main()
+    switching()

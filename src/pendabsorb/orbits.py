@@ -301,6 +301,8 @@ class _Shooting:
         self._lam_cache: dict = {}
         self._last = self._end = self._desc = None
         self.cheap = False  # residuals without the variational equations (chord corrector)
+        self.sampled = False  # residuals with the samples of the description (the tracker's)
+        self._pending = None  # (x, lam, (samples, T)) of the last sampled residual
         self.n_integrations = 0
         self.n_rhs = 0
         self.n_failed = 0
@@ -399,6 +401,14 @@ class _Shooting:
                 return np.full(4, np.nan)
             self._end = (x.copy(), lam, Y[-1].copy())
             return Y[-1] - x
+        if self.sampled:  # keep the samples: the tracker describes its last iterate without integrating again
+            Y, T = self.flow(x, lam, True, samples=self.opts.samples)
+            if Y is None:
+                return np.full(4, np.nan)
+            self._last = (x.copy(), lam, Y[-1, 4:].reshape(4, 4).copy())
+            self._end = (x.copy(), lam, Y[-1, :4].copy())
+            self._pending = (x.copy(), lam, (Y, T))
+            return Y[-1, :4] - x
         Y, _ = self.flow(x, lam, True)
         if Y is None:
             return np.full(4, np.nan)
@@ -410,7 +420,10 @@ class _Shooting:
         """Variational integration with samples: monodromy, end state and the description."""
         x = np.asarray(x, dtype=float)
         N = self.opts.samples
-        Y, T = self.flow(x, lam, True, samples=N)
+        if self._same(self._pending, x, lam):
+            Y, T = self._pending[2]
+        else:
+            Y, T = self.flow(x, lam, True, samples=N)
         if Y is None:
             d = {"stable": False, "multipliers": np.full(4, np.nan + 0j), "period": T,
                  "monodromy": np.full((4, 4), np.nan)}
@@ -636,6 +649,8 @@ class _Tracker:
         self.max_steps, self.tol, self.max_iter = max_steps, newton_tol, newton_max_iter
         self.on_point = on_point
         self.n_newton = self.n_rejected = 0
+        self.last_eval = None
+        S.sampled = True
 
     # scaled <-> physical
     def z_of(self, x, lam) -> np.ndarray:
@@ -644,23 +659,32 @@ class _Tracker:
     def xl(self, z) -> tuple[np.ndarray, float]:
         return z[:4] * self.sc.xs, float(z[4] * self.sc.ls)
 
-    def RJ(self, z):
-        """Residual (physical) and Jacobian ``[dR/dX, dR/dL]`` in the scaled variables."""
+    def RJ(self, z, jl=None):
+        """Residual (physical) and Jacobian ``[dR/dX, dR/dL]`` in the scaled variables.
+
+        ``jl`` (scaled lam-column) is reused when given instead of its forward difference.
+        """
         x, lam = self.xl(z)
+        self.last_eval = z.copy()
         r = self.S.residual(x, lam)
         if not np.all(np.isfinite(r)):
             return None, None
-        jx, jl = self.S.jacobian(x, lam)
+        if jl is None:
+            jx, jl_p = self.S.jacobian(x, lam)
+            jl = jl_p * self.sc.ls
+        else:
+            jx = self.S.monodromy(x, lam) - np.eye(4)
         if not (np.all(np.isfinite(jx)) and np.all(np.isfinite(jl))):
             return None, None
-        return r, np.column_stack([jx * self.sc.xs[None, :], jl * self.sc.ls])
+        return r, np.column_stack([jx * self.sc.xs[None, :], jl])
 
-    def correct(self, zp, t, zref, s, normal=None):
+    def correct(self, zp, t, zref, s, normal=None, fresh=False):
         """Newton on ``[R(z); n.(z - zref) - s]`` (``n = t`` unless given); (z, iterations, J) or None."""
         n = t if normal is None else normal
         z = zp.copy()
+        jl = None
         for it in range(1, self.max_iter + 1):
-            r, J = self.RJ(z)
+            r, J = self.RJ(z, jl)
             self.n_newton += 1
             if r is None:
                 return None
@@ -671,9 +695,13 @@ class _Tracker:
             z = z + dz
             if not np.all(np.isfinite(z)):
                 return None
-            if np.max(np.abs(dz)) <= self.tol * max(1.0, float(np.max(np.abs(z)))):
+            if self._small(dz, z):
                 return z, it, J
         return None
+
+    def _small(self, dz, z) -> bool:
+        """Newton's stop: the update is below tol relative to the largest scaled component."""
+        return bool(np.max(np.abs(dz)) <= self.tol * max(1.0, float(np.max(np.abs(z)))))
 
     @staticmethod
     def tangent(J, t_prev) -> np.ndarray:
@@ -694,7 +722,7 @@ class _Tracker:
         Returns (z, J, tangent) at the zero, or None when the bracket is lost.
         """
         def ev(s):
-            res = self.correct(z + s * t, t, z, s)
+            res = self.correct(z + s * t, t, z, s, fresh=True)
             if res is None:
                 return None
             zc, _, Jc = res
@@ -741,7 +769,18 @@ class _Tracker:
 
         def accept(z, label=None):
             x, lam = self.xl(z)
-            d = S.describe(x, lam)
+            d = None
+            # (the corrector's last iterate when its update was below 1e-12 of the scales: so the
+            # amplitudes of an orbit 1/1000 of the largest are still right to ~1e-9)
+            dz = None if self.last_eval is None else z - self.last_eval
+            if S.sampled and dz is not None and np.max(np.abs(dz[:4])) <= 1e-12 and abs(dz[4]) <= 1e-14 * max(
+                    1.0, abs(z[4])):
+                # the corrector's last iterate, within Newton's tolerance of z: its description
+                xd, ld = self.xl(self.last_eval)
+                if S._same(S._desc, xd, ld) or S._same(S._pending, xd, ld):
+                    d = S.describe(xd, ld)
+            if d is None:
+                d = S.describe(x, lam)
             xs_list.append(x.copy())
             lam_list.append(lam)
             infos.append(d)
