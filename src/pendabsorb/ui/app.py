@@ -34,6 +34,7 @@ from collections import OrderedDict
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from functools import partial
+from urllib.parse import urlsplit
 
 import numpy as np
 import panel as pn
@@ -52,11 +53,26 @@ from ..serve import die_with_parent
 from . import bokeh_patches
 from . import widgets as undebounced
 from .fullcurves import FullCurves, Target
-from .state import NUMERIC, PHYSICAL, RUN, SCALED, LabState, doc, label
+from .state import (
+    COMMON,
+    FULL_METHODS,
+    FULL_NUMBERS,
+    NUMERIC,
+    PHYSICAL,
+    RUN,
+    SCALED,
+    LabState,
+    doc,
+    label,
+    page_range,
+    parse_url,
+    short,
+    url_query,
+)
 from .ticks import Once
 from .views import PLOT_DTYPE, RUN_COLUMNS, Views
 
-URL_KEYS = ("preset", "entry", "model", "resonance", "locked", "vary") + NUMERIC + RUN
+URL_KEYS = ("preset", "entry", "model", "resonance", "locked", "vary") + NUMERIC + RUN  # what the address holds
 _RECOMPUTE_KEYS = NUMERIC + RUN + ("entry", "model", "resonance", "locked")
 _TRACE = bool(os.environ.get("PENDABSORB_UI_TRACE"))
 # seconds of further chunks the page may wait for after its first (App._first_chunks)
@@ -160,6 +176,14 @@ class App(pn.viewable.Viewer):
         self._doc = doc if doc is not None else pn.state.curdoc
         has_session = self._doc is not None and getattr(self._doc, "session_context", None) is not None
         self._has_session = has_session
+        # the page address: read once here (validated; every refused key named in url_note),
+        # written whole after every change (_write_url)
+        self._location = _location(self._doc) if has_session else None
+        self._url_full: dict = {}  # the full-equation card's values from the address (card built late)
+        self._url_problems: list[str] = []
+        self._preset_values_cache: dict = {}
+        if self._location is not None:
+            self.apply_url(self._location.search)
         self.sync = (not has_session) if sync is None else sync
         self.params = None
         self.result = None
@@ -189,13 +213,18 @@ class App(pn.viewable.Viewer):
         # be held the same way, or Bokeh's server session refuses it (_in_document)
         self.state.param.watch(self._in_document(self._on_change), list(_RECOMPUTE_KEYS))
         self.state.param.watch(self._in_document(self._on_preset_state), ["preset"])
-        self.state.param.watch(self._in_document(lambda e: self._update_curve()), ["vary"])
+        self.state.param.watch(self._in_document(lambda *e: self._update_curve()), ["vary"])
+        self.state.param.watch(self._in_document(lambda *e: self._write_url()), list(URL_KEYS))
         self.player.param.watch(lambda e: self._update_frame(e.new), ["value"])
         self._layout = self._build_layout()
-        if pn.state.location is not None and has_session:
-            pn.state.location.sync(self.state, {k: k for k in URL_KEYS})
+        if self._location is not None:
+            # the browser reports its own address when the page starts (Panel's Location view);
+            # the whole state is written over it once the page is drawn
+            pn.state.onload(partial(_write_url_of, weakref.ref(self)))
         self._recompute()
         self._building = False
+        if self._url_problems:
+            self._show_url_note()
 
     def __panel__(self):
         return self._layout
@@ -255,8 +284,8 @@ class App(pn.viewable.Viewer):
         st = self.state
         p = st.param[name]
         v = getattr(st, name)
-        lo, hi = p.softbounds
-        lo, hi = min(lo, v), max(hi, v)  # built late, perhaps after a typed or URL value beyond the soft range
+        lo, hi = page_range(name)  # the slider's ends are what the box accepts (NumberControl)
+        lo, hi = min(lo, v), max(hi, v)  # a value set by the page itself (a click on the curve) beyond them
         w = undebounced.NumberControl(label=label(name), description=doc(name), start=lo, end=hi, step=p.step,
                                       value=v, integer=name == "points", sizing_mode="stretch_width", margin=(5, 10),
                                       css_classes=[f"ctl-{name}"])
@@ -285,6 +314,8 @@ class App(pn.viewable.Viewer):
         # first page then waited for; the views below the first screen still use Markdown
         self.error = _Text("error-box", styles=_ERROR_STYLE, sizing_mode="stretch_width")
         self.error.visible = False
+        self.url_note = _Text("url-note", styles=_ERROR_STYLE, sizing_mode="stretch_width")
+        self.url_note.visible = False
         self.busy = pn.indicators.LoadingSpinner(value=False, size=22, css_classes=["busy"])
         self.status = _Text("status-line", margin=(10, 10))
         self.model_note = _Text("model-note", styles={"font-size": "12px"}, margin=(0, 10))
@@ -348,7 +379,7 @@ class App(pn.viewable.Viewer):
             # never loaded alive for good
             pn.state.onload(partial(_show_below, weakref.ref(self)))
         main = pn.Column(
-            header, self.error,
+            header, self.error, self.url_note,
             pn.Row(_bokeh_pane(v.fig_phi), _bokeh_pane(v.fig_u), sizing_mode="stretch_width"),
             pn.Row(_bokeh_pane(v.fig_err), _bokeh_pane(v.fig_amp), sizing_mode="stretch_width"),
             self._below, sizing_mode="stretch_width")
@@ -373,6 +404,13 @@ class App(pn.viewable.Viewer):
         # issue 5 item 7: full-equation overlay on the resonance figure + Poincare/spectrum card
         self._full = FullCurves(v.fig_curve, self._full_target, lambda: self.curve, doc=self._doc,
                                 sync=self.sync)
+        u = self._url_full
+        opts = {name: u[k] for k, (name, _rng) in FULL_NUMBERS.items() if k in u}
+        if "full_method" in u:
+            opts["method"] = FULL_METHODS[u["full_method"]]
+        self._full.opts.param.update(**opts)
+        self._full.opts.param.watch(self._in_document(lambda *e: self._write_url()),
+                                    ["method"] + [name for name, _rng in FULL_NUMBERS.values()])
         v.fig_curve.on_event(Tap, self._on_tap)
         anim = pn.Column(_bokeh_pane(v.fig_anim, sizing_mode="fixed"), self.player,
                          pn.Row(pn.pane.Markdown("speed", margin=(8, 5)), self.w_speed),
@@ -441,9 +479,110 @@ class App(pn.viewable.Viewer):
                       self.state.param.resonance.objects else self.state.resonance)
         self.state.param.update(**values)
 
+    # ------------------------------------------------------------------------------------
+    # the page address
+    # ------------------------------------------------------------------------------------
+    def _preset_values(self, name, model) -> dict:
+        key = (name, model)
+        if key not in self._preset_values_cache:
+            self._preset_values_cache[key] = LabState.values_from(make_preset(name, model, eps=None))
+        return self._preset_values_cache[key]
+
+    def url_query(self) -> str:
+        """The query (no ``?``) of the address that restores this page: the menus, the run, the
+        full-equation card's choices, and every number that differs from the preset's own value
+        (a preset's values come back exact, not as 12 rounded digits)."""
+        st = self.state
+        full = dict(self._url_full)
+        if self._full is not None:
+            o = self._full.opts
+            codes = {v: k for k, v in FULL_METHODS.items()}
+            full = {"full_method": codes.get(o.method, "orbits")}
+            full.update({k: getattr(o, name) for k, (name, _rng) in FULL_NUMBERS.items()})
+        q = url_query(st, full)
+        if st.preset not in PRESETS:
+            return q
+        try:
+            base = self._preset_values(st.preset, st.model)
+        except ParameterError:
+            return q
+        keep = []
+        for part in q.split("&"):
+            k, _, v = part.partition("=")
+            if k in NUMERIC and k in base and short(base[k]) == v:
+                continue
+            keep.append(part)
+        return "&".join(keep)
+
+    def _write_url(self):
+        """Put the page's whole state in its address, now (one PATCH of the Location model)."""
+        loc = self._location
+        if loc is None or self._building or self._closed:
+            return
+        search = "?" + self.url_query()
+        if loc.search != search:
+            with set_curdoc(self._doc), pn.io.hold(self._doc):
+                loc.search = search
+
+    def apply_url(self, search: str) -> None:
+        """Set the controls from a page address's query (before the page's first run).
+
+        Every valid key is applied; each refused one is named, with what it allows, in one message
+        (``url_note``).  ``preset=X`` applies preset X whole (tuned to the address's model), and
+        explicit keys next to it override its values.  Values of the entry form the address does
+        not use are refused with the reason; physical values alone select the physical form.
+        """
+        values, problems = parse_url(search or "")
+        st = self.state
+        before = {k: getattr(st, k) for k in st.param if k != "name"}
+        entry = values.get("entry")
+        sc = [k for k in values if k in SCALED]
+        ph = [k for k in values if k in PHYSICAL]
+        if entry is None and ph and not sc:
+            entry = values["entry"] = "physical"  # physical values alone: the physical form was meant
+        entry = entry or st.entry
+        other, form = (PHYSICAL, "physical") if entry == "scaled" else (SCALED, "scaled")
+        for k in [k for k in values if k in other]:
+            problems.append(f"{k} (a value of the {form} entry form, and this address uses the {entry} form: "
+                            f"add entry={form} to use it)")
+            del values[k]
+        upd = {}
+        model = values.get("model", st.model)
+        upd["model"] = model
+        name = values.get("preset")
+        if name in PRESETS:
+            try:
+                upd.update(self._preset_values(name, model))
+                if PRESETS[name].resonance in st.param.resonance.objects:
+                    upd["resonance"] = PRESETS[name].resonance
+            except ParameterError as exc:
+                problems.append(f"preset = {name!r} for model {model!r} ({exc})")
+                name = None
+        if name is not None:
+            upd["preset"] = name
+        for k in ("resonance", "entry", "locked", "vary") + COMMON + SCALED + PHYSICAL + RUN:
+            if k in values:
+                upd[k] = values[k]
+        self._url_full = {k: values[k] for k in ("full_method",) + tuple(FULL_NUMBERS) if k in values}
+        st.param.update(**upd)
+        try:
+            st.request()
+        except ParameterError as exc:  # each value in its range, but not together: keep the defaults
+            st.param.update(**before)
+            problems.append(f"the address's values taken together ({exc}); the page shows its defaults")
+        self._url_problems = problems
+
+    def _show_url_note(self):
+        items = "; ".join(self._url_problems)
+        self.url_note.object = (f"<b>Not applied from the page address:</b> {html.escape(items)}. "
+                                "Everything else in the address was applied.")
+        self.url_note.visible = True
+
     def _on_change(self, *events):
         if self._guard:
             return
+        if self.url_note.visible:  # the address's refusals were about the page as it loaded
+            self.url_note.visible = False
         _trace(f"change {[e.name for e in events]}")
         names = {e.name for e in events}
         st = self.state
@@ -1091,6 +1230,38 @@ def _show_below(ref):
     app = ref()
     if app is not None:
         app.show_below()
+
+
+def _write_url_of(ref):
+    app = ref()
+    if app is not None:
+        app._write_url()
+
+
+def _location(doc):
+    """The session's ``pn.state.location``, built without Panel reading the query.
+
+    Panel's own reader (``panel.util.parse_query``, run whenever ``Location.search`` changes)
+    converts a long digit string with ``int()``, which raises beyond 4300 digits: a URL with
+    ``?eps=`` and 5000 nines left an empty page.  The page reads its query itself
+    (:func:`~pendabsorb.ui.state.parse_url`, each value capped in length before it is parsed), so
+    Panel's reader is switched off for this Location (it only served ``Location.sync``, unused).
+    """
+    from panel.io.location import Location
+    from panel.util import edit_readonly
+
+    locs = pn.state._locations
+    if doc in locs:
+        return locs[doc]
+    req = getattr(doc.session_context, "request", None)
+    uri = str(getattr(req, "uri", "") or "")
+    loc = Location()
+    loc._syncing = True  # Location._update_synced returns at once: no parse_query of the raw query
+    query = urlsplit(uri).query
+    with edit_readonly(loc):
+        loc.param.update(pathname=urlsplit(uri).path or "", search=("?" + query) if query else "")
+    locs[doc] = loc
+    return loc
 
 
 class _Text(pn.viewable.Viewer):

@@ -12,6 +12,9 @@ core's own :class:`~pendabsorb.errors.ParameterError` message in the page.
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
+from urllib.parse import parse_qsl, urlencode
 
 import param
 
@@ -60,7 +63,49 @@ def doc(name: str) -> str:
     return SCALED_DOC.get(name) or DESCRIPTIONS.get(name, name)
 
 
-def _num(default, lo, hi, step, name):
+# The page's range of each numeric control: the slider's ends, what its number box accepts and
+# what a page address may set -- one range, shown next to the slider.  Inside what Parameters
+# accepts (eps in (0, 0.5], |phi0| <= pi, ...), wide enough for every preset on every model.
+LIMITS = {
+    "eps": (0.01, 0.5), "Omega1": (0.0, 20.0), "Omega": (0.0, 20.0), "M": (0.05, 20.0), "m": (0.05, 20.0),
+    "ell": (0.05, 5.0), "ell0": (0.0, 2.0), "k1": (0.5, 500.0), "k2": (-10.0, 100.0),
+    "c1_hat": (0.0, 10.0), "c2_hat": (0.0, 10.0), "f_hat": (0.0, 10.0), "a_hat": (0.0, 10.0), "b_hat": (0.0, 10.0),
+    "gamma0": (-5.0, 5.0), "dgamma0": (-5.0, 5.0), "xi0": (-5.0, 5.0), "dxi0": (-5.0, 5.0),
+    "C1": (0.0, 1.0), "C2": (0.0, 1.0), "F": (0.0, 0.5), "a": (0.0, 0.1), "b": (0.0, 0.1),
+    "phi0": (-3.0, 3.0), "dphi0": (-5.0, 5.0), "u0": (-0.5, 0.5), "du0": (-2.0, 2.0),
+    "t_end": (1.0, 5000.0), "points": (100, 50000),
+}
+
+
+def page_range(name: str) -> tuple[float, float]:
+    """``(lo, hi)`` a control accepts; ``t_end`` and ``points`` within this server's caps too."""
+    lo, hi = LIMITS[name]
+    if name in ("t_end", "points"):
+        from .. import limits
+
+        cap = limits.current().max_t_end if name == "t_end" else limits.current().max_points
+        hi = type(hi)(min(hi, cap))
+    return lo, hi
+
+
+def short(x: float) -> str:
+    """``x`` as a user should read it: at most 12 significant digits, the shortest text that
+    reads back as that rounded value (``26.159999999999997`` -> ``26.16``, ``2.0`` -> ``2``).
+
+    For display and links only; computations keep the full float."""
+    x = float(x)
+    if not math.isfinite(x):
+        return repr(x)
+    r = float(f"{x:.12g}")
+    if r == 0.0:
+        return "0"
+    if r.is_integer() and abs(r) < 1e15:
+        return str(int(r))
+    return repr(r)
+
+
+def _num(default, name, step):
+    lo, hi = LIMITS[name]
     return param.Number(default=default, softbounds=(lo, hi), step=step, doc=doc(name), label=label(name))
 
 
@@ -83,39 +128,39 @@ class LabState(param.Parameterized):
     vary = param.Selector(default="Omega1", objects=list(VARY), label="resonance curve: vary", doc=(
         "parameter on the horizontal axis of the resonance curve"))
 
-    eps = _num(_DEF.eps, 0.01, 0.3, 0.005, "eps")
-    Omega1 = _num(_DEF.Omega1, 0.0, 10.0, 0.005, "Omega1")
-    Omega = _num(_DEF.Omega, 0.0, 10.0, 0.005, "Omega")
-    M = _num(_DEF.M, 0.1, 10.0, 0.1, "M")
-    m = _num(_DEF.m, 0.1, 10.0, 0.1, "m")
-    ell = _num(_DEF.ell, 0.1, 5.0, 0.05, "ell")
-    ell0 = _num(_DEF.ell0, 0.0, 2.0, 0.05, "ell0")
-    k1 = _num(_DEF.k1, 1.0, 200.0, 0.5, "k1")
-    k2 = _num(_DEF.k2, -5.0, 50.0, 0.5, "k2")
+    eps = _num(_DEF.eps, "eps", 0.005)
+    Omega1 = _num(_DEF.Omega1, "Omega1", 0.005)
+    Omega = _num(_DEF.Omega, "Omega", 0.005)
+    M = _num(_DEF.M, "M", 0.1)
+    m = _num(_DEF.m, "m", 0.1)
+    ell = _num(_DEF.ell, "ell", 0.05)
+    ell0 = _num(_DEF.ell0, "ell0", 0.05)
+    k1 = _num(_DEF.k1, "k1", 0.5)
+    k2 = _num(_DEF.k2, "k2", 0.5)
 
-    c1_hat = _num(_DS.c1_hat, 0.0, 5.0, 0.05, "c1_hat")
-    c2_hat = _num(_DS.c2_hat, 0.0, 5.0, 0.05, "c2_hat")
-    f_hat = _num(_DS.f_hat, 0.0, 5.0, 0.05, "f_hat")
-    a_hat = _num(_DS.a_hat, 0.0, 5.0, 0.05, "a_hat")
-    b_hat = _num(_DS.b_hat, 0.0, 5.0, 0.05, "b_hat")
-    gamma0 = _num(_DS.gamma0, -3.0, 3.0, 0.05, "gamma0")
-    dgamma0 = _num(_DS.dgamma0, -3.0, 3.0, 0.05, "dgamma0")
-    xi0 = _num(_DS.xi0, -3.0, 3.0, 0.05, "xi0")
-    dxi0 = _num(_DS.dxi0, -3.0, 3.0, 0.05, "dxi0")
+    c1_hat = _num(_DS.c1_hat, "c1_hat", 0.05)
+    c2_hat = _num(_DS.c2_hat, "c2_hat", 0.05)
+    f_hat = _num(_DS.f_hat, "f_hat", 0.05)
+    a_hat = _num(_DS.a_hat, "a_hat", 0.05)
+    b_hat = _num(_DS.b_hat, "b_hat", 0.05)
+    gamma0 = _num(_DS.gamma0, "gamma0", 0.05)
+    dgamma0 = _num(_DS.dgamma0, "dgamma0", 0.05)
+    xi0 = _num(_DS.xi0, "xi0", 0.05)
+    dxi0 = _num(_DS.dxi0, "dxi0", 0.05)
 
-    C1 = _num(_DEF.C1, 0.0, 0.5, 0.001, "C1")
-    C2 = _num(_DEF.C2, 0.0, 0.5, 0.001, "C2")
-    F = _num(_DEF.F, 0.0, 0.1, 0.0005, "F")
-    a = _num(_DEF.a, 0.0, 0.05, 0.0005, "a")
-    b = _num(_DEF.b, 0.0, 0.05, 0.0005, "b")
-    phi0 = _num(_DEF.phi0, -1.0, 1.0, 0.005, "phi0")
-    dphi0 = _num(_DEF.dphi0, -1.0, 1.0, 0.005, "dphi0")
-    u0 = _num(_DEF.u0, -0.3, 0.3, 0.005, "u0")
-    du0 = _num(_DEF.du0, -1.0, 1.0, 0.005, "du0")
+    C1 = _num(_DEF.C1, "C1", 0.001)
+    C2 = _num(_DEF.C2, "C2", 0.001)
+    F = _num(_DEF.F, "F", 0.0005)
+    a = _num(_DEF.a, "a", 0.0005)
+    b = _num(_DEF.b, "b", 0.0005)
+    phi0 = _num(_DEF.phi0, "phi0", 0.005)
+    dphi0 = _num(_DEF.dphi0, "dphi0", 0.005)
+    u0 = _num(_DEF.u0, "u0", 0.005)
+    du0 = _num(_DEF.du0, "du0", 0.005)
 
-    t_end = param.Number(default=200.0, softbounds=(10.0, 1000.0), step=10.0, label=label("t_end"),
+    t_end = param.Number(default=200.0, softbounds=LIMITS["t_end"], step=10.0, label=label("t_end"),
                          doc="end of the time window (s); runs start at t = 0")
-    points = param.Integer(default=5000, softbounds=(200, 20000), step=100, label=label("points"),
+    points = param.Integer(default=5000, softbounds=LIMITS["points"], step=100, label=label("points"),
                            doc="number of evenly spaced samples")
 
     # ---- the one mapping between controls and Parameters ----------------------------------
@@ -149,3 +194,134 @@ class LabState(param.Parameterized):
     def preset_note(self) -> str:
         pr = PRESETS.get(self.preset)
         return pr.description if pr else "Custom values (no preset): edit any control."
+
+
+# ------------------------------------------------------------------------------------------
+# the page address: what it holds, and reading it back (validated, every refusal named)
+# ------------------------------------------------------------------------------------------
+URL_MAX_CHARS = 64  # a longer value is refused unread (Python's int() of 5000 digits raises)
+# choices of the full-equation card (ui.fullcurves.FullOptions.method) as short words in the address
+FULL_METHODS = {"orbits": "periodic orbits + Floquet stability", "sweep": "settled up/down sweep"}
+# address key -> (FullOptions parameter, page range) of the full-equation card's numbers
+FULL_NUMBERS = {"full_points": ("points", (10, 400)), "periods": ("periods", (1, 2000)),
+                "skip": ("skip", (0, 2000))}
+CHOICE_KEYS = ("preset", "model", "resonance", "entry", "vary")
+URL_ORDER = (("preset", "model", "resonance", "entry", "locked", "vary") + COMMON + SCALED + PHYSICAL + RUN
+             + ("full_method",) + tuple(FULL_NUMBERS))
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d{1,3})?", re.ASCII)  # ASCII digits only: no ∞, no full-width
+_WHOLE = re.compile(r"[+-]?\d{1,9}", re.ASCII)
+
+
+def _choices(name: str) -> list[str]:
+    return list(LabState.param[name].objects)
+
+
+def allowed_text(name: str) -> str:
+    """The allowed values of address key ``name``, in words (for messages)."""
+    if name in CHOICE_KEYS:
+        return "one of " + ", ".join(_choices(name))
+    if name == "locked":
+        return "true or false"
+    if name == "full_method":
+        return "one of " + ", ".join(FULL_METHODS)
+    if name in FULL_NUMBERS:
+        lo, hi = FULL_NUMBERS[name][1]
+        return f"a whole number from {lo} to {hi}"
+    lo, hi = page_range(name)
+    if name == "points":
+        return f"a whole number from {lo} to {hi}"
+    u = UNITS_ALL.get(name, "1")
+    return f"a number from {short(lo)} to {short(hi)}" + ("" if u == "1" else f" {u}")
+
+
+def url_query(st: LabState, full: dict | None = None) -> str:
+    """The address query (no ``?``) that restores ``st``: every control of the active entry form,
+    numbers rounded for reading (:func:`short`); ``full``: the full-equation card's values
+    (``full_method``, ``full_points``, ``periods``, ``skip``) when it has any."""
+    out = []
+    active = SCALED if st.entry == "scaled" else PHYSICAL
+    for k in URL_ORDER:
+        if k in SCALED + PHYSICAL and k not in active:
+            continue
+        if k == "full_method" or k in FULL_NUMBERS:
+            if full and k in full:
+                v = full[k]
+                out.append((k, str(int(v)) if k in FULL_NUMBERS else str(v)))
+            continue
+        v = getattr(st, k)
+        if isinstance(v, bool):
+            out.append((k, "true" if v else "false"))
+        elif k == "points":
+            out.append((k, str(int(v))))
+        elif isinstance(v, (int, float)):
+            out.append((k, short(v)))
+        else:
+            out.append((k, str(v)))
+    return urlencode(out)
+
+
+def _shown(v: str) -> str:
+    return repr(v) if len(v) <= 24 else repr(v[:20] + "…")
+
+
+def parse_url(search: str) -> tuple[dict, list[str]]:
+    """Read a page address's query into control values, validating every key.
+
+    Parameters
+    ----------
+    search : str
+        ``window.location.search`` (with or without the leading ``?``).
+
+    Returns
+    -------
+    values : dict
+        ``name -> value`` of every valid key (typed: str, bool, float, int); the full-equation
+        card's keys keep their address names (``full_method``, ``full_points``, ``periods``, ``skip``).
+    problems : list of str
+        One phrase per refused key, naming the key as typed and what it allows.  A key given twice
+        is refused (which one was meant?); a value longer than :data:`URL_MAX_CHARS` is refused unread.
+    """
+    q = search[1:] if search.startswith("?") else search
+    pairs = parse_qsl(q, keep_blank_values=True, max_num_fields=200) if q else []
+    seen: dict[str, list[str]] = {}
+    for k, v in pairs:
+        seen.setdefault(k, []).append(v)
+    values, problems = {}, []
+    for k, vs in seen.items():
+        shown_k = k if len(k) <= 24 and k.isprintable() else repr(k[:20] + ("…" if len(k) > 20 else ""))
+        if k not in URL_ORDER:
+            problems.append(f"{shown_k} (not a setting of this page)")
+            continue
+        if len(vs) > 1:
+            problems.append(f"{k} (given {len(vs)} times: give it once)")
+            continue
+        v = vs[0].strip()
+        if len(v) > URL_MAX_CHARS:
+            problems.append(f"{k} (a value of {len(v)} characters; {allowed_text(k)})")
+            continue
+        ok, val = _read_value(k, v)
+        if ok:
+            values[k] = val
+        else:
+            problems.append(f"{k} = {_shown(v)} ({allowed_text(k)})")
+    return values, problems
+
+
+def _read_value(k: str, v: str):
+    if k in CHOICE_KEYS:
+        return (v in _choices(k)), v
+    if k == "locked":
+        return (v.lower() in ("true", "false")), v.lower() == "true"
+    if k == "full_method":
+        return (v in FULL_METHODS), v
+    if k in FULL_NUMBERS or k == "points":
+        lo, hi = FULL_NUMBERS[k][1] if k in FULL_NUMBERS else page_range(k)
+        if not _WHOLE.fullmatch(v):
+            return False, None
+        n = int(v)
+        return lo <= n <= hi, n
+    if not _NUMBER.fullmatch(v):
+        return False, None
+    x = float(v)
+    lo, hi = page_range(k)
+    return (math.isfinite(x) and lo <= x <= hi), x
