@@ -3,6 +3,9 @@
 * 5000-point MST time solution (target <= 10 ms) vs ``pendabsorb.simulate`` of the same request;
 * 400-point MST resonance curve with stability (target <= 50 ms) vs the full equations'
   periodic-orbit branch (``orbits.resonance_rows``, timed on fewer points, per point);
+* 400-point MST curves with every branch (branch points, switching, global search) and
+  stability (target <= 100 ms), as a ratio against the single-branch curve of before;
+* ``--validity``: the MST-vs-full-equation amplitude error against a1 behind the validity range.
 * cold derivation of the largest case in a fresh interpreter (target <= 60 s).
 
 * the dashboard's default view (``LabState()``: t = 0..200 s, 5000 samples): one service run
@@ -10,7 +13,7 @@
 
 Every timing is taken after a warm-up (numba caches loaded) as the median of repeats (the
 default-view comparison: best of interleaved rounds).
-Run: ``python bench/mst.py [--no-derive] [--view-only]``
+Run: ``python bench/mst.py [--no-derive] [--view-only] [--branches] [--validity]``
 """
 
 from __future__ import annotations
@@ -326,7 +329,80 @@ def default_view(rounds=7, repeats=5):
     print(f"  max |MST before - after| = {dev:.2e}")
 
 
+def all_branches():
+    """400-point MST curves with every branch (switching at branch points, global search) and
+    stability, against the single-branch curve of before (seeds at the ends and three interior
+    values, no switching, no search) in the same process."""
+    from pendabsorb.perturbation.cases import get_case
+    from pendabsorb.perturbation.steady import _curve_compiled
+
+    cases = [("1:1 absorber, f_hat = 5, sigma1 in [-4, 4]", "internal-1to1", "primary,internal-1to1", 5.0, "sigma1",
+              -4.0, 4.0),
+             ("1:1 absorber, f_hat = 6 (oracle case), Omega1/omega1 in [0.99916, 0.99964]", "internal-1to1",
+              "primary,internal-1to1", 6.0, "Omega1", 0.99916, 0.99964),
+             ("2:1, f_hat = 1 (oracle case), Omega1/omega1 in [0.994, 1.006]", "internal-2to1",
+              "primary,internal-2to1", 1.0, "Omega1", 0.994, 1.006)]
+    for label, preset, res, fh, vary, a, b in cases:
+        p = Parameters.preset(preset, "centered").with_values(eps=0.05, c1_hat=0.5, c2_hat=0.5, f_hat=fh)
+        if vary == "Omega1":
+            w1 = p.omega_linear("centered")[0]
+            a, b = a * w1, b * w1
+        case = get_case("centered", res)
+
+        def full(p=p, case=case, vary=vary, a=a, b=b):
+            return _curve_compiled(case, p, vary, a, b, 400, 2)
+
+        def single(p=p, case=case, vary=vary, a=a, b=b):
+            return _curve_compiled(case, p, vary, a, b, 400, 0, 5)
+
+        c = full()
+        t_full, t_single = median_time(full), median_time(single)
+        print(f"resonance curve with all branches, {label}: {len(c.branches)} branches, "
+              f"{len(c.branch_points)} branch points, {c.counts['points']} points; median {1e3 * t_full:.1f} ms, "
+              f"best {1e3 * BEST[full]:.1f} ms (target <= 100 ms); single-branch curve of before (depth 0, 5 seed "
+              f"values) median {1e3 * t_single:.1f} ms: ratio {t_full / t_single:.2f}")
+
+
+def validity(n_per_branch=12):
+    """The measurement behind ``steady.AMPLITUDE_RANGE``: MST steady states against periodic orbits
+    of the full equations (shooting from the MST state) at the same Omega, pivot-pendulum preset,
+    eps = 0.05, along the stable branches, points within 0.3 eps^2 of a fold left out."""
+    from pendabsorb.orbits import periodic_orbit
+    from pendabsorb.perturbation.cases import get_case
+    from pendabsorb.perturbation.solution import evaluate, series_at
+
+    for model, b_hat, lo, hi in (("centered", 4.0, -4.0, 12.0), ("exact", 1.0, -12.0, 6.0)):
+        p = Parameters.preset("pivot", model).with_values(eps=0.05, b_hat=b_hat)
+        w1 = p.omega_linear(model)[0]
+        e2 = p.eps**2
+        c = resonance_curve(p, model=model, resonance="pivot-pendulum", vary="Omega", start=w1 + lo * e2,
+                            stop=w1 + hi * e2, points=400)
+        case = get_case(model, "pivot-pendulum")
+        print(f"validity: {model}, pivot preset, b_hat = {b_hat}, eps = 0.05")
+        for b in c.branches:
+            folds = [b.values[i] for i, lab in enumerate(b.labels) if lab == "fold"]
+            idx = [i for i in range(len(b.values)) if b.stable[i] and b.a1[i] > 0.5
+                   and all(abs(b.values[i] - f) > 0.3 * e2 for f in folds)]
+            for i in idx[::max(1, len(idx) // n_per_branch)]:
+                q = p.with_values(Omega=float(b.values[i]))
+                y = series_at(evaluate(case, q), np.array([0.0]), b.x[i][None, :])[:, 0]
+                x0 = [q.eps * y[0], q.eps * y[1], q.u_s(model) + q.eps * y[2], q.eps * y[3]]
+                orb = periodic_orbit(q, model=model, x0=x0)
+                if orb.status == "failed":
+                    continue
+                full = orb.stats["phi_amp"]
+                print(f"  a1 = {b.a1[i]:.3f}  sigma2 = {(b.values[i] - w1) / e2:+6.2f}  phi_amp MST {b.phi_amp[i]:.5g}"
+                      f"  full {full:.5g}  error {100 * (b.phi_amp[i] - full) / full:+.2f} %  (full stable: "
+                      f"{orb.stable})")
+
+
 def main(argv):
+    if "--validity" in argv:
+        validity()
+        return
+    if "--branches" in argv:
+        all_branches()
+        return
     default_view()
     if "--view-only" in argv:
         return
@@ -349,6 +425,7 @@ def main(argv):
     print(f"resonance curve, 400 requested points ({n_pts} on {len(c.branches)} branch(es), stability + "
           f"Routh-Hurwitz at each): MST median {1e3 * t_curve:.1f} ms, best {1e3 * BEST[curve]:.1f} ms "
           f"(target <= 50 ms)")
+    all_branches()
     try:
         from pendabsorb.orbits import resonance_rows
 

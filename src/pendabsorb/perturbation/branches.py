@@ -49,7 +49,11 @@ def _polyline_distance(P: np.ndarray, q: np.ndarray) -> float:
     """Smallest distance from the point ``q`` to the polyline through the rows of ``P``."""
     if len(P) == 1:
         return float(np.linalg.norm(P[0] - q))
-    A, B = P[:-1], P[1:]
+    return _segments_distance(P[:-1], P[1:], q)
+
+
+def _segments_distance(A: np.ndarray, B: np.ndarray, q: np.ndarray) -> float:
+    """Smallest distance from ``q`` to the segments from the rows of ``A`` to those of ``B``."""
     d = B - A
     dd = np.einsum("ij,ij->i", d, d)
     u = np.clip(np.einsum("ij,ij->i", q - A, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
@@ -145,14 +149,13 @@ class Tracer:
             if P is None:
                 P = b["P"] = np.column_stack([b["lam"] / self.ls, 2 * np.hypot(b["x"][:, 0], b["x"][:, 1]),
                                               2 * np.hypot(b["x"][:, 2], b["x"][:, 3])])
-            # only segments with an end within tol (plus a step) of q in lam can be that close
-            k = np.flatnonzero(np.abs(P[:, 0] - q[0]) <= tol + 4 * DS_MAX * self.ds)
-            if len(k) == 0:
+            if len(P) < 2:
                 continue
-            k = np.unique(np.concatenate([k, np.minimum(k + 1, len(P) - 1)]))
-            for grp in np.split(k, np.flatnonzero(np.diff(k) > 1) + 1):
-                if _polyline_distance(P[grp[0]:grp[-1] + 1], q) < tol:
-                    return True
+            # only segments whose lam-extent comes within tol of q can be that close
+            a, c = P[:-1, 0], P[1:, 0]
+            k = np.flatnonzero((np.minimum(a, c) - tol <= q[0]) & (q[0] <= np.maximum(a, c) + tol))
+            if len(k) and _segments_distance(P[k], P[k + 1], q) < tol:
+                return True
         return False
 
     def seed(self, x, lam_s, origin):

@@ -886,6 +886,60 @@ def steady_amplitudes(x, la, serc, var, mono, freq, w, ns, out):
 
 
 @njit(cache=True)
+def _charpoly4(J, c, M, T):
+    """Faddeev-LeVerrier coefficients of the 4x4 J into c (c[0] = 1), without allocation."""
+    n = 4
+    c[0] = 1.0
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = 0.0
+    for k in range(1, n + 1):
+        # M <- J M + c[k-1] I
+        for i in range(n):
+            for j in range(n):
+                acc = 0.0
+                for q in range(n):
+                    acc += J[i, q] * M[q, j]
+                T[i, j] = acc
+        for i in range(n):
+            for j in range(n):
+                M[i, j] = T[i, j] + (c[k - 1] if i == j else 0.0)
+        tr = 0.0
+        for i in range(n):
+            for q in range(n):
+                tr += J[i, q] * M[q, i]
+        c[k] = -tr / k
+
+
+@njit(cache=True)
+def _det_small(A, m, W):
+    """Determinant of the leading m x m block of A (Gaussian elimination, partial pivoting, no allocation)."""
+    for i in range(m):
+        for j in range(m):
+            W[i, j] = A[i, j]
+    det = 1.0
+    for col in range(m):
+        p = col
+        for i in range(col + 1, m):
+            if abs(W[i, col]) > abs(W[p, col]):
+                p = i
+        if W[p, col] == 0.0:
+            return 0.0
+        if p != col:
+            det = -det
+            for j in range(col, m):
+                tmp = W[col, j]
+                W[col, j] = W[p, j]
+                W[p, j] = tmp
+        det *= W[col, col]
+        for i in range(col + 1, m):
+            f = W[i, col] / W[col, col]
+            for j in range(col, m):
+                W[i, j] -= f * W[col, j]
+    return det
+
+
+@njit(cache=True)
 def branch_properties(xs_, ls_, n, tm, tl, ts, tw, lo, h, amp, mono, svar, smono, sfreq, eps_tab, ns,
                       jac, stable_rh, phi_amp, u_amp):
     """Jacobian, Routh-Hurwitz verdict and half peak-to-peak amplitudes at each branch point.
@@ -901,6 +955,12 @@ def branch_properties(xs_, ls_, n, tm, tl, ts, tw, lo, h, amp, mono, svar, smono
     la = np.empty(2)
     dl = np.empty(2)
     J = np.empty((4, 4))
+    Js = np.empty((4, 4))
+    M = np.empty((4, 4))
+    T = np.empty((4, 4))
+    H = np.empty((4, 4))
+    W = np.empty((4, 4))
+    c = np.empty(5)
     serc = np.empty(nsr, dtype=np.complex128)
     w = np.empty(4)
     amps = np.empty(4)
@@ -914,11 +974,17 @@ def branch_properties(xs_, ls_, n, tm, tl, ts, tw, lo, h, amp, mono, svar, smono
         s = np.max(np.abs(J))
         if s == 0.0:
             s = 1.0
-        c = charpoly(J / s)
-        d = hurwitz_determinants(c)
+        for i in range(4):
+            for q in range(4):
+                Js[i, q] = J[i, q] / s
+        _charpoly4(Js, c, M, T)  # as charpoly / hurwitz_determinants, without their allocations
+        for i in range(4):
+            for q in range(4):
+                k = 2 * q - i + 1
+                H[i, q] = c[k] if 0 <= k <= 4 else 0.0
         rh = c[4] > 1e-13
         for q in range(4):
-            rh = rh and d[q] > 1e-13
+            rh = rh and _det_small(H, q + 1, W) > 1e-13
         stable_rh[p] = rh
         u = (lam - lo) / h
         i = int(np.floor(u))
