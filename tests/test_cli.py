@@ -159,3 +159,88 @@ def test_resonance_columns_by_method(method, capsys):
         if method == "orbits":  # four Floquet multipliers; a stable orbit has all |mu| <= 1
             mu = [complex(x) for x in row[8].split(";")]
             assert len(mu) == 4 and (max(abs(m) for m in mu) <= 1 + 1e-6) == (row[6] == "1")
+
+
+# ---- outputs that cannot be written, files that are not parameter files ---------------------------
+BAD_OUTS = ["/nonexistent/dir/x.csv", "/proc/nope/o.csv", "/proc/o.csv", "/", "/tmp", "/dev/null/x.json"]
+OUT_COMMANDS = [
+    ["simulate", "--t-end", "1", "--points", "3"],
+    ["poincare", "--periods", "2"],
+    ["spectrum", "--t-end", "10", "--points", "64"],
+    ["sweep", "--x", "Omega1", "--x-from", "2", "--x-to", "3", "--x-points", "2", "--no-progress"],
+]
+
+
+@pytest.mark.parametrize("cmd", OUT_COMMANDS, ids=lambda c: c[0])
+def test_an_output_that_cannot_be_written_is_one_line_naming_out_before_any_work(cmd, capsys):
+    for out in BAD_OUTS:
+        rc = main(cmd + ["--out", out])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2, (out, err)
+        assert err.startswith("pendabsorb: error: --out") and len(err.splitlines()) == 1, (out, err)
+
+
+def test_an_unwritable_output_in_a_real_process_has_no_traceback():
+    for out in ("/nonexistent/dir/x.csv", "/proc/nope/o.csv"):
+        proc = run_cli("simulate", "--out", out, check_rc=2)
+        assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+        assert "--out" in proc.stderr
+
+
+def _bad_params_files(tmp_path):
+    big_int = tmp_path / "bigint.json"
+    big_int.write_text('{"k1": ' + "1" * 5000 + "}")
+    huge = tmp_path / "huge.json"
+    huge.write_text('{"k1": 20' + " " * (2 << 20) + "}")
+    latin = tmp_path / "latin.json"
+    latin.write_bytes(b'{"k1": 20, "x\xe9": 1}')
+    return [str(big_int), str(huge), str(latin), "/dev/zero", "/dev/null", "/proc/self/mem", str(tmp_path), "/",
+            "/nonexistent.json", "x" * 5000, "\udcff.json"]
+
+
+def test_params_that_are_not_a_parameter_file_are_refused_by_name(tmp_path, capsys):
+    files = _bad_params_files(tmp_path)
+    for path in files:
+        rc = main(["info", "--params", path])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and err.startswith("pendabsorb: error: --params"), (path[:40], err)
+        assert len(err.splitlines()) == 1 and len(err) < 600, (path[:40], err[:300])
+
+
+def test_params_dev_zero_and_a_huge_integer_in_a_real_process(tmp_path):
+    big = tmp_path / "big.json"
+    big.write_text('{"k1": ' + "9" * 5000 + "}")
+    for path in ("/dev/zero", str(big)):
+        proc = run_cli("simulate", "--params", path, check_rc=2)
+        assert "Traceback" not in proc.stderr and "--params" in proc.stderr
+
+
+# ---- parameter JSON: float noise rounded, data columns at full precision -------------------------
+def _floats(obj):
+    if isinstance(obj, float):
+        yield obj
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            yield from _floats(v)
+    elif isinstance(obj, list):
+        for v in obj:
+            yield from _floats(v)
+
+
+def test_parameter_json_has_no_float_noise_but_columns_keep_full_precision(tmp_path, capsys):
+    assert main(["info", "--preset", "internal-2to1", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["parameters"]["C1"] == 0.015 and doc["parameters"]["k1"] == 26.16
+    for v in _floats(doc):
+        assert len(repr(v).lstrip("-").replace(".", "").lstrip("0").split("e")[0]) <= 12, v
+    out = tmp_path / "run.json"
+    assert main(["simulate", "--preset", "internal-2to1", "--t-end", "3", "--points", "7", "--out", str(out)]) == 0
+    run = json.loads(out.read_text())
+    assert run["trajectory"]["parameters"]["C1"] == 0.015
+    from pendabsorb import simulate
+
+    ref = simulate(Parameters.preset("internal-2to1"), t_end=3.0, points=7)
+    assert run["columns"]["phi"] == ref.phi.tolist()  # bit for bit
+    csv = tmp_path / "run.csv"
+    assert main(["simulate", "--preset", "internal-2to1", "--t-end", "3", "--points", "7", "--out", str(csv)]) == 0
+    assert np.array_equal(np.loadtxt(csv, delimiter=",", skiprows=1)[:, 1], ref.phi)

@@ -115,3 +115,30 @@ def test_cli_sweep_2d_map(tmp_path):
     assert len(cols["i"]) == 6 and doc["y"]["name"] == "F" and doc["model"] == "centered"
     assert main(["sweep", "--preset", "primary", "--x", "Omega1", "--x-from", "2", "--x-to", "3", "--y", "F",
                  "--y-from", "0", "--y-to", "1", "--out", str(tmp_path / "m.npz")]) == 2
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_unreachable_scheduler_is_one_line_naming_it_and_leaves_no_file(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "map.csv"
+    addr = f"tcp://127.0.0.1:{_free_port()}"
+    proc = subprocess.run([sys.executable, "-m", "pendabsorb.cli", "sweep", "--x", "Omega1", "--x-from", "2",
+                           "--x-to", "3", "--x-points", "2", "--y", "F", "--y-from", "0.001", "--y-to", "0.002",
+                           "--y-points", "2", "--scheduler", addr, "--no-progress", "--out", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    err = proc.stderr.strip()
+    assert err.startswith("pendabsorb: error: --scheduler") and addr in err and len(err.splitlines()) == 1, err
+    assert not out.exists() and not (tmp_path / "map.csv.json").exists()
+    with pytest.raises(ParameterError, match="--scheduler"):
+        run_map(P, x="Omega1", x_values=XV[:2], y="F", y_values=YV[:1], out=str(out), scheduler=addr,
+                connect_timeout_s=2)

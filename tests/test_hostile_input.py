@@ -102,7 +102,15 @@ nasty_text = st.one_of(
     st.sampled_from(["", "{", "}", "{}", "[]", "null", '{"k1": }', '{"k1": NaN}', '{"k1": Infinity}',
                      '{"k1": -Infinity}', '{"k1": 1' + "0" * 400 + "}", '{"k1": 1e400}', "[" * 50_000,
                      '{"a":' * 50_000, '{"k1": 20, "k1": "x"}', "\ufeff{}", '{"parameters": 5}',
-                     '{"format": "pendabsorb-parameters"}', '{"model": "warp"}', '{"eps": 0.1}\x00']),
+                     '{"format": "pendabsorb-parameters"}', '{"model": "warp"}', '{"eps": 0.1}\x00',
+                     # text that is taken as a file name: NUL bytes, devices, directories, lone surrogates,
+                     # names too long for the OS, an integer beyond Python's 4300-digit limit
+                     "\x00", "a\x00b.json", "/dev/zero", "/dev/null", "/dev/urandom", "/proc/self/mem", "/", ".",
+                     "\udcff", "\ud800.json", "x" * 5000, "/" + "a/" * 3000, '{"k1": ' + "1" * 5000 + "}",
+                     '{"parameters": {"k1": ' + "9" * 4301 + "}}"]),
+    # deliberately, not by luck: names with NUL and other control characters (a bare ValueError before)
+    st.builds(lambda a, c, b: a + c + b, st.text(max_size=6), st.sampled_from(["\x00", "\n", "\x7f", "\udcff"]),
+              st.text(max_size=6)),
 )
 
 
@@ -116,6 +124,19 @@ def test_params_text_is_loaded_or_refused_by_name(text):
     else:
         assert _finite(p)
         assert model is None or model in ("printed", "centered", "exact", "linear")
+
+
+FILE_NAME_TEXT = ["\x00", "a\x00b.json", "/dev/zero", "/dev/null", "/dev/urandom", "/proc/self/mem", "/", ".",
+                  "\udcff", "\ud800.json", "x" * 5000, "/" + "a/" * 3000, '{"k1": ' + "1" * 5000 + "}",
+                  '{"parameters": {"k1": ' + "9" * 4301 + "}}"]
+
+
+@pytest.mark.parametrize("text", FILE_NAME_TEXT, ids=lambda t: repr(t[:12]))
+def test_params_text_that_names_no_parameter_file_is_refused_by_name(text):
+    """Every case, every run (hypothesis above may or may not draw them)."""
+    with pytest.raises(ParameterError) as info:
+        load_parameters(text)
+    assert info.value.name == "--params" and len(str(info.value)) < 600
 
 
 @FAST

@@ -202,3 +202,69 @@ def test_sweep_progress_and_cancel():
               options=SweepOptions(settle_tol=1e-4))
     assert r.status == "cancelled" and r.n_points == 3 and calls[-1] == (3, 8)
     assert len(r.up) == 3 and r.down is None
+
+
+# ---- the CLI sweep: caps, rows streamed as they come, Ctrl-C keeps them -----------------------------
+def test_cli_sweep_is_capped_like_the_server_unless_told_otherwise(tmp_path, capsys, monkeypatch):
+    from pendabsorb.cli import main
+
+    base = ["sweep", "--preset", "primary", "--x", "Omega1", "--x-from", "2.4", "--x-to", "2.6", "--no-progress"]
+    assert main(base + ["--x-points", "100000"]) == 2
+    err = capsys.readouterr().err
+    assert "--x-points" in err and "PENDABSORB_MAX_SWEEP_POINTS" in err and "--no-caps" in err
+    assert main(base + ["--x-points", "30", "--y", "F", "--y-from", "0.001", "--y-to", "0.002", "--y-points", "30",
+                        "--out", str(tmp_path / "m.csv")]) == 2
+    assert "--y-points" in capsys.readouterr().err
+    monkeypatch.setenv("PENDABSORB_MAX_SWEEP_POINTS", "2")
+    out = tmp_path / "sw.csv"
+    args = base + ["--set", "c1_hat=20", "--set", "c2_hat=20", "--settle-tol", "1e-4", "--x-points", "3",
+                   "--direction", "up", "--out", str(out)]
+    assert main(args) == 2 and "at most 2" in capsys.readouterr().err
+    assert main(args + ["--no-caps"]) == 0
+    assert np.loadtxt(out, delimiter=",", skiprows=1).shape == (3, 13)
+
+
+@pytest.mark.parametrize("extra, flag", [
+    (["--scheduler", "tcp://127.0.0.1:8786"], "--scheduler"), (["--workers", "0"], "--workers"),
+    (["--workers", "4"], "--workers"), (["--chunk", "0"], "--chunk"),
+])
+def test_cli_1d_sweep_refuses_the_2d_options(extra, flag, capsys):
+    from pendabsorb.cli import main
+
+    assert main(["sweep", "--x", "Omega1", "--x-from", "2", "--x-to", "3", "--x-points", "2", *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"pendabsorb: error: {flag}") and "--y" in err and len(err.splitlines()) == 1
+
+
+def test_cli_sweep_streams_rows_and_keeps_them_on_ctrl_c(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "sw.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "pendabsorb.cli", "sweep", "--preset", "primary", "--x", "Omega1",
+                             "--x-from", "2.3", "--x-to", "2.8", "--x-points", "400", "--max-periods", "300",
+                             "--no-progress", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        end = time.monotonic() + 120
+        while time.monotonic() < end and proc.poll() is None:
+            if out.exists() and len(out.read_text().splitlines()) >= 4:  # header + 3 points, as they come
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()[1]
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode in (130, 2), err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "interrupted" in err, err
+    lines = out.read_text().splitlines()
+    assert lines[0].split(",")[:2] == ["direction", "Omega1"]
+    rows = [line.split(",") for line in lines[1:]]
+    assert len(rows) >= 3 and all(len(r) == 13 for r in rows)  # complete rows only
+    data = np.array(rows, dtype=float)
+    assert np.all(np.diff(data[:, 1]) > 0) and set(data[:, 0]) == {0.0}  # the up sweep, in order
+    assert out.read_text().endswith("\n")

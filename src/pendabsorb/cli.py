@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
+import os
 import sys
 from collections.abc import Sequence
 
@@ -79,14 +81,80 @@ def _positive_int(name: str, value: int, lo: int, hi: int) -> int:
     return value
 
 
+def tidy(obj, digits: int = 12):
+    """``obj`` with every float rounded to ``digits`` significant digits (nested dicts and lists).
+
+    For the parameter values written beside results: a preset's ``C1`` computed as
+    ``0.015000000000000003`` is written ``0.015`` (JSON writes the shortest repr of the rounded
+    value).  Data columns are never passed through this: they keep full precision.
+    """
+    if isinstance(obj, float):
+        return float(f"{obj:.{digits}g}") if math.isfinite(obj) else obj
+    if isinstance(obj, dict):
+        return {k: tidy(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [tidy(v, digits) for v in obj]
+    return obj
+
+
+OUT_KINDS = (".csv", ".json")
+
+
+def check_out(path: str, kinds: tuple[str, ...] = OUT_KINDS, stdout: bool = True, name: str = "--out") -> None:
+    """Refuse an output path before any work: wrong suffix, a directory, or a place no file can be written.
+
+    The file is opened for appending (so nothing in it is lost) and removed again if this created it.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``--out``, what is allowed and why the path cannot be written.
+    """
+    want = " or ".join(kinds) + (", or - for CSV on stdout" if stdout else "")
+    if path == "-" and stdout:
+        return
+    if not isinstance(path, str) or not path.endswith(kinds):
+        raise ParameterError(name, path, f"a path ending in {want}")
+    if os.path.isdir(path):
+        raise ParameterError(name, path, f"a file path ending in {want}, not a directory")
+    existed = os.path.exists(path)
+    try:
+        with open(path, "a", encoding="utf-8"):
+            pass
+    except (OSError, ValueError) as exc:  # ValueError: an embedded NUL byte
+        raise ParameterError(name, path, "a file that can be written", getattr(exc, "strerror", None) or str(exc)) \
+            from None
+    if not existed:
+        try:
+            os.unlink(path)
+        except OSError:
+            pass
+
+
+def _open_out(path: str, mode: str = "w"):
+    try:
+        return open(path, mode, encoding="utf-8", newline="")
+    except (OSError, ValueError) as exc:
+        raise ParameterError("--out", path, "a file that can be written", getattr(exc, "strerror", None) or str(exc)) \
+            from None
+
+
 def write_table(path: str, columns: dict, meta: dict | None = None) -> None:
-    """Write ``columns`` (name -> 1-D array) as CSV (``.csv`` or ``-``) or JSON (``.json``)."""
+    """Write ``columns`` (name -> 1-D array) as CSV (``.csv`` or ``-``) or JSON (``.json``).
+
+    Columns keep full precision (``%.17g``); the metadata of a JSON file is :func:`tidy`-ed.
+
+    Raises
+    ------
+    ParameterError
+        For a path of another kind or one that cannot be written (naming ``--out``).
+    """
     import numpy as np
 
     names = list(columns)
     if path == "-" or path.endswith(".csv"):
         data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
-        fh = sys.stdout if path == "-" else open(path, "w", encoding="utf-8", newline="")
+        fh = sys.stdout if path == "-" else _open_out(path)
         try:
             fh.write(",".join(names) + "\n")
             np.savetxt(fh, data, delimiter=",", fmt="%.17g")
@@ -94,9 +162,9 @@ def write_table(path: str, columns: dict, meta: dict | None = None) -> None:
             if fh is not sys.stdout:
                 fh.close()
     elif path.endswith(".json"):
-        doc = dict(meta or {})
+        doc = tidy(dict(meta or {}))
         doc["columns"] = {n: np.asarray(columns[n], dtype=float).tolist() for n in names}
-        with open(path, "w", encoding="utf-8") as fh:
+        with _open_out(path) as fh:
             json.dump(doc, fh)
     else:
         raise ParameterError("--out", path, "a path ending in .csv or .json, or - for CSV on stdout")
@@ -105,6 +173,7 @@ def write_table(path: str, columns: dict, meta: dict | None = None) -> None:
 def _cmd_simulate(args) -> int:
     from . import simulate
 
+    check_out(args.out)
     params, model = resolve_parameters(args)
     _positive_int("--points", args.points, 2, 10_000_000)
     if not (args.t_end > 0):
@@ -148,7 +217,7 @@ def _cmd_info(args) -> int:
     params, model = resolve_parameters(args)
     doc = info_dict(params, model)
     if args.json:
-        json.dump(doc, sys.stdout, indent=2)
+        json.dump(tidy(doc), sys.stdout, indent=2)
         sys.stdout.write("\n")
         return 0
     from .parameters import DESCRIPTIONS, MODEL_NOTES, UNITS
@@ -225,6 +294,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except BrokenPipeError:
         return 0
+    except KeyboardInterrupt:  # Ctrl-C: what was written stays written (sweeps stream their rows)
+        print("pendabsorb: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

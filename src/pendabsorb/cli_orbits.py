@@ -17,7 +17,7 @@ import sys
 
 import numpy as np
 
-from .cli import _positive_int, add_parameter_options, resolve_parameters, write_table
+from .cli import _open_out, _positive_int, add_parameter_options, check_out, resolve_parameters, write_table
 from .errors import ParameterError
 
 
@@ -35,38 +35,99 @@ def _sweep_options(args):
         args.max_periods, SweepOptions.min_periods), rtol=args.rtol, atol=args.atol)
 
 
+SWEEP_COLUMNS = ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2", "settled",
+                 "response_periods", "periods")
+CONNECT_TIMEOUT_S = 5.0  # how long a --scheduler may take to answer before the sweep is refused
+
+
+def _check_sweep_size(args, n_values: int, what: str) -> None:
+    """The server's per-request caps (``PENDABSORB_MAX_SWEEP_POINTS``, see limits.py), unless ``--no-caps``."""
+    if args.no_caps:
+        return
+    from .limits import Limits
+
+    cap = Limits.from_env().max_sweep_points
+    if n_values > cap:
+        raise ParameterError(what, n_values, f"at most {cap:,} parameter values per sweep (the server's cap, "
+                             "PENDABSORB_MAX_SWEEP_POINTS)", "pass --no-caps to lift it on this machine")
+
+
 def _cmd_sweep(args) -> int:
     params, model = resolve_parameters(args)
     opts = _sweep_options(args)
     xv = _grid("x", args.x_from, args.x_to, args.x_points)
     if args.y is None:
-        from .sweeps import sweep
-
-        if not (args.out == "-" or args.out.endswith((".csv", ".json"))):  # before the work, not after
-            raise ParameterError("--out", args.out, "a path ending in .csv or .json, or - for CSV on stdout")
-        res = sweep(params, model=model, vary=args.x, values=xv, direction=args.direction, options=opts,
-                    progress=None if args.no_progress else _bar)
-        parts = [b for b in (res.up, res.down) if b is not None]
-        cols: dict = {}
-        for b in parts:
-            c = b.columns(args.x)
-            c = {"direction": np.full(len(b), 0.0 if b.direction == "up" else 1.0), **c}
-            for k, v in c.items():
-                cols.setdefault(k, []).append(v)
-        write_table(args.out, {k: np.concatenate(v) for k, v in cols.items()},
-                    {"sweep": {"vary": args.x, "model": model, "message": res.message,
-                               "parameters": params.as_dict()}})
-        print(f"pendabsorb: {res.message}", file=sys.stderr)
-        return 0
+        for flag, given in (("--scheduler", args.scheduler), ("--workers", args.workers), ("--chunk", args.chunk)):
+            if given is not None:
+                raise ParameterError(flag, given, "only with --y (a 2-D map on Dask)",
+                                     "a 1-D sweep continues each point from the previous one, in this process")
+        check_out(args.out)  # before the work, not after
+        _check_sweep_size(args, len(xv), "--x-points")
+        return _sweep_1d(args, params, model, opts, xv)
     from .distributed import run_map
 
-    if args.out == "-" or not args.out.endswith(".csv"):
-        raise ParameterError("--out", args.out, "a path ending in .csv (a JSON sidecar is written beside it)")
+    check_out(args.out, kinds=(".csv",), stdout=False)
+    workers = 2 if args.workers is None else _positive_int("--workers", args.workers, 1, 1024)
+    chunk = 10 if args.chunk is None else _positive_int("--chunk", args.chunk, 1, 100_000)
     yv = _grid("y", args.y_from, args.y_to, args.y_points)
-    res = run_map(params, model=model, x=args.x, x_values=xv, y=args.y, y_values=yv, out=args.out, options=opts,
-                  scheduler=args.scheduler, n_workers=args.workers, chunk=args.chunk, progress=not args.no_progress)
+    _check_sweep_size(args, len(xv) * len(yv), "--x-points x --y-points")
+    try:
+        res = run_map(params, model=model, x=args.x, x_values=xv, y=args.y, y_values=yv, out=args.out, options=opts,
+                      scheduler=args.scheduler, n_workers=workers, chunk=chunk, progress=not args.no_progress,
+                      connect_timeout_s=CONNECT_TIMEOUT_S)
+    except KeyboardInterrupt:
+        print(f"\npendabsorb: interrupted; the points done are in {args.out} (rerun the same command to resume)",
+              file=sys.stderr)
+        return 130
     print(f"pendabsorb: {res.message}; parameters in {res.sidecar}", file=sys.stderr)
     return 0 if res.success else 1
+
+
+def _sweep_1d(args, params, model, opts, xv) -> int:
+    """Up/down sweep written as it goes: CSV rows are flushed point by point, so Ctrl-C (or a kill)
+    keeps every finished point; JSON (one document) is written at the end or on Ctrl-C."""
+    from .sweeps import sweep
+
+    names = ["direction", args.x, *SWEEP_COLUMNS]
+    rows: list = []
+    fh = None
+    if args.out == "-":
+        fh = sys.stdout
+    elif args.out.endswith(".csv"):
+        fh = _open_out(args.out)
+    if fh is not None:
+        fh.write(",".join(names) + "\n")
+        fh.flush()
+
+    def on_point(direction, row):
+        vals = [0.0 if direction == "up" else 1.0, row[args.x], *(row[k] for k in SWEEP_COLUMNS)]
+        rows.append(vals)
+        if fh is not None:
+            fh.write(",".join(f"{v:.17g}" for v in vals) + "\n")
+            fh.flush()
+
+    meta = {"sweep": {"vary": args.x, "model": model, "parameters": params.as_dict()}}
+    interrupted = False
+    try:
+        res = sweep(params, model=model, vary=args.x, values=xv, direction=args.direction, options=opts,
+                    progress=None if args.no_progress else _bar, on_point=on_point)
+        meta["sweep"]["message"] = res.message
+    except KeyboardInterrupt:
+        interrupted = True
+        meta["sweep"]["message"] = f"interrupted after {len(rows)} points"
+    finally:
+        if fh is not None and fh is not sys.stdout:
+            fh.close()
+    if args.out.endswith(".json"):
+        import numpy as np
+
+        data = np.array(rows, dtype=float).reshape(-1, len(names))
+        write_table(args.out, {n: data[:, k] for k, n in enumerate(names)}, meta)
+    if interrupted:
+        print(f"\npendabsorb: interrupted: {len(rows)} complete points written to {args.out}", file=sys.stderr)
+        return 130
+    print(f"pendabsorb: {res.message}", file=sys.stderr)
+    return 0
 
 
 def _bar(done, total):
@@ -79,6 +140,7 @@ def _bar(done, total):
 def _cmd_poincare(args) -> int:
     from .sweeps import poincare
 
+    check_out(args.out)
     params, model = resolve_parameters(args)
     sec = poincare(params, model=model, periods=args.periods, skip_periods=args.skip, phase=args.phase,
                    frequency=args.frequency, rtol=args.rtol, atol=args.atol)
@@ -92,6 +154,7 @@ def _cmd_spectrum(args) -> int:
     from .integrate import simulate
     from .sweeps import trajectory_spectrum
 
+    check_out(args.out)
     params, model = resolve_parameters(args)
     _positive_int("--points", args.points, 4, 10_000_000)
     if not args.t_end > 0:
@@ -125,9 +188,13 @@ def register(sub) -> None:
     sp.add_argument("--y-points", type=int, default=21)
     sp.add_argument("--direction", choices=("both", "up", "down"), default="both", help="1-D sweeps only")
     sp.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                    help="use a running dask scheduler instead of a LocalCluster")
-    sp.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
-    sp.add_argument("--chunk", type=int, default=10, help="grid points per dask task (small: balances uneven settling)")
+                    help="2-D: use a running dask scheduler instead of a LocalCluster")
+    sp.add_argument("--workers", type=int, default=None, help="2-D: LocalCluster worker processes (default 2)")
+    sp.add_argument("--chunk", type=int, default=None,
+                    help="2-D: grid points per dask task (default 10; small balances uneven settling)")
+    sp.add_argument("--no-caps", action="store_true",
+                    help="lift the server's cap on parameter values per sweep (PENDABSORB_MAX_SWEEP_POINTS, "
+                         "default 400) for a run on your own machine")
     sp.add_argument("--settle-tol", type=float, default=1e-5, help="stroboscopic-map settle tolerance (relative)")
     sp.add_argument("--max-periods", type=int, default=20000, help="cap on forcing periods per point")
     sp.add_argument("--rtol", type=float, default=1e-9)

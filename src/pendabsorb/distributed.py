@@ -134,7 +134,8 @@ def _progress_bar(done: int, total: int, t0: float, stream=None) -> None:
 
 def run_map(params: Parameters, *, model: str = "centered", x: str, x_values, y: str, y_values, out: str,
             options: SweepOptions | None = None, scheduler: str | None = None, client=None, n_workers: int = 2,
-            chunk: int = 10, retries: int = 3, progress: bool | callable = True, on_rows=None) -> MapResult:
+            chunk: int = 10, retries: int = 3, progress: bool | callable = True, on_rows=None,
+            connect_timeout_s: float = 10.0) -> MapResult:
     """Compute the settled response on the grid ``x_values x y_values`` with dask.distributed.
 
     Parameters
@@ -160,6 +161,9 @@ def run_map(params: Parameters, *, model: str = "centered", x: str, x_values, y:
         A text progress bar on stderr, or ``progress(done, total)``.
     on_rows : callable, optional
         ``on_rows(rows)`` after each task is written (tests use it to kill a worker mid-run).
+    connect_timeout_s : float
+        How long ``scheduler`` may take to answer; an unreachable one raises :class:`ParameterError`
+        naming ``--scheduler`` (before: a 30 s wait and a 56-line traceback).
 
     Returns
     -------
@@ -185,15 +189,58 @@ def run_map(params: Parameters, *, model: str = "centered", x: str, x_values, y:
     for xx in (xv.min(), xv.max()):
         for yy in (yv.min(), yv.max()):
             params_with(params, x, float(xx), {y: float(yy)})
+    if isinstance(connect_timeout_s, bool) or not (isinstance(connect_timeout_s, (int, float))
+                                                   and 0 < connect_timeout_s <= 600):
+        raise ParameterError("connect_timeout_s", connect_timeout_s, "a number of seconds in (0, 600]")
     return _run_map_impl(params, model, x, xv, y, yv, out, opts, scheduler, client, n_workers, chunk, retries,
-                         progress, on_rows)
+                         progress, on_rows, connect_timeout_s)
+
+
+def _connect(scheduler: str, timeout_s: float):
+    """A client of the scheduler at ``scheduler``, or :class:`ParameterError` naming ``--scheduler``."""
+    import socket
+    from urllib.parse import urlsplit
+
+    from distributed import Client
+
+    u = urlsplit(scheduler)
+    if u.scheme in ("tcp", "tls") and u.hostname:
+        # a refused or unroutable address answers at once here; Client would retry until its timeout
+        try:
+            socket.create_connection((u.hostname, u.port or 8786), timeout=timeout_s).close()
+        except (OSError, ValueError) as exc:
+            raise ParameterError("--scheduler", scheduler, "the address of a running Dask scheduler",
+                                 f"cannot connect: {getattr(exc, 'strerror', None) or exc}") from None
+    try:
+        return Client(scheduler, timeout=timeout_s)
+    except (OSError, TimeoutError, ValueError) as exc:  # distributed raises OSError("Timed out trying to connect")
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ParameterError("--scheduler", scheduler, "the address of a running Dask scheduler",
+                             f"no answer within {timeout_s:g} s: {why[:200]}") from None
 
 
 def _run_map_impl(params, model, x, xv, y, yv, out, opts, scheduler, client, n_workers, chunk, retries, progress,
-                  on_rows) -> MapResult:
+                  on_rows, connect_timeout_s=10.0) -> MapResult:
+    t0 = time.monotonic()
+    if client is None and scheduler is not None:
+        # connect before any file is written: an unreachable scheduler leaves nothing behind
+        client = _connect(scheduler, connect_timeout_s)
+        own_client = True
+    else:
+        own_client = False
+    try:
+        return _run_map_files(params, model, x, xv, y, yv, out, opts, client, own_client, n_workers, chunk, retries,
+                              progress, on_rows, t0)
+    except BaseException:
+        if own_client:
+            client.close()
+        raise
+
+
+def _run_map_files(params, model, x, xv, y, yv, out, opts, client, own_client, n_workers, chunk, retries, progress,
+                   on_rows, t0) -> MapResult:
     from distributed import Client, LocalCluster, as_completed
 
-    t0 = time.monotonic()
     side = sidecar_path(out)
     doc = _sidecar_doc(params, model, x, xv, y, yv, opts)
     columns = doc["columns"]
@@ -222,20 +269,16 @@ def _run_map_impl(params, model, x, xv, y, yv, out, opts, scheduler, client, n_w
     block = params.as_dict()
     od = asdict(opts)
     cluster = None
-    own_client = False
     n_failed = 0
     done = len(resumed)
     report = progress if callable(progress) else (
         (lambda d, t: _progress_bar(d, t, t0)) if progress else None)
     try:
         if client is None:
-            if scheduler is not None:
-                client = Client(scheduler)
-            else:
-                # dashboard on a random free port: None does not disable it (dask/distributed#8136)
-                cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", silence_logs=40)
-                client = Client(cluster)
+            # dashboard on a random free port: None does not disable it (dask/distributed#8136)
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", silence_logs=40)
+            client = Client(cluster)
             own_client = True
         futures = [client.submit(_compute_chunk, block, model, x, y, pts, od, retries=retries, pure=False)
                    for pts in tasks]

@@ -23,6 +23,7 @@ import dataclasses
 import functools
 import json
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -417,6 +418,44 @@ def export_dict(p: Parameters, model: str | None = None) -> dict:
     return out
 
 
+MAX_PARAMS_BYTES = 1 << 20  # a parameter file is ~2 kB; beyond 1 MiB it is not one
+
+
+def _clip(text: str, n: int = 200) -> str:
+    text = str(text)
+    return text if len(text) <= n else text[:n] + f"... ({len(text)} characters)"
+
+
+def _read_params_file(path: str) -> str:
+    """The text of a parameter file: a regular UTF-8 file of at most :data:`MAX_PARAMS_BYTES`.
+
+    ``/dev/zero`` was read until memory ran out, a name with a NUL byte raised a bare ValueError.
+    """
+    import stat
+
+    shown = _clip(path)
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError) as exc:  # ValueError: an embedded NUL byte, a lone surrogate
+        raise ParameterError("--params", shown, "a readable JSON file", getattr(exc, "strerror", None) or str(exc)) \
+            from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ParameterError("--params", shown, "a regular JSON file (not a directory, device or pipe)")
+    if st.st_size > MAX_PARAMS_BYTES:
+        raise ParameterError("--params", shown, f"a JSON file of at most {MAX_PARAMS_BYTES // 1024} KiB")
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_PARAMS_BYTES + 1)
+    except OSError as exc:
+        raise ParameterError("--params", shown, "a readable JSON file", exc.strerror or str(exc)) from None
+    if len(raw) > MAX_PARAMS_BYTES:  # it grew (or /proc-like sizes lie)
+        raise ParameterError("--params", shown, f"a JSON file of at most {MAX_PARAMS_BYTES // 1024} KiB")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:  # a binary or latin-1 file: say so instead of a traceback
+        raise ParameterError("--params", shown, "a UTF-8 text file of JSON") from None
+
+
 def load_parameters(source: str | Mapping) -> tuple[Parameters, str | None]:
     """Read a parameter set in the format of :func:`export_dict` (a JSON string, path or dict).
 
@@ -429,22 +468,18 @@ def load_parameters(source: str | Mapping) -> tuple[Parameters, str | None]:
     """
     if isinstance(source, Mapping):
         data = source
+    elif not isinstance(source, str):
+        raise ParameterError("--params", type(source).__name__, "a JSON text, a file path or a mapping")
     else:
-        text = source
-        if not source.lstrip().startswith("{"):
-            try:
-                with open(source, encoding="utf-8") as fh:
-                    text = fh.read()
-            except OSError as exc:
-                raise ParameterError("--params", source, "a readable JSON file", str(exc)) from None
-            except UnicodeDecodeError:  # a binary or latin-1 file: say so instead of a traceback
-                raise ParameterError("--params", source, "a UTF-8 text file of JSON") from None
+        text = source if source.lstrip().startswith("{") else _read_params_file(source)
         try:
             data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ParameterError("--params", "<file>", "valid JSON", str(exc)) from None
         except RecursionError:  # a nesting bomb such as "[[[[..." must not crash the CLI
             raise ParameterError("--params", "<file>", "valid JSON nested at most a few levels deep") from None
+        except ValueError as exc:  # JSONDecodeError, and an integer of more than 4300 digits
+            allowed = "valid JSON" if isinstance(exc, json.JSONDecodeError) else \
+                "valid JSON whose numbers have at most 4300 digits"
+            raise ParameterError("--params", "<file>", allowed, _clip(str(exc))) from None
     if not isinstance(data, Mapping):
         raise ParameterError("--params", type(data).__name__, "a JSON object")
     block = data.get("parameters", data) if "format" in data or "parameters" in data else data
@@ -454,7 +489,7 @@ def load_parameters(source: str | Mapping) -> tuple[Parameters, str | None]:
         if k not in PHYSICAL_NAMES:
             raise ParameterError(k, v, "a physical parameter name: " + ", ".join(PHYSICAL_NAMES))
         if not isinstance(v, (int, float)) or isinstance(v, bool):
-            raise ParameterError(k, v, "a number")
+            raise ParameterError(k, v if isinstance(v, (type(None), bool)) else _clip(repr(v)), "a number")
     model = data.get("model")
     if model is not None:
         _check_model(model)

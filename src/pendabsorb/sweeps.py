@@ -357,7 +357,7 @@ class SweepResult:
 
 
 def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", values, direction: str = "both",
-          y0=None, options: SweepOptions | None = None, progress=None) -> SweepResult:
+          y0=None, options: SweepOptions | None = None, progress=None, on_point=None) -> SweepResult:
     """Sweep ``vary`` up and/or down through ``values``, continuing the state point to point.
 
     Parameters
@@ -376,6 +376,10 @@ def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", 
     progress : callable, optional
         ``progress(done, total)`` after each point; returning ``False`` cancels (status
         ``"cancelled"``, the points so far are kept).
+    on_point : callable, optional
+        ``on_point(direction, row)`` after each point, ``row`` the point's entries of
+        :meth:`SweepBranch.columns` (``vary`` and the statistics), so a caller can write rows as
+        they come (the CLI streams them to its output).
 
     Returns
     -------
@@ -402,10 +406,10 @@ def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", 
         y0 = np.asarray(y0, dtype=float).ravel()
         if y0.shape != (4,) or not np.all(np.isfinite(y0)):
             raise ParameterError("y0", y0, "4 finite numbers [phi, dphi, u, du]")
-    return _sweep_impl(params, model, vary, np.sort(vals), direction, y0, opts, progress)
+    return _sweep_impl(params, model, vary, np.sort(vals), direction, y0, opts, progress, on_point)
 
 
-def _sweep_impl(params, model, vary, vals, direction, y0, opts, progress) -> SweepResult:
+def _sweep_impl(params, model, vary, vals, direction, y0, opts, progress, on_point=None) -> SweepResult:
     dirs = ["up", "down"] if direction == "both" else [direction]
     total = len(vals) * len(dirs)
     done = 0
@@ -440,6 +444,11 @@ def _sweep_impl(params, model, vary, vals, direction, y0, opts, progress) -> Swe
             else:
                 x, stats_prev = pt.x_end, pt.stats
             done += 1
+            if on_point is not None:
+                row = {vary: float(lam), **{k: float(v[-1]) for k, v in cols.items()},
+                       "settled": float(pt.settled), "response_periods": float(pt.response_periods),
+                       "periods": float(pt.periods)}
+                on_point(d, row)
             if progress is not None and progress(done, total) is False:
                 cancelled = True
                 break
