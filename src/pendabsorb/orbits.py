@@ -1584,8 +1584,10 @@ def thin_indices(B: OrbitBranch, points: int) -> list[int]:
     Z = np.column_stack([(c - np.nanmin(c)) / max(float(np.nanmax(c) - np.nanmin(c)), 1e-300) for c in cols])
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Z, axis=0), axis=1))])
     n_free = max(points - len(keep), 2)
-    targets = np.linspace(0.0, s[-1], n_free)
-    keep |= set(np.clip(np.searchsorted(s, targets), 0, k - 1).tolist())
+    keep |= set(np.clip(np.searchsorted(s, np.linspace(0.0, s[-1], n_free)), 0, k - 1).tolist())
+    if len(keep) < points:  # arclength targets that fell on one orbit: fill up evenly in index
+        free = np.array(sorted(set(range(k)) - keep))
+        keep |= set(free[np.linspace(0, len(free) - 1, points - len(keep)).astype(int)].tolist())
     return sorted(keep)
 
 
