@@ -167,3 +167,14 @@ def test_bare_preset_url_applies_the_preset_and_explicit_keys_override_it(open_p
     assert float(other.locator(".ctl-eps input.box").first.input_value()) == 0.2
     assert _col(other, "phi")[0] == pytest.approx(0.2 * 0.5, rel=1e-6)  # the explicit eps wins
     assert other.locator(".ctl-resonance select").first.input_value() == "primary,internal-2to1"
+
+
+def test_a_5000_digit_url_value_loads_the_defaults_and_names_the_key(open_page, server):
+    """``?eps=`` and 5000 nines gave an empty page (Panel's query parser: int() beyond 4300 digits);
+    now the page loads with its defaults, says which key it refused, and applies the valid one."""
+    page = open_page(server + "?eps=" + "9" * 5000 + "&t_end=100")
+    note = _text(page, ".url-note")
+    assert "Not applied from the page address" in note and "eps (a value of 5000 characters" in note
+    assert _col(page, "t")[-1] == pytest.approx(100.0)  # t_end=100 applied
+    assert _col(page, "phi")[0] == pytest.approx(0.1 * 0.5, rel=1e-6)  # default eps gamma(0)
+    assert "9999" not in _href(page) and _query(page)["t_end"] == "100"

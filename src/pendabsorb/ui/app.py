@@ -1258,7 +1258,7 @@ def _location(doc):
     loc = Location()
     loc._syncing = True  # Location._update_synced returns at once: no parse_query of the raw query
     query = urlsplit(uri).query
-    with edit_readonly(loc):
+    with set_curdoc(doc), edit_readonly(loc):
         loc.param.update(pathname=urlsplit(uri).path or "", search=("?" + query) if query else "")
     locs[doc] = loc
     return loc

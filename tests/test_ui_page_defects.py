@@ -1,0 +1,103 @@
+"""Defects a new user found on the page, checked on the session's objects (no browser).
+
+Pages opened from an address are built as a server builds them: a Document whose session
+context carries the request (its URI holds the query).  What is asserted is what the user reads:
+the message words, the controls' values, the address the page writes.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from urllib.parse import parse_qsl
+
+from bokeh.document import Document
+
+from pendabsorb.presets import PRESETS
+from pendabsorb.ui import App
+from pendabsorb.ui.state import LabState, parse_url
+
+
+def _page(query: str, **values) -> App:
+    """The App a server builds for ``GET /app?<query>`` (its first run is left unapplied)."""
+    request = SimpleNamespace(arguments={}, headers={}, cookies={}, uri="/app?" + query, path="/app",
+                              host="localhost", protocol="http")
+    ctx = SimpleNamespace(session=SimpleNamespace(_subscribed_connections=set()), server_context=None, id="s",
+                          request=request)
+    doc = Document()
+    doc._session_context = lambda: ctx  # Document holds a weak reference to its context
+    app = App(doc=doc, t_end=20.0, points=201, **values)
+    app._shutdown()
+    return app
+
+
+def _note(app) -> str:
+    return app.url_note.object if app.url_note.visible else ""
+
+
+DEFAULTS = LabState()
+
+
+def test_valid_keys_are_applied_and_each_invalid_one_is_named_once():
+    app = _page("eps=abc&M=3")
+    assert app.state.M == 3.0 and app.state.eps == DEFAULTS.eps
+    note = _note(app)
+    assert note.count("Not applied") == 1 and "eps = &#x27;abc&#x27;" in note and "0.01 to 0.5" in note
+    assert "M" not in note.split("Not applied from the page address:")[1].split("Everything")[0].replace(
+        "Omega", "")
+
+
+_REFUSED = [  # (query part, key named, words naming what it allows)
+    ("points=1e12", "points", "points = &#x27;1e12&#x27; (a whole number from 100 to"),
+    ("full_points=2.5", "full_points", "full_points = &#x27;2.5&#x27; (a whole number from 10 to 400)"),
+    ("model=<script>", "model", "model = &#x27;&lt;script&gt;&#x27; (one of printed, centered, exact, linear)"),
+    ("locked=maybe", "locked", "locked = &#x27;maybe&#x27; (true or false)"),
+    ("vary=__class__", "vary", "(one of Omega1, Omega, F, a, b)"),
+    ("t_end=30&t_end=40", "t_end", "t_end (given 2 times"),
+    ("k1=%EF%BC%92%EF%BC%90", "k1", "(a number from 0.5 to 500 N/m)"),  # full-width digits
+    ("Omega=%E2%88%9E", "Omega", "(a number from 0 to 20 rad/s)"),  # the infinity sign
+    ("ell=nan", "ell", "ell = &#x27;nan&#x27; (a number from 0.05 to 5 m)"),
+    ("c1_hat=-1", "c1_hat", "c1_hat = &#x27;-1&#x27; (a number from 0 to 10)"),  # as typed, not its twin C1
+    ("colour=blue", "colour", "colour (not a setting of this page)"),
+    ("eps=" + "9" * 5000, "eps", "eps (a value of 5000 characters; a number from 0.01 to 0.5)"),
+]
+
+
+def test_each_refused_url_value_is_named_with_what_it_allows():
+    """Every refused key of one address in one message; the valid key next to them is applied and
+    nothing else changes (one bad value dropped the whole address, in silence)."""
+    app = _page("&".join(q for q, _k, _w in _REFUSED) + "&M=3")
+    note = _note(app)
+    assert note.count("Not applied") == 1
+    for _q, key, words in _REFUSED:
+        assert words in note, (key, note)
+    assert app.state.M == 3.0 and (app.state.points, app.state.t_end) == (201, 20.0)  # as the page was built
+    for k in ("eps", "model", "locked", "vary", "k1", "c1_hat", "Omega", "ell"):
+        assert getattr(app.state, k) == getattr(DEFAULTS, k), k
+
+
+def test_physical_values_alone_select_the_physical_form_and_mixed_forms_say_why_not():
+    app = _page("C1=0.03")
+    assert app.state.entry == "physical" and app.params.C1 == 0.03 and not _note(app)
+    app = _page("entry=scaled&C1=0.03")
+    note = _note(app)
+    assert "C1" in note and "physical entry form" in note and "entry=physical" in note
+    assert app.params.C1 == DEFAULTS.request().params.C1
+
+
+def test_values_that_clash_together_keep_the_defaults_and_say_so():
+    app = _page("preset=free&u0=0.45&entry=physical&k2=-10")  # each in range; the spring's well is smaller
+    note = _note(app)
+    assert "taken together" in note and "u0" in note
+    assert app.state.preset == DEFAULTS.preset and app.params == DEFAULTS.request().params
+
+
+def test_the_written_address_reads_back_to_the_same_state():
+    app = _page("preset=internal-2to1&model=exact&eps=0.12&locked=true&t_end=150&vary=F")
+    q = dict(parse_qsl(app.url_query()))
+    assert q["preset"] == "internal-2to1" and q["model"] == "exact" and q["eps"] == "0.12"
+    assert q["locked"] == "true" and q["t_end"] == "150" and q["vary"] == "F"
+    assert q["resonance"] == PRESETS["internal-2to1"].resonance
+    values, problems = parse_url(app.url_query())
+    assert not problems
+    again = _page(app.url_query())
+    assert again.params == app.params and again.state.vary == "F" and again.state.locked
