@@ -184,3 +184,28 @@ def test_every_settled_sweep_state_of_the_2to1_oracle_is_on_a_stable_branch():
 def test_params_with_range():
     p = preset("internal-1to1", "centered", eps=0.05)
     assert params_with(p, "Omega1", 2.5).Omega1 == 2.5
+
+
+def test_branch_zero_keeps_the_half_period_symmetry_and_the_switched_branch_breaks_it(one_to_one):
+    # (phi, u)(t) -> (-phi, u)(t + T/2): x(T/2) = S x(0), S = diag(-1, -1, 1, 1), on the
+    # absorber-at-rest branch; not on the absorber-active one
+    from pendabsorb import models
+    from pendabsorb.integrate import integrate_raw
+
+    p, w1, c = one_to_one
+    S = np.array([-1.0, -1.0, 1.0, 1.0])
+
+    def asym(B, i):
+        P = params_with(p, "Omega1", float(B.lam[i]))
+        T = 2 * math.pi / B.lam[i]
+        Y, n_out, status, *_ = integrate_raw(models.model_id("centered"), B.x0[i].copy(), models.pack(P, "centered"),
+                                             np.array([0.0, 0.5 * T]), 1e-11, 1e-13)
+        assert status == 0
+        scale = np.array([B.phi_amp[i], B.phi_amp[i] * B.lam[i], B.u_amp[i], B.u_amp[i] * B.lam[i]])
+        return float(np.max(np.abs(Y[-1] - S * B.x0[i]) / scale))
+
+    B0, B1 = c.branches[0], c.branches[1]
+    assert max(asym(B0, i) for i in range(0, len(B0), 40)) < 1e-6
+    i1 = int(np.argmax(B1.u_amp))
+    assert asym(B1, i1) > 0.1
+    assert any("mirror image" in r["note"] for r in c.branch_points)

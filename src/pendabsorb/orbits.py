@@ -9,16 +9,27 @@ Jacobian ``dP/dx0 - I`` from the variational equations (``models.rhs`` with ids
 monodromy matrix ``dP/dx0`` also gives the Floquet multipliers ``mu``: the orbit is
 asymptotically stable when all ``|mu| < 1``.
 
-Branches in ``Omega1``, ``Omega``, ``F``, ``a``, ``b`` or ``eps`` are followed with
-:func:`pendabsorb.continuation.continuation`.  When a frequency is the parameter, ``T``
-changes along the branch: the residual integrates over ``T(lam)`` from the fixed forcing
-phase ``t = 0``, so it is smooth in ``lam`` and no rescaling of time is needed.
+Branches in ``Omega1``, ``Omega``, ``F``, ``a``, ``b`` or ``eps`` are followed by
+pseudo-arclength continuation (``_Tracker``: Keller's bordered corrector on the shooting
+residual, with its own step control: the step follows the turning of the tangent in scaled
+variables, and never jumps a resonance that the model's linear response predicts, so the
+output density ``points`` does not set how coarsely a branch is followed).  When a frequency
+is the parameter, ``T`` changes along the branch: the residual integrates over ``T(lam)`` from
+the fixed forcing phase ``t = 0``, so it is smooth in ``lam`` and no rescaling of time is
+needed.  :func:`resonance_orbits` switches branches at branch points and returns every branch
+it reaches (an :class:`OrbitCurve`).
 
 Bifurcations along a branch (labels of :class:`OrbitBranch`):
 
 ``fold``
-    the tangent's lam-component changes sign (located by the continuation); a multiplier
+    the tangent's lam-component changes sign (located by a secant on it); a multiplier
     passes +1 there;
+``BP``
+    branch point: a multiplier passes +1 where the tangent does not turn; the determinant of
+    the bordered Jacobian ``[dR/dx, dR/dlam; t^T]`` changes sign (located by a secant on it).
+    With torque forcing only the equations are invariant under (phi, u)(t) -> (-phi, u)(t + T/2);
+    the absorber-at-rest orbit keeps that symmetry and the absorber-active one, born at a BP,
+    breaks it;
 ``period-doubling``
     a real multiplier crosses -1 (the period-2T branch is followed by
     :func:`follow_period_doubled`);
