@@ -102,6 +102,14 @@ def _kind(a1, a2):
     return "coupled"
 
 
+_KINDS = np.array(["trivial", "semi-trivial", "coupled"])
+
+
+def _kinds(a1: np.ndarray, a2: np.ndarray) -> list:
+    """:func:`_kind` of every point (vectorised)."""
+    return _KINDS[(a1 >= _AMP_TOL).astype(int) + (a2 >= _AMP_TOL).astype(int)].tolist()
+
+
 def _starts(r1s=(0.0, 0.1, 0.3, 0.7, 1.5, 3.0, 6.0), r2s=(0.0, 0.1, 0.4, 1.0, 2.5, 6.0), reps=3):
     rng = np.random.default_rng(12345)
     rows = [np.zeros(4)]
@@ -600,7 +608,7 @@ def _curve_compiled(case, params, vary, start, stop, points, depth=2, samples=SE
         valid, notes = _amplitude_notes(a1, a2)
         labels = ["BP" if q else ("fold" if f else "") for q, f in zip(is_bp, folds)]
         branches.append(ResonanceBranch(values=lamv, phi_amp=pa, u_amp=ua, a1=a1, a2=a2, stable=st, stable_rh=st_rh,
-                                        labels=labels, kind=[_kind(u, v) for u, v in zip(a1, a2)],
+                                        labels=labels, kind=_kinds(a1, a2),
                                         status=rb["status"], message=rb["message"], index=bi, parent=rb["parent"],
                                         origin=rb["origin"], depth=rb["depth"], valid=valid, notes=notes, x=xsb))
         for k, j in bp_at.items():
