@@ -178,3 +178,32 @@ def test_a_5000_digit_url_value_loads_the_defaults_and_names_the_key(open_page, 
     assert _col(page, "t")[-1] == pytest.approx(100.0)  # t_end=100 applied
     assert _col(page, "phi")[0] == pytest.approx(0.1 * 0.5, rel=1e-6)  # default eps gamma(0)
     assert "9999" not in _href(page) and _query(page)["t_end"] == "100"
+
+
+def test_number_box_and_slider_share_one_range_and_a_refused_value_changes_neither(open_page):
+    """ε typed −1 said "Not applied" while the slider jumped to 0.01, and the slider ended at 0.3
+    while the box took 0.5: now one range, shown under the slider, and a value outside it is
+    refused in the control by name and range, leaving box, slider and plots as they were."""
+    page = open_page()
+    phi = _col(page, "phi")
+    ctl = page.locator(".ctl-eps").first
+    box, slider = ctl.locator("input.box"), ctl.locator("input[type=range]")
+    assert (slider.get_attribute("min"), slider.get_attribute("max")) == ("0.01", "0.5")
+    assert ctl.locator(".ends").inner_text().split() == ["0.01", "0.5"]
+    box.fill("-1")
+    box.press("Enter")
+    note = ctl.locator(".note").inner_text()
+    assert "ε" in note and "-1 is outside the allowed range, a number from 0.01 to 0.5" in note
+    assert "value stays 0.1" in note and slider.input_value() == "0.1"
+    time.sleep(0.5)  # had it been sent, the server would have answered by now
+    assert "Not applied" not in page.evaluate("() => window.__deepText()")
+    np.testing.assert_array_equal(_col(page, "phi"), phi)
+    box.press("Escape")
+    assert box.input_value() == "0.1" and ctl.locator(".note").inner_text() == ""
+    box.fill("0.5")  # the slider's end is accepted by the box, and the slider follows
+    box.press("Enter")
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('run').data.phi[0] != "
+                           f"{float(phi[0])!r}", timeout=60_000)
+    _wait_idle(page)
+    assert slider.input_value() == "0.5" and _col(page, "phi")[0] == pytest.approx(0.5 * 0.5, rel=1e-6)
+    assert _query(page)["eps"] == "0.5"

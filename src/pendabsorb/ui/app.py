@@ -435,6 +435,14 @@ class App(pn.viewable.Viewer):
     def _widget_to_state(self, name, event):
         if event.new is None:
             return
+        w, v = self.widgets[name], event.new
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and w.start <= v <= w.end):
+            # the control refuses such a number itself; one sent by other means changes nothing either
+            kind = "a whole number" if name == "points" else "a number"
+            self._show_error(str(ParameterError(name, v, f"{kind} from {short(w.start)} to {short(w.end)}")))
+            with self._guarded():
+                w.value = getattr(self.state, name)
+            return
         _trace(f"widget {name}")
         setattr(self.state, name, event.new)
 

@@ -2,7 +2,9 @@
 //
 // The slider moves the box's number while dragging and commits on release (or on each arrow
 // key); the box commits on Enter or when it loses focus.  Only a commit sets `model.value`,
-// so the server hears one change per user decision, never the drag in between.
+// so the server hears one change per user decision, never the drag in between.  Box and slider
+// share one range, [start, end], shown under the slider: a typed number outside it is refused
+// in the control (named, with the range) and never sent, so box and slider keep the old value.
 
 export function render({ model, el }) {
   const uid = Math.random().toString(36).slice(2)
@@ -20,11 +22,16 @@ export function render({ model, el }) {
                        spellcheck: false, autocomplete: "off" })
   const range = document.createElement("input")
   Object.assign(range, { type: "range", className: "range" })
+  const ends = document.createElement("div")
+  ends.className = "ends"
+  const lo = document.createElement("span")
+  const hi = document.createElement("span")
+  ends.append(lo, hi)
   const note = document.createElement("div")
   note.className = "note"
   note.setAttribute("role", "alert")
   top.append(label, tip, box)
-  el.append(top, range, note)
+  el.append(top, range, ends, note)
 
   const fmt = (v) => {
     if (v === null || v === undefined || !Number.isFinite(v)) return String(v)
@@ -41,6 +48,9 @@ export function render({ model, el }) {
     range.max = model.end
     range.step = model.step
     range.value = model.value
+    lo.textContent = fmt(model.start)
+    hi.textContent = fmt(model.end)
+    box.title = `allowed: ${fmt(model.start)} to ${fmt(model.end)}`
     box.value = fmt(model.value)
     box.classList.remove("bad")
     note.textContent = ""
@@ -52,10 +62,17 @@ export function render({ model, el }) {
   const typed = () => {
     const text = box.value.trim()
     const v = Number(text.replace(/^([+-]?\d*),(\d+)$/, "$1.$2"))  // a decimal comma too: "0,12"
-    if (text === "" || !Number.isFinite(v) || (model.integer && !Number.isInteger(v))) {
+    const kind = model.integer ? "whole number" : "number"
+    const refuse = (why) => {
       box.classList.add("bad")
-      note.textContent = `${model.label}: "${text}" is not a ${model.integer ? "whole " : ""}number; ` +
-                         `the value stays ${fmt(model.value)} (Esc restores it)`
+      note.textContent = `${model.label}: ${why}; the value stays ${fmt(model.value)} (Esc restores it)`
+    }
+    if (text === "" || !Number.isFinite(v) || (model.integer && !Number.isInteger(v))) {
+      refuse(`"${text}" is not a ${kind}`)
+      return
+    }
+    if (v < model.start || v > model.end) {
+      refuse(`${text} is outside the allowed range, a ${kind} from ${fmt(model.start)} to ${fmt(model.end)}`)
       return
     }
     commit(v)

@@ -39,12 +39,13 @@ class NumberControl(JSComponent):
 
     ``value`` changes only on a commit -- slider released or arrow key, number typed and Enter
     (or focus leaving the box) -- so it plays the part of Panel's ``value_throttled``: watch it
-    for work.  Text that is not a number is flagged in the control and never sent.
+    for work.  Text that is not a number, or a number outside ``[start, end]`` (shown under the
+    slider), is flagged in the control with the allowed range and never sent.
     """
 
     value = param.Number(default=0.0, allow_None=True, doc="the committed value")
-    start = param.Number(default=0.0, doc="the slider's lower end (the box accepts any number)")
-    end = param.Number(default=1.0, doc="the slider's upper end (the box accepts any number)")
+    start = param.Number(default=0.0, doc="the lowest value: the slider's end, and the box refuses less")
+    end = param.Number(default=1.0, doc="the highest value: the slider's end, and the box refuses more")
     step = param.Number(default=0.01, doc="the slider's step (and the arrow keys')")
     label = param.String(default="", doc="text before the number box, unit included")
     description = param.String(default="", doc="the (?) tooltip")
@@ -63,7 +64,8 @@ class NumberControl(JSComponent):
        font-size: 13px; text-align: right; border: 1px solid #c8c8c8; border-radius: 4px; }
 .box:focus { outline: 2px solid #0072b5; outline-offset: -1px; }
 .box.bad { border-color: #c00; background: #fff2f2; }
-.range { display: block; width: 100%; margin: 6px 0 2px 0; accent-color: #0072b5; }
+.range { display: block; width: 100%; margin: 6px 0 0 0; accent-color: #0072b5; }
+.ends { display: flex; justify-content: space-between; color: #777; font-size: 10px; margin: 0 2px 2px 2px; }
 .note { color: #b00; font-size: 12px; }
 .note:empty { display: none; }
 """]
