@@ -1603,9 +1603,10 @@ def thin_indices(B: OrbitBranch, points: int) -> list[int]:
 
 
 def _bp_close(T: _Tracker, a: dict, b: dict) -> bool:
-    """Same branch point: states within 1e-4 and lam within 1e-5 of their scales."""
+    """Same branch point: states within 2 % and lam within 1e-3 of their scales (a pitchfork met
+    along the branch it starts turns in lam there, so its secant location is the looser one)."""
     dx = np.max(np.abs((np.asarray(a["x"]) - np.asarray(b["x"])) / T.sc.xs))
-    return bool(dx < 1e-3 and abs(a["lam"] - b["lam"]) / T.sc.ls < 1e-4)
+    return bool(dx < 2e-2 and abs(a["lam"] - b["lam"]) / T.sc.ls < 1e-3)
 
 
 def _on_branches(T: _Tracker, z, branches, tol: float) -> int | None:
