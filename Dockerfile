@@ -37,6 +37,7 @@ USER 10001:10001
 RUN python docker/warm.py
 
 EXPOSE 5006
-HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
+# /readiness: 200 only when a page can be built and the kernels load (/liveness only says "process alive")
+HEALTHCHECK --interval=30s --timeout=30s --start-period=30s --retries=3 \
     CMD ["python", "/opt/pendabsorb/docker/healthcheck.py"]
 CMD ["sh", "/opt/pendabsorb/docker/start.sh"]

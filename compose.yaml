@@ -26,6 +26,12 @@ services:
       PENDABSORB_MAX_POINTS: "200000"
       PENDABSORB_COMPUTE_BUDGET_S: "30"
     depends_on: [scheduler]
+    healthcheck:        # ready = a page can be built and the kernels load (docker/healthcheck.py, /readiness)
+      test: ["CMD", "python", "/opt/pendabsorb/docker/healthcheck.py"]
+      interval: 30s
+      timeout: 30s
+      start_period: 30s
+      retries: 3
     mem_limit: 4g
     pids_limit: 256
 

@@ -1,7 +1,7 @@
 """The Docker image's recipe, proven without a Docker engine.
 
 * ``hadolint`` passes on the Dockerfile, and the Dockerfile has the properties the issue asks
-  for (slim official base, numeric non-root USER, EXPOSE 5006, HEALTHCHECK on /liveness, numba
+  for (slim official base, numeric non-root USER, EXPOSE 5006, HEALTHCHECK on /readiness, numba
   cache warmed at build, configuration by environment).
 * ``requirements.lock`` pins exactly the runtime closure the suite runs against.
 * (slow) the image's own steps -- the files its COPY lines copy, its ENV, ``docker/install.sh``,
@@ -83,6 +83,7 @@ def test_dockerfile_has_what_the_issue_asks_for():
     assert env["PENDABSORB_PORT"] == "5006"
     hc = _all("HEALTHCHECK")
     assert len(hc) == 1 and "docker/healthcheck.py" in hc[0] and '"python"' in hc[0]
+    assert "/readiness" in (ROOT / "docker" / "healthcheck.py").read_text()  # ready, not merely alive
     assert "curl" not in DOCKERFILE.read_text()
     runs = _all("RUN")
     assert any("docker/install.sh" in r for r in runs)

@@ -158,3 +158,68 @@ def test_dashboard_sessions_leave_no_work_or_process_behind():
         finally:
             sess.close()
         assert _wait_gone(tree) == [], s.output()
+
+
+# ---- health: /readiness, and no writable numba cache anywhere ------------------------------------
+def test_readiness_fails_while_pages_cannot_be_built_and_liveness_stays_cheap():
+    import json
+
+    with serving.Server(env={"PENDABSORB_TEST_BROKEN_APP": "1"}) as s:
+        assert serving.get(s.url + "liveness")[0] == 200  # the process answers...
+        st, _, body = serving.get(s.url + "readiness", timeout=60)
+        assert st == 503, body  # ...but it cannot serve a page
+        doc = json.loads(body)
+        assert doc["ready"] is False and "told to fail" in doc["reason"]
+    with serving.Server() as s:
+        st, _, body = serving.get(s.url + "readiness", timeout=60)
+        assert st == 200 and json.loads(body)["ready"] is True
+
+
+def _ro_prefix(dirs):
+    """``unshare -m sh -c SETUP ro DIR... --`` then the command: DIRs are read-only for it alone."""
+    setup = ('for d in "$@"; do [ "$d" = -- ] && break; mount --bind "$d" "$d"; mount -o remount,bind,ro "$d"; '
+             'done; while [ "$1" != -- ]; do shift; done; shift; exec "$@"')
+    return ["unshare", "-m", "sh", "-c", setup, "ro", *map(str, dirs), "--"]
+
+
+def _need_namespaces():
+    import shutil
+    import subprocess
+
+    if shutil.which("unshare") is None:
+        pytest.skip("unshare(1) is not available")
+    if subprocess.run(["unshare", "-m", "true"], capture_output=True).returncode != 0:
+        pytest.skip("no mount namespaces here (unshare -m needs privileges)")
+
+
+def test_no_writable_numba_cache_anywhere_falls_back_to_a_private_one(tmp_path):
+    """Read-only HOME, NUMBA_CACHE_DIR and package directories: `simulate` died with "cannot cache
+    function 'rhs_printed_like': no locator available" and every dashboard page was blank; now the
+    kernels go to a private temporary cache (seeded from the read-only ones, so nothing recompiles),
+    one log line says so, and the server is ready."""
+    import os
+    import subprocess
+    import sys
+
+    import pendabsorb
+
+    _need_namespaces()
+    home, cache = tmp_path / "home", tmp_path / "numba"
+    home.mkdir()
+    cache.mkdir()
+    pkg = Path(pendabsorb.__file__).resolve().parent
+    ro = _ro_prefix([home, cache, pkg])
+    env = dict(os.environ, HOME=str(home), NUMBA_CACHE_DIR=str(cache), XDG_CACHE_HOME=str(home / ".cache"))
+    env.pop("PENDABSORB_NUMBA_FALLBACK", None)
+    r = subprocess.run(ro + [sys.executable, "-m", "pendabsorb.cli", "simulate", "--t-end", "1", "--points", "3"],
+                       capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert len(r.stdout.strip().splitlines()) == 4
+    notes = [line for line in r.stderr.splitlines() if "numba cache" in line]
+    assert len(notes) == 1 and "temporary" in notes[0] and "Traceback" not in r.stderr, r.stderr
+    # the same for the server: ready, one line, no traceback
+    with serving.Server(env={"HOME": str(home), "NUMBA_CACHE_DIR": str(cache), "XDG_CACHE_HOME": str(home / ".cache")},
+                        wrap=ro) as s:
+        st, _, body = serving.get(s.url + "readiness", timeout=120)
+        assert st == 200, body + s.output()[-2000:]
+        assert s.output().count("no writable numba cache") == 1 and "Traceback" not in s.output()

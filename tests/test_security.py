@@ -219,3 +219,62 @@ def test_hostile_websocket_messages_are_logged_once_briefly_and_an_abusive_conne
         assert "Traceback" not in log, log[-3000:]
         assert serving.get(s.url + "liveness")[0] == 200
         assert handled == len(WS_CASES) + len(WS_MALFORMED) + 4
+
+
+# ---- basic auth: starts without a cookie secret, XSRF on the form, cookies, slowed failures --------
+def _form(url, fields: dict, cookies: dict, headers: dict | None = None):
+    from urllib.parse import urlencode
+
+    h = {"Content-Type": "application/x-www-form-urlencoded",
+         "Cookie": "; ".join(f"{k}={v}" for k, v in cookies.items())}
+    h.update(headers or {})
+    return serving.request("POST", url, body=urlencode(fields).encode(), headers=h)
+
+
+def _cookie_value(set_cookie: str) -> str:
+    return set_cookie.split(";", 1)[0].split("=", 1)[1]
+
+
+def test_basic_auth_without_a_cookie_secret_works_and_guards_logins():
+    import os
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PANEL_")}
+    env["PANEL_BASIC_AUTH"] = "letmein"
+    with serving.Server("--use-xheaders", env=env) as s:
+        out = s.output()
+        assert out.count("without PANEL_COOKIE_SECRET") == 1 and "Traceback" not in out
+        base = s.url.rstrip("/")
+        st, hdrs, _ = serving.request("GET", base + "/")
+        assert st == 302 and "/login" in _hdrs(hdrs)["location"]  # before: 500, no cookie_secret
+        st, hdrs, _ = serving.request("GET", base + "/components/panel/Column/__css__/a.css")
+        assert st in (302, 403) and (st == 403 or "/login" in _hdrs(hdrs)["location"])  # /components behind login
+        assert serving.request("GET", base + "/liveness")[0] == 200  # health checks need no login
+        st, hdrs, page = serving.request("GET", base + "/login")
+        _assert_safe_headers(hdrs, "/login")
+        m = re.search(r'name="_xsrf" value="([^"]+)"', page)
+        assert st == 200 and m, page[:500]
+        xsrf_cookie = serving.cookies_of(hdrs)["_xsrf"]
+        assert "samesite=lax" in xsrf_cookie.lower()
+        cookies = {"_xsrf": _cookie_value(xsrf_cookie)}
+        # no token: refused
+        st, _, _ = _form(base + "/login", {"username": "a", "password": "letmein"}, {})
+        assert st == 403
+        # five wrong passwords from one address are answered; then that address waits
+        attacker = {"X-Forwarded-For": "10.0.0.1"}
+        for _ in range(5):
+            st, hdrs, _ = _form(base + "/login", {"username": "a", "password": "wrong", "_xsrf": m.group(1)}, cookies,
+                                attacker)
+            assert st == 302 and "error=" in _hdrs(hdrs)["location"]
+        st, hdrs, body = _form(base + "/login", {"username": "a", "password": "letmein", "_xsrf": m.group(1)}, cookies,
+                               attacker)
+        assert st == 429 and int(_hdrs(hdrs)["retry-after"]) >= 1 and "try again" in body
+        # another address (over TLS at the proxy) logs in; its cookies are Secure, HttpOnly, SameSite
+        st, hdrs, _ = _form(base + "/login", {"username": "teacher", "password": "letmein", "_xsrf": m.group(1)},
+                            cookies, {"X-Forwarded-For": "10.0.0.2", "X-Forwarded-Proto": "https"})
+        assert st == 302, hdrs
+        user = serving.cookies_of(hdrs)["user"].lower()
+        assert "secure" in user and "httponly" in user and "samesite=lax" in user
+        st, _, page = serving.request("GET", base + "/", headers={
+            "Cookie": f"user={_cookie_value(serving.cookies_of(hdrs)['user'])}"})
+        assert st == 200 and serving.session_token(page)
+        assert "Traceback" not in s.output()

@@ -63,16 +63,39 @@ def test_bad_environment_names_the_variable(var, raw):
     assert ei.value.name == var and var in str(ei.value)
 
 
-def test_gauge_counts_per_slot_and_never_negative():
-    g = SessionGauge(3)
+def test_gauge_counts_each_session_once_across_workers_and_never_negative():
+    g = SessionGauge(3, per_slot=4)
     g.bind(1)
     g.add(2)
     g.add(-5)
     assert g.total == 0
-    g.add(4)
+    # a page load on worker 1 reserves its place; its session's creation takes the reservation over
+    assert g.reserve(cap=2)
+    assert g.total == 1
+    g.created("session-a")
+    assert g.total == 1 and g.mine == 1
+    # its websocket lands on worker 2, which builds its own copy of the same session: still one
     g.bind(2)
-    g.add(1)
-    assert (g.total, g.mine) == (5, 1)
+    assert g.counted("session-a")
+    g.created("session-a")
+    assert g.total == 1
+    assert g.reserve(cap=2) and not g.reserve(cap=2)  # the second place goes; the lab is full
+    g.created("session-b")
+    assert g.total == 2
+    g.destroyed("session-a")  # worker 2's copy closes; worker 1's still counts
+    assert g.total == 2 and g.counted("session-a")
+    g.destroyed("session-b")
+    g.destroyed("never-seen")
+    assert g.total == 1
+
+
+def test_gauge_reservations_lapse_when_no_session_comes():
+    t = [0.0]
+    g = SessionGauge(1, pending_s=10.0)
+    assert g.reserve(cap=1, clock=lambda: t[0])
+    assert not g.reserve(cap=1, clock=lambda: t[0])
+    t[0] = 11.0
+    assert g.reserve(cap=1, clock=lambda: t[0])
 
 
 def _cli(*args, env=None):
@@ -267,3 +290,76 @@ def test_heap_is_trimmed_off_the_event_loop_while_sessions_are_open(monkeypatch)
         assert len(calls) == n and S._gc_state["open"] == 0
 
     _run_gc_scenario(scenario)
+
+
+# ---- two worker processes: a class arriving together, a worker killed -------------------------
+def _arrive_together(url: str, n: int) -> list:
+    """``n`` visitors load the page at the same moment; returns (status, page) of each."""
+    import threading
+
+    barrier = threading.Barrier(n)
+    out = [None] * n
+
+    def visit(k):
+        barrier.wait()
+        st, _, page = serving.get(url, follow=False, timeout=60)
+        out[k] = (st, page)
+
+    threads = [threading.Thread(target=visit, args=(k,)) for k in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(90)
+    return out
+
+
+def test_a_class_arriving_together_gets_exactly_the_cap_on_two_workers():
+    """Cap 5, 2 processes, 8 visitors at once: exactly 5 pages and their 5 websockets (which may land
+    on the other worker and be built there again), 3 polite refusals, and the lab stays full."""
+    with serving.Server("--num-procs", "2", "--max-sessions", "5") as s:
+        assert len(s.workers()) == 2
+        results = _arrive_together(s.url, 8)
+        admitted = [page for st, page in results if st == 200]
+        refused = [st for st, _ in results if st == 302]
+        assert (len(admitted), len(refused)) == (5, 3), [st for st, _ in results]
+        socks = [serving.RawSocket(s.url, serving.session_token(page)) for page in admitted]
+        try:
+            assert all(sock.ack is not None for sock in socks), s.output()[-3000:]  # every admitted page connects
+            for _ in range(3):  # copies built by the other worker take no place: the lab is exactly full
+                assert serving.get(s.url, follow=False)[0] == 302
+        finally:
+            for sock in socks:
+                sock.close()
+        assert "Traceback" not in s.output()
+
+
+def test_a_killed_worker_drops_only_its_own_sessions():
+    with serving.Server("--num-procs", "2", "--max-sessions", "40") as s:
+        workers = s.workers()
+        assert len(workers) == 2
+        socks, holders = [], []
+        for _ in range(20):  # until both workers hold at least one connection
+            page = serving.get(s.url)[2]
+            sock = serving.RawSocket(s.url, serving.session_token(page))
+            socks.append(sock)
+            holders.append(serving.connection_holder(s.port, sock.local_port, workers))
+            if len(socks) >= 4 and len(set(holders) - {None}) == 2:
+                break
+        try:
+            assert set(holders) == set(workers), holders
+            sids = [sock.model_id("Slider") for sock in socks]
+            victim = holders[0]
+            os.kill(victim, signal.SIGKILL)
+            for sock, sid, holder in zip(socks, sids, holders):
+                if holder == victim:
+                    continue
+                sock.send("PATCH-DOC", {"events": [{"kind": "ModelChanged", "model": {"id": sid}, "attr": "value",
+                                                    "new": 2.0}]})
+                assert sock.read()[0]["msgtype"] == "OK"  # the other worker's sessions carry on
+            for sock, holder in zip(socks, holders):
+                if holder == victim:
+                    assert sock.read() is None  # the killed worker's connections are closed
+            assert serving.wait_liveness(s.url, timeout=30)
+        finally:
+            for sock in socks:
+                sock.close()

@@ -294,37 +294,59 @@ def find_app(explicit: str | None = None) -> str:
 
 # ---- session counting across worker processes ------------------------------------------------
 class SessionGauge:
-    """Live-session count shared by forked workers: one slot per worker in shared memory.
+    """Live browser sessions across forked workers, each counted once, in shared memory.
 
-    Each worker writes only its own slot (Tornado's task id), and a worker restarted after a
-    crash starts its slot afresh at 0.  A page load *reserves* its place (:meth:`reserve`) under
-    a lock shared by the workers, before its session is built, so a class arriving together
-    cannot overshoot the cap: workers that read the total at the same moment would otherwise
-    admit one visitor each beyond it.  The session's creation then takes the reservation over
-    (:meth:`created`), and a reservation whose session never came (a failed build) lapses
-    after ``pending_s``.
+    With ``--num-procs N`` a page is built by the worker that answered its GET, and its websocket
+    may land on another worker, which builds the same session (same id) again; the first copy then
+    sits unused until idle clean-up.  Counting creations counted that session twice, so a class
+    arriving together filled a cap of 5 with 3-4 visitors.  Here each worker publishes a hash of
+    each of its live session ids in its own region of a shared array, and the count is the number
+    of *distinct* ids, plus places reserved by page loads whose session is not built yet.
+
+    A page load *reserves* its place (:meth:`reserve`) under a lock shared by the workers, before
+    its session is built, so visitors arriving at the same moment on different workers cannot
+    overshoot the cap; the session's creation takes the reservation over (:meth:`created`), and a
+    reservation whose session never came (a failed build) lapses after ``pending_s``.  A worker
+    restarted after a crash starts its region afresh.
     """
 
-    def __init__(self, slots: int, pending_s: float = 60.0):
+    def __init__(self, slots: int, per_slot: int = 256, pending_s: float = 60.0):
         import multiprocessing
         from multiprocessing.sharedctypes import RawArray, RawValue
 
-        self._slots = RawArray(ctypes.c_long, max(1, slots))
+        n = max(1, slots)
+        self._slots = RawArray(ctypes.c_long, n)  # per worker: reservations + sessions that found no cell
+        self._per = max(1, per_slot)
+        self._ids = RawArray(ctypes.c_uint64, n * self._per)  # per worker: hashes of live session ids, 0 = free
         self.stopping = RawValue(ctypes.c_int, 0)
         self._lock = multiprocessing.get_context("fork").Lock()
         self._slot = 0
         self._pending: list[float] = []  # this worker's reservations (monotonic times), oldest first
         self.pending_s = pending_s
-        self.live: set[str] = set()  # ids of this worker's sessions
+        self.live: dict[str, int] = {}  # this worker's session ids -> their cell (-1: counted in the slot)
 
     def bind(self, slot: int) -> None:
         self._slot = slot
         self._slots[slot] = 0
+        for k in range(slot * self._per, (slot + 1) * self._per):
+            self._ids[k] = 0
         self._pending = []
-        self.live = set()
+        self.live = {}
 
     def add(self, n: int) -> None:
         self._slots[self._slot] = max(0, self._slots[self._slot] + n)
+
+    @staticmethod
+    def _hash(session_id: str) -> int:
+        import hashlib
+
+        return int.from_bytes(hashlib.blake2b(session_id.encode("utf-8", "replace"), digest_size=8).digest(),
+                              "little") or 1
+
+    def _ids_view(self):
+        import numpy as np
+
+        return np.frombuffer(self._ids, dtype=np.uint64)
 
     def _lapse(self, now: float) -> None:
         while self._pending and now - self._pending[0] > self.pending_s:
@@ -332,8 +354,8 @@ class SessionGauge:
             self.add(-1)
 
     def reserve(self, cap: int, clock=None) -> bool:
-        """Take a place for a page load if fewer than ``cap`` are taken (live + reserved), atomically
-        across workers; ``False`` when the lab is full."""
+        """Take a place for a page load if fewer than ``cap`` are taken, atomically across workers;
+        ``False`` when the lab is full."""
         import time
 
         now = (clock or time.monotonic)()
@@ -345,28 +367,51 @@ class SessionGauge:
             self._pending.append(now)
             return True
 
+    def counted(self, session_id: str) -> bool:
+        """Whether some worker holds a live session of this id (its websocket needs no new place)."""
+        return bool((self._ids_view() == self._hash(session_id)).any())
+
     def created(self, session_id: str | None = None) -> None:
-        """A session was built: it takes over a reservation of this worker, or takes a place of its own."""
+        """A session was built here: it takes over a reservation of this worker (or, for a copy of a
+        session another worker counts, nothing: the count is of distinct ids)."""
         with self._lock:
             if self._pending:
                 self._pending.pop(0)
-            else:
+                self.add(-1)
+            if session_id is None or session_id in self.live:
+                return
+            region = self._ids_view()[self._slot * self._per:(self._slot + 1) * self._per]
+            free = (region == 0).nonzero()[0]
+            if free.size:
+                cell = self._slot * self._per + int(free[0])
+                self._ids[cell] = self._hash(session_id)
+                self.live[session_id] = cell
+            else:  # more sessions than cells: count it plainly (it may be counted twice; never missed)
                 self.add(1)
-        if session_id:
-            self.live.add(session_id)
+                self.live[session_id] = -1
 
     def destroyed(self, session_id: str | None = None) -> None:
         with self._lock:
-            self.add(-1)
-        self.live.discard(session_id)
+            cell = self.live.pop(session_id, None)
+            if cell is None:
+                return
+            if cell >= 0:
+                self._ids[cell] = 0
+            else:
+                self.add(-1)
 
     @property
     def total(self) -> int:
-        return int(sum(self._slots))
+        """Distinct live sessions of every worker plus pending reservations."""
+        import numpy as np
+
+        ids = self._ids_view()
+        return int(sum(self._slots)) + int(np.unique(ids[ids != 0]).size)
 
     @property
     def mine(self) -> int:
-        return int(self._slots[self._slot])
+        """This worker's live sessions and reservations."""
+        return len(self.live) + len(self._pending)
 
 
 def _full_page(opts: ServeOptions, gauge: SessionGauge) -> str:
@@ -569,11 +614,11 @@ def _install_session_gate(opts: ServeOptions, gauge: SessionGauge) -> None:
     """Count sessions and refuse new page loads beyond ``max_sessions`` (before any is built).
 
     Panel runs the authorize callback for the page *and again for its websocket* (so that a token
-    cannot open an app its user may not see).  The websocket of a session admitted at its page
-    load is always let through: counting it again refused the connections of visitors admitted
-    together once the cap was reached by their own sessions (a class arriving at once got 3-4 of
-    5 places).  A websocket naming a session this worker does not hold (a token kept past its
-    session's idle clean-up would rebuild it) needs a free place like a page load.
+    cannot open an app its user may not see).  The websocket of a session some worker holds is let
+    through without a new place, even when it lands on another worker, which builds its own copy
+    (:class:`SessionGauge` counts distinct ids).  A websocket naming a session no worker holds any
+    more (a token kept past its session's idle clean-up would rebuild it) needs a free place like
+    a page load.
     """
     import panel as pn
 
@@ -602,7 +647,7 @@ def _install_session_gate(opts: ServeOptions, gauge: SessionGauge) -> None:
         ctx = getattr(doc, "session_context", None) if doc is not None else None
         request = getattr(ctx, "request", None) if ctx is not None else None
         sid = _websocket_session_id(request) if request is not None else None
-        if sid and sid in gauge.live:
+        if sid and gauge.counted(sid):
             return True
         # a page load, or a websocket that would build its session: that creation takes the place over
         return True if gauge.reserve(opts.max_sessions) else FULL_PATH
@@ -1207,7 +1252,7 @@ def serve(opts: ServeOptions) -> int:
     # one secret for every worker (created before the fork), unless the operator pins one so that
     # tokens survive restarts; signed sessions refuse session ids the server did not issue.
     secret = os.environ.get("BOKEH_SECRET_KEY") or secrets.token_urlsafe(32)
-    gauge = SessionGauge(opts.num_procs)
+    gauge = SessionGauge(opts.num_procs, per_slot=2 * opts.max_sessions + 64)
     _install_session_gate(opts, gauge)
     parent_pid = os.getpid()
     if opts.num_procs > 1:
