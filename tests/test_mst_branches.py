@@ -233,3 +233,19 @@ def test_modulation_help_lists_only_the_msts_models(capsys):
         main(["modulation", "--help"])
     out = capsys.readouterr().out
     assert "{" + ",".join(MST_MODELS) + "}" in out and "linear" not in out
+
+
+def test_cli_prints_every_branch_and_the_diagram(tmp_path, capsys):
+    from pendabsorb.cli import main
+
+    base = ["resonance", "--preset", "internal-1to1", "--resonance", RES11, "--set", "eps=0.05", "--set",
+            "c1_hat=0.5", "--set", "c2_hat=0.5", "--set", "f_hat=5", "--vary", "sigma1", "--from", "-1.5", "--to", "0",
+            "--points", "100"]
+    out = tmp_path / "d.csv"
+    assert main(base + ["--diagram", "--out", str(out)]) == 0
+    lines = out.read_text().splitlines()
+    rows = [dict(zip(lines[0].split(","), r.split(","))) for r in lines[1:]]
+    assert len({r["branch"] for r in rows}) >= 2 and sum(r["label"] == "BP" for r in rows) >= 4
+    assert "branch point(s)" in capsys.readouterr().err
+    assert main(base + ["--depth", "9"]) == 2
+    assert "--depth" in capsys.readouterr().err

@@ -95,9 +95,11 @@ def _cmd_resonance(args) -> int:
     if args.method == "mst":
         from . import perturbation as P
 
-        _positive_int("--depth", args.depth, 0, 5)
-        curve = P.resonance_curve(params, model=model, resonance=args.resonance, vary=args.vary, start=args.start,
-                                  stop=args.stop, points=args.points, depth=args.depth)
+        depth = args.depth if args.depth is not None else (3 if args.diagram else 2)
+        _positive_int("--depth", depth, 0, 5)
+        make = P.bifurcation_diagram if args.diagram else P.resonance_curve
+        curve = make(params, model=model, resonance=args.resonance, vary=args.vary, start=args.start, stop=args.stop,
+                     points=args.points, depth=depth)
         rows = curve.rows()
         meta["mst"] = curve.summary()
         meta["equations"] = P.modulation_equations(model, args.resonance).as_dict()["latex"]
@@ -159,8 +161,11 @@ def register(sub) -> None:
     sp.add_argument("--to", dest="stop", type=float, default=None, help="last value of the varied parameter")
     sp.add_argument("--points", type=int, default=400, help="about this many points per branch")
     sp.add_argument("--method", choices=("mst", "orbits", "sweep"), default="mst")
-    sp.add_argument("--depth", type=int, default=2,
-                    help="mst: levels of branch switching at branch points (0: label them only; default 2)")
+    sp.add_argument("--depth", type=int, default=None,
+                    help="mst: levels of branch switching at branch points (0: label them only; default 2, "
+                         "3 with --diagram)")
+    sp.add_argument("--diagram", action="store_true",
+                    help="mst: the automatic bifurcation diagram (deeper switching, denser search for isolas)")
     sp.add_argument("--out", default="-", help="output .csv, .json (with the equations in LaTeX) or - (CSV)")
     sp.set_defaults(func=_cmd_resonance)
 
