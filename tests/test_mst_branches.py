@@ -249,3 +249,15 @@ def test_cli_prints_every_branch_and_the_diagram(tmp_path, capsys):
     assert "branch point(s)" in capsys.readouterr().err
     assert main(base + ["--depth", "9"]) == 2
     assert "--depth" in capsys.readouterr().err
+
+
+def test_shared_continuation_locates_the_same_branch_points(curve11):
+    """pendabsorb.continuation (detect_branch_points) on the same tables: same BPs, labelled, no switching."""
+    p, c = curve11
+    s = resonance_curve(p, model="centered", resonance=RES11, vary="sigma1", start=-1.5, stop=0.0, points=200,
+                        engine="shared")
+    b0 = s.branches[0]
+    got = sorted(b0.values[i] for i, lab in enumerate(b0.labels) if lab == "BP")
+    want = sorted(bp["value"] for bp in c.branch_points)
+    assert len(got) == 2 and np.allclose(got, want, atol=1e-8 * 1.5)
+    assert not any(b.origin == "switch" for b in s.branches)
