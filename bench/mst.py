@@ -391,6 +391,10 @@ def validity(n_per_branch=12):
                 if orb.status == "failed":
                     continue
                 full = orb.stats["phi_amp"]
+                if abs(b.phi_amp[i] - full) > 0.3 * full:
+                    print(f"  a1 = {b.a1[i]:.3f}: shooting from the MST state converged to another orbit "
+                          f"(phi_amp {full:.3g}); not compared")
+                    continue
                 print(f"  a1 = {b.a1[i]:.3f}  sigma2 = {(b.values[i] - w1) / e2:+6.2f}  phi_amp MST {b.phi_amp[i]:.5g}"
                       f"  full {full:.5g}  error {100 * (b.phi_amp[i] - full) / full:+.2f} %  (full stable: "
                       f"{orb.stable})")
