@@ -10,6 +10,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 from urllib.parse import parse_qsl
 
+import numpy as np
 from bokeh.document import Document
 
 from pendabsorb.presets import PRESETS
@@ -101,3 +102,34 @@ def test_the_written_address_reads_back_to_the_same_state():
     assert not problems
     again = _page(app.url_query())
     assert again.params == app.params and again.state.vary == "F" and again.state.locked
+
+
+def _run_until_result(app, doc):
+    done: set = set()
+    while app.result is None or app.busy.value:
+        app._executor.submit(lambda: None).result(timeout=60)
+        for cb in [cb for cb in list(doc.callbacks.session_callbacks) if id(cb) not in done]:
+            done.add(id(cb))
+            cb.callback()
+
+
+def test_locked_toggle_shows_the_overlay_in_its_own_handler():
+    """Ticking "show response with absorber locked" drew nothing until the next change: the
+    overlay now appears with the click (before any later tick of the server's loop), and goes
+    with the next click."""
+    from pendabsorb import service as svc
+
+    doc = Document()
+    app = App(sync=False, doc=doc, t_end=20.0, points=201)
+    try:
+        _run_until_result(app, doc)
+        assert not any(r.visible for r in app.views.locked_renderers)
+        app.state.locked = True  # no callback of the document has run since
+        d = app.views.run.data
+        ref = svc.locked_response(app.params, app.state.model, app.result.full["t"])
+        np.testing.assert_allclose(d["phi_l"], ref[:, 0], rtol=2e-7, atol=1e-7 * np.max(np.abs(ref[:, 0])))
+        assert all(r.visible for r in app.views.locked_renderers)
+        app.state.locked = False
+        assert not any(r.visible for r in app.views.locked_renderers)
+    finally:
+        app._shutdown()

@@ -607,7 +607,31 @@ class App(pn.viewable.Viewer):
             if untouched:  # re-tune the preset's frequencies to the new model
                 with self._guarded():
                     st.param.update(**LabState.values_from(make_preset(st.preset, st.model)))
+        if names == {"locked"}:
+            self._overlay_locked_now()
         self._recompute()
+
+    def _overlay_locked_now(self):
+        """Show or hide the locked-absorber response at once, in the toggle's own handler.
+
+        The run it belongs to is recomputed as for any change (downloads, later chunks), but the
+        overlay of the run on screen is one cheap fixed-step integration over its samples: the
+        user sees it appear (or go) with the click, not with the next run."""
+        res, locked = self.result, bool(self.state.locked)
+        for r in self.views.locked_renderers:
+            r.visible = locked
+        if not locked or res is None or self.params is None:
+            return
+        req = res.request
+        if (req.params, req.model) != (self.params, self.state.model):
+            return  # the plots show another run: its own chunks bring the overlay
+        t = np.asarray(res.full["t"], float)
+        if len(self.views.run.data["t"]) != len(t):
+            return
+        rows = svc.locked_response(req.params, req.model, t)
+        us = req.params.u_s(req.model)
+        self.views.run.patch({"phi_l": [(slice(None), rows[:, 0].astype(PLOT_DTYPE))],
+                              "v_l": [(slice(None), (rows[:, 2] - us).astype(PLOT_DTYPE))]})
 
     def _on_tap(self, event):
         """A click on the resonance curve sets the varied parameter to the clicked abscissa."""
