@@ -11,6 +11,7 @@ from types import SimpleNamespace
 from urllib.parse import parse_qsl
 
 import numpy as np
+import pytest
 from bokeh.document import Document
 
 from pendabsorb.presets import PRESETS
@@ -133,3 +134,28 @@ def test_locked_toggle_shows_the_overlay_in_its_own_handler():
         assert not any(r.visible for r in app.views.locked_renderers)
     finally:
         app._shutdown()
+
+
+def test_pivot_and_saturation_presets_draw_the_curve_of_their_own_drive():
+    """The pivot and saturation presets drive at Ω (Ω₁ = 0), but their curve stayed on Ω₁: an
+    empty plot with a lone star.  Loading one now puts its drive on the curve's axis."""
+    from pendabsorb import service as svc
+
+    if svc.perturbation_engine() is None:
+        pytest.skip("no perturbation engine: no MST curve")
+    app = App(t_end=20.0, points=201)
+    for name, vary, label in (("pivot", "Omega", "Ω (rad/s)"), ("saturation", "a", "a (m)")):
+        app.w_preset.value = name
+        assert app.state.vary == vary == PRESETS[name].curve_vary
+        assert app.views.fig_curve.xaxis[0].axis_label == label
+        x = app.views.curve_s.data["x"]
+        y = app.views.curve_s.data["y"]
+        x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+        v0 = getattr(app.params, vary)
+        assert len(x) > 20 and x.min() <= v0 <= x.max()  # drawn over a range around the operating point
+        assert np.ptp(y) > 0.1 * np.max(y)  # the amplitude changes along it (a resonance, not a flat line)
+        assert app.views.operating.data["x"] == [v0]
+        assert dict(parse_qsl(app.url_query()))["vary"] == vary
+    assert app.views.curve_s.data["x"][np.isfinite(app.views.curve_s.data["x"])].min() == 0.0  # a from 0
+    app.w_preset.value = "primary"
+    assert app.state.vary == "Omega1"

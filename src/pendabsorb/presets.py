@@ -21,6 +21,11 @@ class Preset:
     scaled: dict
     tune: str  # which frequency relation is enforced for the chosen model
     physical: dict = dataclasses.field(default_factory=dict)
+    # the resonance curve that shows this preset's physics: the parameter on its axis, and its
+    # range as multiples (start, stop) of that parameter's value (None: the page's span around a
+    # frequency, or 0 to 3 times an amplitude)
+    curve_vary: str = "Omega1"
+    curve_range: tuple | None = None
 
 
 PRESETS = {
@@ -51,14 +56,14 @@ PRESETS = {
                "semi-axis b drives the pendulum like a torque; the vertical axis a adds a parametric "
                "term beyond third order.",
                "pivot-pendulum", dict(gamma0=0.2, xi0=0.0, c1_hat=0.5, c2_hat=0.5, f_hat=0.0, a_hat=0.5,
-                                      b_hat=1.0), "pivot-pendulum"),
+                                      b_hat=1.0), "pivot-pendulum", curve_vary="Omega"),
         Preset("saturation",
                "Saturation: 2:1 tuning with the pivot's vertical motion a driving the absorber at "
                "Omega = omega2. Past a threshold the absorber amplitude is capped and the pendulum "
                "answers at Omega/2 (period 2T).",
                "pivot-absorber,internal-2to1", dict(gamma0=0.3, xi0=0.1, c1_hat=0.5, c2_hat=0.5,
                                                     a_hat=2.0, f_hat=0.0), "pivot-absorber,internal-2to1",
-               dict(k2=0.0)),
+               dict(k2=0.0), curve_vary="a", curve_range=(0.0, 3.0)),
     )
 }
 

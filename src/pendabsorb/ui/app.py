@@ -484,7 +484,8 @@ class App(pn.viewable.Viewer):
         p = make_preset(name, self.state.model, eps=None)
         values = LabState.values_from(p)
         values.update(preset=name, resonance=PRESETS[name].resonance if PRESETS[name].resonance in
-                      self.state.param.resonance.objects else self.state.resonance)
+                      self.state.param.resonance.objects else self.state.resonance,
+                      vary=PRESETS[name].curve_vary)  # the curve that shows the preset's physics
         self.state.param.update(**values)
 
     # ------------------------------------------------------------------------------------
@@ -561,6 +562,7 @@ class App(pn.viewable.Viewer):
         if name in PRESETS:
             try:
                 upd.update(self._preset_values(name, model))
+                upd["vary"] = PRESETS[name].curve_vary
                 if PRESETS[name].resonance in st.param.resonance.objects:
                     upd["resonance"] = PRESETS[name].resonance
             except ParameterError as exc:
@@ -1053,6 +1055,9 @@ class App(pn.viewable.Viewer):
 
     def _curve_range(self, p, vary):
         v0 = getattr(p, vary)
+        pr = PRESETS.get(self.state.preset)
+        if pr is not None and pr.curve_range is not None and vary == pr.curve_vary and v0 > 0:
+            return pr.curve_range[0] * v0, pr.curve_range[1] * v0
         if vary in ("Omega1", "Omega"):
             half = 5 * p.eps if "internal-2to1" in self.state.resonance else max(8 * p.eps**2, 0.02)
             base = v0 if v0 > 0 else p.omega_linear(self.state.model)[0]
