@@ -170,9 +170,7 @@ def test_readiness_fails_while_pages_cannot_be_built_and_liveness_stays_cheap():
         assert st == 503, body  # ...but it cannot serve a page
         doc = json.loads(body)
         assert doc["ready"] is False and "told to fail" in doc["reason"]
-    with serving.Server() as s:
-        st, _, body = serving.get(s.url + "readiness", timeout=60)
-        assert st == 200 and json.loads(body)["ready"] is True
+    # a server that can build its pages is ready: tests/test_security.py (and the numba test below)
 
 
 def _ro_prefix(dirs):
@@ -223,3 +221,47 @@ def test_no_writable_numba_cache_anywhere_falls_back_to_a_private_one(tmp_path):
         st, _, body = serving.get(s.url + "readiness", timeout=120)
         assert st == 200, body + s.output()[-2000:]
         assert s.output().count("no writable numba cache") == 1 and "Traceback" not in s.output()
+
+
+def test_sigterm_under_load_stops_cleanly(tmp_path):
+    """Two workers, four sessions computing and requests in flight: SIGTERM stops everything with
+    status 0, no traceback, no worker restarted, nothing left running."""
+    import threading
+
+    jobfile = tmp_path / "jobs"
+    with serving.Server("--num-procs", "2", env={"PENDABSORB_TEST_JOBFILE": str(jobfile)}) as s:
+        sessions = []
+        for _ in range(4):
+            page = serving.get(s.url + "?work=60")[2]
+            sessions.append(serving.RawSocket(s.url, serving.session_token(page)))
+        stop = threading.Event()
+        answered = []
+
+        def hammer():
+            while not stop.is_set():
+                try:
+                    answered.append(serving.get(s.url + "liveness", timeout=2)[0])
+                except OSError:
+                    pass
+
+        threads = [threading.Thread(target=hammer, daemon=True) for _ in range(3)]
+        for t in threads:
+            t.start()
+        time.sleep(1.0)
+        tree = serving.descendants(s.proc.pid)
+        try:
+            rc = s.stop(signal.SIGTERM, timeout=40)
+        finally:
+            stop.set()
+            for t in threads:
+                t.join(5)
+            for sess in sessions:
+                try:
+                    sess.close()
+                except Exception:  # noqa: BLE001 - the server is gone: closing is best effort
+                    pass
+        assert rc == 0, s.output()[-3000:]
+        assert answered and set(answered) <= {200}
+        assert _wait_gone(tree) == [], s.output()[-3000:]
+        out = s.output()
+        assert "Traceback" not in out and "restarting" not in out, out[-3000:]

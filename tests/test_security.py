@@ -278,3 +278,70 @@ def test_basic_auth_without_a_cookie_secret_works_and_guards_logins():
             "Cookie": f"user={_cookie_value(serving.cookies_of(hdrs)['user'])}"})
         assert st == 200 and serving.session_token(page)
         assert "Traceback" not in s.output()
+
+
+# ---- in a browser: the page works with XSRF cookies and security headers; other sites cannot frame it ---
+BROWSER_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def _static_site(directory):
+    import http.server
+    import threading
+
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), lambda *a, **k: http.server.SimpleHTTPRequestHandler(
+        *a, directory=str(directory), **k))
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    return httpd, f"http://127.0.0.1:{httpd.server_address[1]}"
+
+
+@pytest.mark.ui
+def test_page_works_in_a_browser_and_only_allowed_sites_frame_it(tmp_path):
+    """XSRF cookies and the headers on: the page loads, a slider move goes to the server and its
+    plot update comes back, no console error, a clean log; a site named by --frame-ancestors shows
+    the lab in a frame, any other site gets an empty frame."""
+    pw = pytest.importorskip("playwright.sync_api")
+    site = tmp_path / "site"
+    site.mkdir()
+    allowed, allowed_url = _static_site(site)
+    other, other_url = _static_site(site)
+    y0 = "() => Array.from(Bokeh.documents[0].all_models).filter(m => m.type === 'ColumnDataSource')[0].data.y[100]"
+    try:
+        with serving.Server("--frame-ancestors", allowed_url) as s, pw.sync_playwright() as p:
+            (site / "frame.html").write_text(f'<iframe src="{s.url}" width="800" height="600"></iframe>')
+            browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=BROWSER_ARGS)
+            try:
+                page = browser.new_page()
+                problems = []
+                page.on("pageerror", lambda e: problems.append(str(e)))
+                page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+                resp = page.goto(s.url, timeout=120_000)
+                assert resp.headers["content-security-policy"] == f"frame-ancestors 'self' {allowed_url}"
+                page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
+                                       "Bokeh.documents[0].roots().length > 0", timeout=120_000)
+                before = page.evaluate(y0)
+                page.evaluate("() => { for (const m of Bokeh.documents[0].all_models) "
+                              "if (m.type === 'Slider') m.value = 2.5; }")
+                page.wait_for_function(f"() => ({y0})() !== {before!r}", timeout=30_000)
+                assert not problems, problems
+
+                def framed(site_url):
+                    pg = browser.new_page()
+                    pg.goto(site_url + "/frame.html", timeout=60_000)
+                    frame = [f for f in pg.frames if f != pg.main_frame][0]
+                    try:
+                        frame.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0", timeout=5_000)
+                        return True
+                    except pw.Error:
+                        return False
+                    finally:
+                        pg.close()
+
+                assert framed(allowed_url), "the site named by --frame-ancestors cannot frame the lab"
+                assert not framed(other_url), "any site can frame the lab"
+            finally:
+                browser.close()
+            assert "Traceback" not in s.output() and "ERROR" not in s.output(), s.output()[-3000:]
+    finally:
+        allowed.shutdown()
+        other.shutdown()

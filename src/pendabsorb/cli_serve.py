@@ -22,7 +22,8 @@ def _cmd_serve(args) -> int:
         check_unused_sessions_ms=args.check_unused_sessions,
         session_token_expiration_s=args.session_token_expiration,
         websocket_max_message_size=args.websocket_max_message_size, show=args.show,
-        use_xheaders=args.use_xheaders, dask_scheduler=args.dask_scheduler, oauth_provider=args.oauth_provider)
+        use_xheaders=args.use_xheaders, dask_scheduler=args.dask_scheduler, oauth_provider=args.oauth_provider,
+        frame_ancestors=args.frame_ancestors or None)
     if args.dry_run:
         doc = srv.describe(opts)
         doc["app"] = srv.find_app(opts.app)
@@ -63,6 +64,9 @@ def register(subparsers) -> None:
     sp.add_argument("--oauth-provider", default=None, metavar="NAME",
                     help="log students in through Panel's OAuth (github, google, azure, ...); key, secret and "
                          "cookie secret from PANEL_OAUTH_KEY / PANEL_OAUTH_SECRET / PANEL_COOKIE_SECRET")
+    sp.add_argument("--frame-ancestors", action="append", default=[], metavar="ORIGIN",
+                    help="a site allowed to show the lab in a frame, e.g. https://lms.example.org (repeatable; "
+                         "default: none but the lab itself; env PENDABSORB_FRAME_ANCESTORS, comma separated)")
     sp.add_argument("--show", action=argparse.BooleanOptionalAction, default=False,
                     help="open a browser tab on start (default --no-show)")
     sp.add_argument("--dry-run", action="store_true", help="print the effective configuration as JSON and exit")
