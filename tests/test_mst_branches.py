@@ -84,8 +84,9 @@ def test_pitchfork_of_the_1to1_absorber_is_located(curve11):
         br, k = bp["on"][0]
         assert c.branches[br].labels[k] == "BP" and c.branches[br].values[k] == pytest.approx(bp["value"], abs=0)
         s = bp["value"]
-        root = brentq(lambda q, x=bp["x"]: b2_block_det(p, q, x), s - 0.005, s + 0.005, xtol=1e-13)
+        root = brentq(lambda q, x=bp["x"]: b2_block_det(p, q, x), s - 1e-3, s + 1e-3, xtol=1e-13)
         print(f"BP at sigma1 = {s:.12f}, root of det J22 at {root:.12f}: gap {abs(s - root):.2e}")
+        # (bracket inside the branch: the second BP is 0.005 from a fold)
         # continuation tolerance: the corrector's 1e-11 (scaled); the secant brackets to 1e-10 of the arclength
         assert abs(s - root) < 1e-8 * (c.stop - c.start), (s, root)
     # a fold is not a branch point: the a2 = 0 branch folds twice too

@@ -87,6 +87,7 @@ class Tracer:
         self.raw = []  # branches: dict(lam, x, fold, tau, status, xs, parent, origin, depth, bps)
         self.bps = []  # branch points: dict(x, lam, t, xs, branch, children)
         self.n_steps = 0
+        self.x_scale = 1.0  # amplitude unit of the scaled arclength (at least the seed's)
         self._r = np.empty(4)
         self._rl = np.empty(4)
         self._J = np.empty((4, 4))
@@ -162,7 +163,7 @@ class Tracer:
         """Follow the branch through the fixed point x at lam_s to both ends of the range."""
         if len(self.raw) >= MAX_BRANCHES:
             return
-        xs = max(1.0, float(np.max(np.abs(x))))  # large responses: arclength in units of the seed
+        xs = max(self.x_scale, float(np.max(np.abs(x))))  # large responses: arclength in units of the largest
         parts = []
         for end in (self.stop, self.start):
             parts.append(None if end == lam_s else self._run(x, lam_s, end, _ZERO5, xs, _NO_STOPS))

@@ -569,9 +569,13 @@ def _curve_compiled(case, params, vary, start, stop, points, depth=2, samples=SE
     ts = np.ascontiguousarray(fold_series(fold, tab.serc))
     amp, mono = case.MOD_AMP, case.MOD_MONO
     tr = Tracer(case, tab, start, stop, points, depth)
-    for lam_s, origin in _search_values(start, stop, samples):
-        ev = tab.evaluated(case, lam_s)
-        for x in _find_fixed_points(case, ev, _STARTS_FEW):
+    found = [(lam_s, origin, _find_fixed_points(case, ev, _STARTS_FEW))
+             for lam_s, origin in _search_values(start, stop, samples) for ev in [tab.evaluated(case, lam_s)]]
+    # one amplitude scale for every branch: the largest fixed point anywhere in the range (a branch
+    # seeded at a small amplitude that grows large is then not followed in steps of the small one)
+    tr.x_scale = max([1.0] + [float(np.max(np.abs(x))) for _, _, xs in found for x in xs])
+    for lam_s, origin, xs in found:
+        for x in xs:
             a = 2 * math.hypot(x[0], x[1]) + 2 * math.hypot(x[2], x[3])
             if tr.on_traced(x, lam_s, 2e-3 * max(1.0, a)):
                 continue
