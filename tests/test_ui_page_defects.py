@@ -159,3 +159,22 @@ def test_pivot_and_saturation_presets_draw_the_curve_of_their_own_drive():
     assert app.views.curve_s.data["x"][np.isfinite(app.views.curve_s.data["x"])].min() == 0.0  # a from 0
     app.w_preset.value = "primary"
     assert app.state.vary == "Omega1"
+
+
+def test_numbers_shown_and_linked_carry_no_float_noise():
+    """``k1=26.159999999999997`` and ``xi0=0.20000000000000004`` in the address, ``C1
+    0.015000000000000003`` in the JSON download, "detuning σ −8.882e-15" in the table: each is
+    shown rounded to 12 significant digits (a tuned detuning as 0); the computation keeps them."""
+    import json
+
+    app = App(t_end=20.0, points=201)
+    app.state.param.update(preset="custom", k1=26.159999999999997, xi0=0.20000000000000004)
+    q = dict(parse_qsl(app.url_query()))
+    assert (q["k1"], q["xi0"]) == ("26.16", "0.2")
+    assert app.params.k1 == 26.159999999999997  # computed with the value as set
+    assert app.params.C1 == 0.015000000000000003  # eps^2 c1_hat ell^2 (m + M), in floats
+    assert '"C1": 0.015,' in app.json_text() and "0000000" not in app.json_text()
+    assert json.loads(app.json_text())["parameters"]["k1"] == 26.16
+    app.w_preset.value = "primary"  # Omega1 tuned to omega1: its detuning is 0 up to rounding
+    row = next(r for r in app.info.object.split("<tr>") if "Ω₁ = ω₁ + ε²σ₁" in r)
+    assert row.endswith("<td>0</td></tr>") or "<td>0</td></tr></tbody>" in row, row

@@ -178,7 +178,10 @@ def test_downloads_are_well_formed(app):
     assert arr.shape == (801, len(header))
     np.testing.assert_allclose(arr[:, 0], np.linspace(0, 40, 801), rtol=1e-9)
     p, model = load_parameters(json.loads(app.json_text()))
-    assert p == app.params and model == app.state.model
+    # the download's numbers are rounded to 12 significant digits (no 0.015000000000000003)
+    assert model == app.state.model
+    for k, v in app.params.as_dict().items():
+        assert getattr(p, k) == pytest.approx(v, rel=1e-11, abs=1e-300), k
     img = Image.open(io.BytesIO(app.png_bytes()))
     assert img.format == "PNG" and img.size == (900, 620)
     assert len(img.getcolors(maxcolors=100000) or []) > 2  # something was drawn

@@ -1145,10 +1145,11 @@ class App(pn.viewable.Viewer):
         return io.StringIO(self.csv_text())
 
     def json_text(self) -> str:
-        """The parameters as ``pendabsorb simulate --params FILE`` reads them."""
+        """The parameters as ``pendabsorb simulate --params FILE`` reads them, each number to 12
+        significant digits (``C1 = 0.015``, not the ``0.015000000000000003`` of ε² ĉ₁ I)."""
         if self.params is None:
             raise ParameterError("parameters", None, "a valid parameter set")
-        return json.dumps(export_dict(self.params, self.state.model), indent=2)
+        return json.dumps(_rounded(export_dict(self.params, self.state.model)), indent=2)
 
     def _json(self):
         return io.StringIO(self.json_text())
@@ -1454,6 +1455,17 @@ th { background: #f3f6f9; font-weight: 600; }
 """
 
 
+def _rounded(obj):
+    """``obj`` (JSON-able) with every float to 12 significant digits (:func:`~.state.short`)."""
+    if isinstance(obj, dict):
+        return {k: _rounded(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_rounded(v) for v in obj]
+    if isinstance(obj, float) and math.isfinite(obj):
+        return float(short(obj))
+    return obj
+
+
 def _html_table(head, rows) -> str:
     cell = lambda tag, x: f"<{tag}>{html.escape(str(x))}</{tag}>"
     out = ["<table><thead><tr>", *(cell("th", h) for h in head), "</tr></thead><tbody>"]
@@ -1476,7 +1488,9 @@ def _info_html(p, model) -> str:
         freqs.append((f"{mo}{mark}", f"{r.u_s[mo]:.4g}", f"{r.omega1_lin[mo]:.6g}", f"{r.omega2_lin[mo]:.6g}"))
     rel = {"primary": "Ω₁ = ω₁ + ε²σ₁", "pivot-pendulum": "Ω = ω₁ + ε²σ₂", "pivot-absorber": "Ω = ω₂ + ε²σ₂",
            "internal-1to1": "ω₂ = ω₁ + ε²σ₃", "internal-2to1": "ω₂ = 2ω₁ + εσ₃"}
-    detunings = [(k, rel[k], f"{sig:.4g}") for k, (sig, _tex) in svc.detunings(p, model).items()]
+    # σ of a tuned preset is 0 up to rounding (ω₁ − Ω₁ ~ 1e-16, over ε²): shown as 0, not −8.882e-15
+    detunings = [(k, rel[k], f"{(0.0 if abs(sig) < 1e-9 else sig):.4g}")
+                 for k, (sig, _tex) in svc.detunings(p, model).items()]
     return (_html_table(("reduced parameter (Eq. 5)", "value"), reduced)
             + _html_table(("model", "u_s (m)", "ω₁ (rad/s)", "ω₂ (rad/s)"), freqs)
             + _html_table(("resonance", "relation", "detuning σ"), detunings))
