@@ -178,3 +178,32 @@ def test_numbers_shown_and_linked_carry_no_float_noise():
     app.w_preset.value = "primary"  # Omega1 tuned to omega1: its detuning is 0 up to rounding
     row = next(r for r in app.info.object.split("<tr>") if "Ω₁ = ω₁ + ε²σ₁" in r)
     assert row.endswith("<td>0</td></tr>") or "<td>0</td></tr></tbody>" in row, row
+
+
+def _page_texts(app) -> str:
+    parts = [app.curve_msg.object, app.validity.object, app.latex.object, app.status.object]
+    if app.error.visible:
+        parts.append(app.error.object)
+    return "\n".join(str(p) for p in parts)
+
+
+def test_views_that_do_not_apply_say_why_in_words_never_an_exception_text():
+    """"Matrix is singular to machine precision." (free preset) and "model = 'linear' is not
+    allowed…" for a model the page offers reached users; each view now says in words why it
+    does not apply."""
+    app = App(t_end=20.0, points=201)
+    app.w_preset.value = "free"
+    text = _page_texts(app)
+    assert "Matrix" not in text and "singular" not in text
+    assert "no steady forced response" in app.curve_msg.object
+    app.w_preset.value = "primary"
+    app.state.model = "linear"
+    text = _page_texts(app)
+    assert "not allowed" not in text and "linear" in app.model_note.object.lower()
+    assert "does not apply to the linear model" in app.curve_msg.object
+    assert "does not apply to the linear model" in app.validity.object
+    assert "linear model has no nonlinear terms" in app.latex.object
+    assert len(app.views.run.data["t"]) == 201 and not app.error.visible  # the numerical run is shown
+    app.state.model = "centered"
+    app._apply_curve(("k",), RuntimeError("Matrix is singular to machine precision."))
+    assert "Matrix" not in app.curve_msg.object and "could not be followed" in app.curve_msg.object

@@ -23,6 +23,7 @@ import functools
 import html
 import io
 import json
+import logging
 import math
 import multiprocessing as mp
 import os
@@ -75,6 +76,7 @@ from .views import PLOT_DTYPE, RUN_COLUMNS, Views
 URL_KEYS = ("preset", "entry", "model", "resonance", "locked", "vary") + NUMERIC + RUN  # what the address holds
 _RECOMPUTE_KEYS = NUMERIC + RUN + ("entry", "model", "resonance", "locked")
 _TRACE = bool(os.environ.get("PENDABSORB_UI_TRACE"))
+_log = logging.getLogger("pendabsorb.ui")
 # seconds of further chunks the page may wait for after its first (App._first_chunks)
 _FIRST_PAGE_BUDGET = 0.15
 
@@ -798,7 +800,7 @@ class App(pn.viewable.Viewer):
                 apply(out)
             except Exception as exc:  # never leave the page dead: report and keep the last plots
                 self.busy.value = False
-                self._show_error(f"internal error: {type(exc).__name__}: {exc}")
+                self._show_error(_in_words(exc))
 
     def _pump_in_doc(self, job):
         with set_curdoc(self._doc):
@@ -868,8 +870,7 @@ class App(pn.viewable.Viewer):
         if isinstance(chunk, Exception):
             if job.current:
                 self.busy.value = False
-                self._show_error(str(chunk) if isinstance(chunk, ParameterError)
-                                 else f"internal error: {type(chunk).__name__}: {chunk}")
+                self._show_error(_in_words(chunk))
             else:  # a superseded run's failure is as stale as its data
                 self.counts["stale_dropped"] += 1
             return
@@ -1013,7 +1014,10 @@ class App(pn.viewable.Viewer):
                              "frequencies are far from that resonance for this ε; choose a closer frequency or "
                              "another resonance set.")
         if res.mst is None:
-            words.append(res.mst_message or svc.MST_UNAVAILABLE)
+            words.append(_LINEAR_NO_MST if self.state.model == "linear" else
+                         (svc.MST_UNAVAILABLE if not res.mst_message else
+                          "The perturbation solution is not available for these values: "
+                          + (res.mst_message if "not allowed" in res.mst_message else "a numerical failure.")))
         else:
             err = np.nanmax(np.abs(res.full["phi"] - res.mst.get("phi", np.nan)))
             if math.isfinite(err) and math.isfinite(amp) and amp > 0 and err / amp > 0.2:
@@ -1031,6 +1035,9 @@ class App(pn.viewable.Viewer):
 
     def _update_latex(self):
         key = (self.state.model, self.state.resonance)
+        if key[0] == "linear":
+            _set(self.latex, r"$$\text{No modulation equations: the linear model has no nonlinear terms.}$$")
+            return
         if key in self._latex_cache:
             self._apply_latex(key, self._latex_cache[key])
         else:
@@ -1038,7 +1045,8 @@ class App(pn.viewable.Viewer):
 
     def _apply_latex(self, key, parts):
         if isinstance(parts, Exception):
-            parts = [f"equations unavailable: {parts}"]
+            _in_words(parts)  # logged
+            parts = [_EQUATIONS_FAILED]
         self._latex_cache[key] = parts
         if key != (self.state.model, self.state.resonance):
             return
@@ -1078,6 +1086,11 @@ class App(pn.viewable.Viewer):
             tail = phi[int(0.75 * len(phi)):]
             amp = float(np.nanmax(np.abs(tail))) if np.any(np.isfinite(tail)) else float("nan")
             v.operating.data = {"x": [getattr(p, vary)], "y": [amp]}
+        if self.state.model == "linear" or self.state.resonance == "none" or p.F == p.a == p.b == 0.0:
+            self.curve_msg.object = html.escape(_LINEAR_NO_MST if self.state.model == "linear"
+                                                else _UNFORCED_NO_CURVE)
+            self._apply_curve(None, None)
+            return
         eng = svc.perturbation_engine()
         if eng is None or not hasattr(eng, "resonance_curve"):
             self.curve_msg.object = ("<b>Resonance curve:</b> perturbation engine not available yet; the star is "
@@ -1101,7 +1114,10 @@ class App(pn.viewable.Viewer):
                 s.data = {"x": np.zeros(0), "y": np.zeros(0)}
             v.folds.data = {"x": np.zeros(0), "y": np.zeros(0), "label": []}
             if curve is not None:
-                self.curve_msg.object = f"<b>Resonance curve not available:</b> {html.escape(str(curve))}"
+                self.curve_msg.object = (f"<b>Resonance curve not available:</b> {html.escape(str(curve))}"
+                                         if isinstance(curve, ParameterError) else html.escape(_CURVE_FAILED))
+                if not isinstance(curve, ParameterError):
+                    _in_words(curve)  # logged
             return
         self._curve_cache[key] = curve
         self._curve_cache.move_to_end(key)
@@ -1185,8 +1201,8 @@ def _latex_job(key):
         return [r"$$\text{Modulation equations: perturbation engine not available.}$$"]
     try:
         return _katex_blocks(eng.modulation_equations(*key).latex())
-    except Exception as exc:  # show, do not fail
-        return [r"$$\text{modulation equations unavailable: " + _tex_escape(str(exc)) + "}$$"]
+    except Exception:  # show, do not fail
+        return [_EQUATIONS_FAILED]
 
 
 # ------------------------------------------------------------------------------------------
@@ -1453,6 +1469,29 @@ table { border-collapse: collapse; margin: 2px 0 12px 0; font-size: 13px; }
 th, td { border-bottom: 1px solid #dde3ea; padding: 3px 10px; text-align: left; }
 th { background: #f3f6f9; font-weight: 600; }
 """
+
+
+# what the page says when a view does not apply, in words (never an exception's text)
+_LINEAR_NO_MST = ("The multiple-scales (perturbation) solution does not apply to the linear model: its "
+                  "equations have no nonlinear terms to expand, so there is no resonance curve, no modulation "
+                  "equations and no orange curve; the numerical solution is shown alone. Choose the printed, "
+                  "centered or exact model for the perturbation views.")
+_UNFORCED_NO_CURVE = ("Resonance curve: nothing is driven here (no torque and no pivot motion, or the resonance "
+                      "set 'none'), so there is no steady forced response to follow. Choose a forced preset "
+                      "(primary, pivot, saturation, ...) to see one.")
+_CURVE_FAILED = ("Resonance curve not available: the steady states could not be followed for these values (the "
+                 "continuation met a degenerate point). The time histories above are not affected; try a nearby "
+                 "value or another resonance set.")
+_EQUATIONS_FAILED = r"$$\text{Modulation equations: not available for this model and resonance set.}$$"
+
+
+def _in_words(exc) -> str:
+    """A failure as the page shows it: a ParameterError's own message (it names the parameter and
+    its range), anything else as one sentence -- the exception itself goes to the server's log."""
+    if isinstance(exc, ParameterError):
+        return str(exc)
+    _log.warning("computation failed: %s: %s", type(exc).__name__, str(exc)[:200])
+    return "the computation failed for these values (a numerical failure, reported in the server's log)"
 
 
 def _rounded(obj):
