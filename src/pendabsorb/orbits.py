@@ -26,7 +26,8 @@ Bifurcations along a branch (labels of :class:`OrbitBranch`):
     passes +1 there;
 ``BP``
     branch point: a multiplier passes +1 where the tangent does not turn; the determinant of
-    the bordered Jacobian ``[dR/dx, dR/dlam; t^T]`` changes sign (located by a secant on it).
+    the bordered Jacobian ``[dR/dx, dR/dlam; t^T]`` changes sign, and so does ``det(M - I)``
+    (located by a secant on the latter: the monodromy is exact, the lam-column a difference).
     With torque forcing only the equations are invariant under (phi, u)(t) -> (-phi, u)(t + T/2);
     the absorber-at-rest orbit keeps that symmetry and the absorber-active one, born at a BP,
     breaks it;
@@ -600,9 +601,9 @@ class OrbitBranch:
 
 
 # ---- branch tracking with its own step control ------------------------------------------------
-_TURN_TARGET = 0.1  # rad between consecutive unit tangents on a well-resolved stretch
+_TURN_TARGET = 0.15  # rad between consecutive unit tangents on a well-resolved stretch
 _TURN_MAX = 0.4  # a step that turns the tangent more is retried shorter
-_TRACK_MIN = 100  # tracked steps over the estimated arclength, whatever the output density
+_TRACK_MIN = 80  # tracked steps over the estimated arclength, whatever the output density
 _TRACK_PER_ROW = 0.5  # and at most this many per requested output row (the rest is thinned)
 
 
@@ -650,7 +651,8 @@ class _Tracker:
     than ``ds_max``; a step that fails Newton or turns by more than ``_TURN_MAX`` is halved.
     Test functions between accepted points: the tangent's lam-component (fold) and
     ``det([J; t^T])`` of the bordered shooting Jacobian (branch point, BP: it changes sign
-    where the Jacobian loses rank with the parameter direction transversal, not at a fold).
+    where the Jacobian loses rank with the parameter direction transversal, not at a fold);
+    a BP is confirmed by ``det(M - I)`` changing sign in the same step and located on it.
     """
 
     def __init__(self, S: _Shooting, sc: _Scales, lo: float, hi: float, ds: float, ds_min: float, ds_max: float,
@@ -751,6 +753,11 @@ class _Tracker:
             if not min(a, b) < c < max(a, b):
                 c = 0.5 * (a + b)
             e = ev(c)
+            for frac in (0.5, 0.25, 0.75):  # Newton can fail next to the singular point: try inside
+                if e is not None:
+                    break
+                c = a + frac * (b - a)
+                e = ev(c)
             if e is None:
                 return best
             fc, zc, Jc, tc = e
@@ -781,10 +788,10 @@ class _Tracker:
         def accept(z, label=None):
             x, lam = self.xl(z)
             d = None
-            # (the corrector's last iterate when its update was below 1e-12 of the scales: so the
-            # amplitudes of an orbit 1/1000 of the largest are still right to ~1e-9)
+            # (the corrector's last iterate when its update was below 1e-10 of the scales: so the
+            # amplitudes of an orbit 1/100 of the largest are still right to ~1e-8)
             dz = None if self.last_eval is None else z - self.last_eval
-            if S.sampled and dz is not None and np.max(np.abs(dz[:4])) <= 1e-12 and abs(dz[4]) <= 1e-14 * max(
+            if S.sampled and dz is not None and np.max(np.abs(dz[:4])) <= 1e-10 and abs(dz[4]) <= 1e-13 * max(
                     1.0, abs(z[4])):
                 # the corrector's last iterate, within Newton's tolerance of z: its description
                 xd, ld = self.xl(self.last_eval)
@@ -812,6 +819,7 @@ class _Tracker:
         lo, hi = self.lo / sc.ls, self.hi / sc.ls
         cos_max = math.cos(_TURN_MAX)
         start = z.copy()
+        kappa, n_labels = None, 0
         for step in range(self.max_steps):
             if cancelled:
                 return finish("cancelled", f"stopped by the caller at {S.vary} = {lam_list[-1]:.10g} after "
@@ -820,7 +828,12 @@ class _Tracker:
             if abs(t[4]) * ds > room:
                 ds = max(room / abs(t[4]), self.ds_min)
             while True:
-                res = self.correct(z + ds * t, t, z, ds)
+                # second-order predictor: the tangent's change over the last step estimates the
+                # curvature, so Newton starts O(ds^3) off instead of O(ds^2) (one iteration less)
+                zp = z + ds * t
+                if kappa is not None:
+                    zp = zp + 0.5 * ds * ds * kappa
+                res = self.correct(zp, t, z, ds)
                 if res is not None:
                     zc, it, Jc = res
                     tc = self.tangent(Jc, t)
@@ -842,8 +855,12 @@ class _Tracker:
                 loc = self.locate(z, t, ds, t[4], lambda zz, JJ, tt: tt[4])
                 if loc is not None and lo <= loc[0][4] <= hi:
                     accept(loc[0], "fold")
-            elif D * Dc < 0:
-                loc = self.locate(z, t, ds, D, lambda zz, JJ, tt: self.bp_test(JJ, tt))
+            elif D * Dc < 0 and np.linalg.det(J[:, :4]) * np.linalg.det(Jc[:, :4]) < 0:
+                # confirmed by a multiplier through +1 (det(M - I) changes sign too), and located
+                # on det(M - I): the monodromy is exact, while the lam-column in D is a forward
+                # difference whose error moves D's zero where two multipliers are near +1
+                loc = self.locate(z, t, ds, float(np.linalg.det(J[:, :4])),
+                                  lambda zz, JJ, tt: float(np.linalg.det(JJ[:, :4])))
                 if loc is not None and lo <= loc[0][4] <= hi:
                     zb, Jb, tb = loc
                     xb, lb = self.xl(zb)
@@ -866,10 +883,14 @@ class _Tracker:
                 side = "upper" if Lb == hi else "lower"
                 return finish("done", f"reached the {side} end {S.vary} = {Lb * sc.ls:.10g} after "
                                       f"{len(lam_list) - 1} steps")
+            kappa = (tc - t) / ds
+            if len(labels) != n_labels:  # a located event in between: its arc is not this step's
+                kappa, n_labels = None, len(labels)
             z, t, J, D = zc, tc, Jc, Dc
             d = accept(z)
             ratio = sc.adapt(d)
             if ratio is not None:  # new scales: same point and direction, new coordinates
+                kappa = None
                 z = z * np.append(ratio, 1.0)
                 t = t * np.append(ratio, 1.0)
                 t /= np.linalg.norm(t)
