@@ -123,13 +123,13 @@ def test_dashboard_sessions_leave_no_work_or_process_behind():
     (idle cleanup) nothing works for it any more -- the helpers fall idle (no CPU over 2 s).
     (2) The server is stopped with a session open: every process below it is gone, helpers and
     multiprocessing resource trackers included."""
-    import bkclient
-
+    # a raw websocket joins the session as a browser does, without deserializing the page's own
+    # Bokeh models on this side (the dashboard defines some; only the server needs them)
     with serving.Server("--num-procs", "2", "--unused-session-lifetime", "500", "--check-unused-sessions", "200",
                         app=DASHBOARD) as s:
         workers = s.workers()
         page = serving.get(s.url + "?t_end=1000&points=20000", timeout=120)[2]
-        sess = bkclient.open_session(s.url, serving.session_token(page), timeout=120)
+        sess = serving.RawSocket(s.url, serving.session_token(page), timeout=120)
         end = time.monotonic() + 60
         while time.monotonic() < end and not [h for w in workers for h in _helpers(w)]:
             time.sleep(0.2)
@@ -146,7 +146,7 @@ def test_dashboard_sessions_leave_no_work_or_process_behind():
         assert busy == 0, f"helpers still working after the session closed ({busy} ticks in 2 s)\n{s.output()}"
 
         page = serving.get(s.url, timeout=120)[2]
-        sess = bkclient.open_session(s.url, serving.session_token(page), timeout=120)
+        sess = serving.RawSocket(s.url, serving.session_token(page), timeout=120)
         end = time.monotonic() + 60
         while time.monotonic() < end and not [h for w in workers for h in _helpers(w)]:
             time.sleep(0.2)

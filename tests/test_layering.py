@@ -6,8 +6,8 @@ import subprocess
 import sys
 
 SRC = pathlib.Path(__file__).resolve().parents[1] / "src" / "pendabsorb"
-CORE = ["errors", "choices", "parameters", "presets", "models", "symbolic", "integrate", "perturbation", "continuation",
-        "orbits", "sweeps"]
+CORE = ["errors", "numba_cache", "limits", "choices", "parameters", "presets", "models", "symbolic", "integrate",
+        "perturbation", "continuation", "orbits", "sweeps"]
 FORBIDDEN = ("panel", "bokeh", "param", "dask", "distributed", "tornado")
 
 
