@@ -7,6 +7,7 @@ the message words, the controls' values, the address the page writes.
 
 from __future__ import annotations
 
+import time
 from types import SimpleNamespace
 from urllib.parse import parse_qsl
 
@@ -207,3 +208,52 @@ def test_views_that_do_not_apply_say_why_in_words_never_an_exception_text():
     app.state.model = "centered"
     app._apply_curve(("k",), RuntimeError("Matrix is singular to machine precision."))
     assert "Matrix" not in app.curve_msg.object and "could not be followed" in app.curve_msg.object
+
+
+class _Unpicklable(Exception):
+    """Like ParameterError before it pickled: unpickling calls __init__ with the message alone."""
+
+    def __init__(self, name, allowed):
+        super().__init__(f"{name}: {allowed}")
+
+
+def _failing_job(_arg):
+    raise _Unpicklable("model", "one of printed, centered, exact")
+
+
+def _slow_job(arg):
+    import time
+
+    time.sleep(1.5)
+    return arg * 2
+
+
+def test_one_sessions_failing_helper_job_leaves_another_sessions_job_intact():
+    """The helper pool is shared by every session: a job failing with an exception that cannot
+    be unpickled broke the pool, and another student's job in flight failed with it ("A process
+    in the process pool was terminated abruptly").  Now the other job completes with its result,
+    and the failing session gets its own failure."""
+    from pendabsorb.ui import app as app_mod
+
+    docs = [Document(), Document()]
+    apps = [App(sync=False, doc=d, t_end=10.0, points=101) for d in docs]
+    got: dict = {}
+    try:
+        # one helper process by default: the failing job runs first, the other waits in the queue
+        apps[1]._in_helper(_failing_job, None, lambda out: got.setdefault("failing", out))
+        apps[0]._in_helper(_slow_job, 21, lambda out: got.setdefault("slow", out))
+        done: set = set()
+        for _ in range(1200):  # the helpers start (spawn) and run both jobs: up to ~2 min on a loaded machine
+            for d in docs:
+                for cb in [cb for cb in list(d.callbacks.session_callbacks) if id(cb) not in done]:
+                    done.add(id(cb))
+                    cb.callback()
+            if len(got) == 2:
+                break
+            time.sleep(0.1)
+        assert got.get("slow") == 42, got
+        assert isinstance(got.get("failing"), Exception) and "_Unpicklable" in str(got["failing"]), got
+        assert app_mod._submit_to_helpers(abs, -3).result(timeout=120) == 3  # the pool still serves
+    finally:
+        for a in apps:
+            a._shutdown()

@@ -27,6 +27,7 @@ import logging
 import math
 import multiprocessing as mp
 import os
+import pickle
 import sys
 import threading
 import time
@@ -120,7 +121,24 @@ def _helper_count() -> int:
     return min(max(n, 1), 8)
 
 
+def _helper_call(fn, arg):
+    """``fn(arg)`` in a helper process, failing only with an exception that survives pickling.
+
+    An exception the parent cannot unpickle (one whose ``__init__`` takes other arguments than
+    its message) marked the whole pool broken, and every session's job in flight failed with it;
+    such an exception travels as a ``RuntimeError`` carrying its type and text instead."""
+    try:
+        return fn(arg)
+    except Exception as exc:
+        try:
+            pickle.loads(pickle.dumps(exc))
+        except Exception:
+            raise RuntimeError(f"{type(exc).__name__}: {str(exc)[:500]}") from None
+        raise
+
+
 def _submit_to_helpers(fn, arg):
+    """Submit ``fn(arg)`` to the shared helper pool (a fresh pool if the last one broke)."""
     global _HELPERS
     with _HELPERS_LOCK:
         for _attempt in (0, 1):
@@ -128,7 +146,7 @@ def _submit_to_helpers(fn, arg):
                 _HELPERS = ProcessPoolExecutor(max_workers=_helper_count(), mp_context=mp.get_context("spawn"),
                                                initializer=die_with_parent, initargs=(os.getpid(),))
             try:
-                return _HELPERS.submit(fn, arg)
+                return _HELPERS.submit(_helper_call, fn, arg)
             except BrokenProcessPool:  # a helper died (killed, OOM): start a fresh pool once
                 _HELPERS = None
         raise RuntimeError("helper processes unavailable")
@@ -763,15 +781,29 @@ class App(pn.viewable.Viewer):
             apply(out)
             return None
         doc = self._doc
-        fut = _submit_to_helpers(fn, arg)
-        self._futures.add(fut)
-        fut.add_done_callback(self._futures.discard)
 
-        def done(f):
+        def submit(retried):
+            f = _submit_to_helpers(fn, arg)
+            self._futures.add(f)
+            f.add_done_callback(self._futures.discard)
+            f.add_done_callback(partial(done, retried))
+            return f
+
+        def done(retried, f):
             if f.cancelled() or self._closed:
                 return
             try:
                 out = f.result()
+            except BrokenProcessPool as exc:
+                # a helper died under some job (perhaps another session's): this session's job
+                # is not to blame, so it goes once more to a fresh pool before anything is shown
+                out = exc
+                if not retried:
+                    try:
+                        submit(True)
+                        return
+                    except Exception as again:  # no pool can be started: shown in words
+                        out = again
             except Exception as exc:
                 out = exc
             try:
@@ -779,8 +811,7 @@ class App(pn.viewable.Viewer):
             except Exception:  # the session went away meanwhile: nothing to show it on
                 pass
 
-        fut.add_done_callback(done)
-        return fut
+        return submit(False)
 
     def _shutdown(self, *_):
         """Stop the session's worker thread and cancel its queued helper work (session closed)."""
