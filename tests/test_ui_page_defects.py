@@ -257,3 +257,39 @@ def test_one_sessions_failing_helper_job_leaves_another_sessions_job_intact():
     finally:
         for a in apps:
             a._shutdown()
+
+
+def _peak(p, model):
+    from pendabsorb import perturbation
+
+    w1 = p.omega_linear(model)[0]
+    half = max(8 * p.eps**2, 0.02)
+    c = perturbation.resonance_curve(p, model=model, resonance="primary", vary="Omega1", start=w1 - half,
+                                     stop=w1 + half, points=120)
+    xs = np.concatenate([np.asarray(b.values, float) for b in c.branches])
+    amps = np.concatenate([np.asarray(b.phi_amp, float) for b in c.branches])
+    return w1, float(xs[np.nanargmax(amps)])
+
+
+def test_preset_texts_say_what_the_computation_shows():
+    """"primary" said the curve bends (softening) while the MST, the Floquet orbits and the CLI
+    put its fold above omega1; "free" promised an energy the page does not show."""
+    from pendabsorb import service as svc
+    from pendabsorb.presets import preset
+
+    text = PRESETS["primary"].description
+    if svc.perturbation_engine() is not None:
+        for model in ("centered", "exact", "printed"):
+            w1, peak = _peak(preset("primary", model), model)
+            leans_right = peak > w1
+            assert leans_right == (model != "printed"), (model, w1, peak)
+        assert "softening" not in text and "hardening" in text and "printed model it leans slightly left" in text
+    free = PRESETS["free"].description
+    assert "energy" not in free.lower() and "nothing decays" in free
+    app = App(t_end=200.0, points=2001)
+    app.w_preset.value = "free"
+    env = np.asarray(app.views.run.data["env1"], float)
+    n = len(env)
+    first, last = np.nanmean(env[n // 8: n // 4]), np.nanmean(env[3 * n // 4:])
+    assert 0.8 < last / first < 1.25  # the envelope keeps its level, as the text says
+    assert "no steady forced response" in app.curve_msg.object  # and there is no resonance curve

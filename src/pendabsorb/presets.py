@@ -32,12 +32,15 @@ PRESETS = {
     p.name: p
     for p in (
         Preset("free",
-               "Free conservative motion (no damping, no forcing, fixed pivot): watch energy stay "
-               "constant (exact model) and the amplitude-dependent frequency of the pendulum.",
+               "Free conservative motion (no damping, no forcing, fixed pivot): nothing decays -- the "
+               "numerical envelopes in the amplitude plot keep their level -- and the pendulum's frequency "
+               "depends on its amplitude. Nothing is driven, so there is no resonance curve.",
                "none", dict(gamma0=1.0, xi0=0.5, c1_hat=0.0, c2_hat=0.0, f_hat=0.0), "none"),
         Preset("primary",
                "Primary external resonance, Omega1 = omega1: the torque drives the pendulum at its own "
-               "frequency; the response curve bends (softening) and the peak is set by damping.",
+               "frequency. With the centered and exact models the resonance curve leans to the right "
+               "(hardening: its peak and folds lie just above omega1); with the printed model it leans "
+               "slightly left. The peak's height is set by damping.",
                "primary", dict(gamma0=0.5, xi0=0.0, c1_hat=0.5, c2_hat=0.5, f_hat=1.0), "primary"),
         Preset("internal-1to1",
                "1:1 'tuned' absorber, omega2 = omega1, forced at Omega1 = omega1. The u-equation has "
