@@ -189,6 +189,7 @@ def test_hostile_websocket_messages_are_logged_once_briefly_and_an_abusive_conne
         log = s.output()[before:]
         assert "Traceback" not in log, log[:3000]
         assert len(log) < 60_000, f"{len(log)} characters of log for {len(WS_CASES) + len(WS_MALFORMED)} messages"
+        assert sum("x" * 100 in line for line in log.splitlines()) == 1  # the 1 MiB value: one line, cut short
         assert max(len(line) for line in log.splitlines()) < 600
         # an abusive connection: more rejected messages than the limit in a short time closes it
         from tornado.websocket import WebSocketClosedError

@@ -1341,6 +1341,10 @@ def _auth_kwargs(opts: ServeOptions) -> dict:
 
 def _get_server(get_server, opts: ServeOptions, app_path: str, secret: str, gauge: SessionGauge):
     probe = ReadinessProbe()
+    auth = _auth_kwargs(opts)
+    # XSRF cookies (Tornado checks the token of every form POST): the page posts nothing, the basic-auth
+    # login form here carries the token; Panel's OAuth "password" provider posts a form without one
+    xsrf = auth.get("oauth_provider") != "password"
     patterns = [
         (FULL_PATH, _make_full_handler(), dict(opts=opts, gauge=gauge)),
         (r"/readiness", _make_readiness_handler(), dict(probe=probe)),
@@ -1364,11 +1368,11 @@ def _get_server(get_server, opts: ServeOptions, app_path: str, secret: str, gaug
         secret_key=secret.encode(),
         sign_sessions=True,
         generate_session_ids=True,
-        xsrf_cookies=True,
+        xsrf_cookies=xsrf,
         # the login form's _xsrf cookie: SameSite here, Secure per request over TLS (LabLoginHandler)
         xsrf_cookie_kwargs={"samesite": "Lax"},
         extra_patterns=patterns,
-        **_auth_kwargs(opts),
+        **auth,
     )
     server._tornado.transforms.append(_make_header_transform(opts))
     return server
