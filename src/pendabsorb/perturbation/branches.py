@@ -284,6 +284,13 @@ class Tracer:
             bb, fb, zb = c, fc, (zc, tc)
         return zb if abs(fb) <= abs(fa) else za
 
+    def _adir(self, x0, lam0, x, lam):
+        """Unit direction from (x0, lam0) to (x, lam) in (lam/ls, a1, a2): mirror images coincide there."""
+        d = np.array([(lam - lam0) / self.ls, 2 * (math.hypot(x[0], x[1]) - math.hypot(x0[0], x0[1])),
+                      2 * (math.hypot(x[2], x[3]) - math.hypot(x0[2], x0[3]))])
+        n = np.linalg.norm(d)
+        return d / n if n > 0 else d
+
     def _switch(self, j):
         """Start and follow the branches bifurcating at branch point j."""
         p = self.bps[j]
@@ -311,6 +318,10 @@ class Tracer:
             # the other side of a symmetric pitchfork is a mirror image: same (lam, a1, a2)
             if self.on_traced(x, lam, 0.05 * h):
                 continue
+            # a branch that already arrived here from another branch point (or its mirror image)
+            e = self._adir(p["x"], p["lam"], x, lam)
+            if any(float(e @ d) > 0.9 for d in p.setdefault("arrivals", [])):
+                continue
             try:
                 t = np.linalg.solve(np.vstack([Jz, n[None, :]]), e5)
             except np.linalg.LinAlgError:
@@ -322,6 +333,9 @@ class Tracer:
             status = _STATUS[st]
             if st == 4:
                 msg = f"from a branch point to a branch point ({len(lam_r) + 1} points)"
+                for q in self.bps:  # the joined branch point: its stop row was copied exactly
+                    if q["lam"] == lam_r[-1] and np.array_equal(q["x"], x_r[-1]):
+                        q.setdefault("arrivals", []).append(self._adir(q["x"], q["lam"], x_r[-2], lam_r[-2]))
             elif st == 0:
                 msg = "from a branch point to the end of the range"
             else:
