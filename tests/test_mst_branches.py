@@ -262,3 +262,22 @@ def test_shared_continuation_locates_the_same_branch_points(curve11):
     want = sorted(bp["value"] for bp in c.branch_points)
     assert len(got) == 2 and np.allclose(got, want, atol=1e-8 * 1.5)
     assert not any(b.origin == "switch" for b in s.branches)
+
+
+@pytest.mark.parametrize("vary,span", [("F", None), ("sigma3", (-2.0, 2.0))])
+def test_no_branch_is_traced_twice(vary, span):
+    """Switching at both ends of a branch joining two branch points gives it once (not also reversed),
+    and mirror images (B2 -> -B2) are listed once."""
+    from pendabsorb.perturbation.branches import _polyline_distance
+
+    p = absorber_1to1()
+    p = p.with_values(Omega1=p.omega_linear("centered")[0] - 0.6 * p.eps**2)
+    a, b = span or (0.0, 2 * p.F)
+    c = resonance_curve(p, model="centered", resonance=RES11, vary=vary, start=a, stop=b, points=150)
+    assert len(c.branch_points) >= 2 and any(br.origin == "switch" for br in c.branches)
+    P = [np.column_stack([br.values / (b - a), br.a1, br.a2]) for br in c.branches]
+    for i, Pi in enumerate(P):
+        for j, Pj in enumerate(P):
+            if i != j:
+                on = np.mean([_polyline_distance(Pj, q) < 1e-3 for q in Pi])
+                assert on < 0.2, (vary, i, j, on)
