@@ -346,3 +346,42 @@ def test_page_works_in_a_browser_and_only_allowed_sites_frame_it(tmp_path):
     finally:
         allowed.shutdown()
         other.shutdown()
+
+
+# ---- pieces, without a server ----------------------------------------------------------------------
+def test_login_throttle_locks_an_address_out_exponentially_and_forgets_on_success():
+    from pendabsorb.serve import LoginThrottle
+
+    t = [0.0]
+    th = LoginThrottle(free=5, max_s=300.0, clock=lambda: t[0])
+    for _ in range(4):
+        th.record("a", False)
+    assert th.wait("a") == 0.0  # four failures: not slowed yet
+    th.record("a", False)
+    waits = [th.wait("a")]
+    for _ in range(3):
+        th.record("a", False)
+        waits.append(th.wait("a"))
+    assert waits == [1.0, 2.0, 4.0, 8.0] and th.wait("b") == 0.0  # per address
+    for _ in range(20):
+        th.record("a", False)
+    assert th.wait("a") == 300.0  # capped
+    t[0] = 301.0
+    assert th.wait("a") == 0.0
+    th.record("a", True)
+    th.record("a", False)
+    assert th.wait("a") == 0.0  # a success starts the count afresh
+
+
+def test_framers_replace_x_frame_options_and_must_be_origins():
+    from pendabsorb.errors import ParameterError
+    from pendabsorb.serve import ServeOptions, security_headers
+
+    h = security_headers(ServeOptions())
+    assert h["Content-Security-Policy"] == "frame-ancestors 'self'" and h["X-Frame-Options"] == "SAMEORIGIN"
+    h = security_headers(ServeOptions(frame_ancestors=("https://lms.example.org",)))
+    assert h["Content-Security-Policy"] == "frame-ancestors 'self' https://lms.example.org"
+    assert "X-Frame-Options" not in h  # it cannot name another site; the CSP says it
+    for bad in ("lms.example.org", "https://lms.example.org/path", "javascript:alert(1)", "'none'; script-src *"):
+        with pytest.raises(ParameterError, match="--frame-ancestors"):
+            ServeOptions(frame_ancestors=(bad,))
