@@ -136,10 +136,13 @@ def test_hidden_controls_are_built_when_first_shown():
     assert not app._scaled_init.visible
     w = app.widgets["C1"]
     assert [app.widgets[k].value for k in PHYSICAL] == pytest.approx([getattr(app.state, k) for k in PHYSICAL])
-    w.value = 3.0  # what a commit in the page does: the late-built control drives the state
-    assert app.state.C1 == 3.0
-    app.state.C1 = 4.0
-    assert w.value == 4.0
+    w.value = 0.3  # what a commit in the page does: the late-built control drives the state
+    assert app.state.C1 == 0.3
+    app.state.C1 = 0.4
+    assert w.value == 0.4
+    w.value = 3.0  # beyond the control's range (the box refuses it; sent by other means it changes nothing)
+    assert app.state.C1 == 0.4 and w.value == 0.4
+    assert app.error.visible and "C1 = 3.0" in app.error.object and "from 0 to 1" in app.error.object
     app.state.M = 25.0  # beyond the slider's soft range (0.1..10 kg), set while the slider does not exist
     card = app._layout[0][4]
     assert card.title == "5. Mechanism"
