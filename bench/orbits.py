@@ -9,7 +9,8 @@ into this process as ``pendabsorb._orbits_baseline``):
 
 * the 1:1 tuned absorber above threshold (the oracle's case): a whole curve with branch
   switching (:func:`pendabsorb.orbits.resonance_orbits`) over the time of the old single branch
-  on the same range (target <= 3x; CPU seconds, least of three, and RHS evaluations);
+  on the same range (target <= 3x; CPU seconds, least of four interleaved runs, and RHS
+  evaluations);
 * the narrow linear peak of issue 16 case c at ``--points 200``: steps of the new step control
   over the old one's (target <= 1.5x), with the peak's relative error of both.
 
@@ -126,8 +127,14 @@ def switching():
     w1 = p.omega_linear("centered")[0]
     kw = dict(model="centered", vary="Omega1", start=0.9975 * w1, stop=1.0005 * w1, points=200)
     old.follow_orbits(p, **kw)  # warm-up
-    t_old, b_old = _least(lambda: old.follow_orbits(p, **kw))
-    t_new, c = _least(lambda: resonance_orbits(p, **kw))
+    resonance_orbits(p, **kw)
+    # interleaved, the least of four each: the machine is shared, so both see the same load
+    t_old = t_new = math.inf
+    for _ in range(4):
+        t, b_old = _least(lambda: old.follow_orbits(p, **kw), 1)
+        t_old = min(t_old, t)
+        t, c = _least(lambda: resonance_orbits(p, **kw), 1)
+        t_new = min(t_new, t)
     rhs_new = max(B.n_rhs for B in c.branches)  # one shooting object serves every branch: running count
     print(f"1:1 absorber, Omega1/omega1 in [0.9975, 1.0005], points=200 (load {os.getloadavg()[0]:.1f}):")
     print(f"  old single branch: {t_old:.2f} s CPU, {len(b_old)} orbits, {b_old.n_rhs} RHS evaluations, "

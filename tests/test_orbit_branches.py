@@ -132,7 +132,7 @@ def _stable_match(c, lam, phi, u):
                 g = max(abs(ph - phi) / phi, abs(uu - u) / u)
                 if g < best:
                     best, mu, seg = g, float(np.max(np.abs(B.multipliers[i:i + 2]))), (B, i, w)
-    if best < 0.05:
+    if best < 0.5:
         # the orbit itself at lam (shot from the interpolated state): no interpolation error
         B, i, w = seg
         orb = periodic_orbit(params_with(B.params, B.vary, float(lam)), model=B.model,

@@ -368,7 +368,7 @@ class _Shooting:
             return 2 * math.pi / (W1 if torque else W)
         return forcing_period(self.params, vary=self.vary, options=self.opts)
 
-    def flow(self, x, lam, variational: bool, samples: int = 0):
+    def flow(self, x, lam, variational: bool, samples: int = 0, tight: bool = True):
         try:
             pk, T = self.setup(lam)
         except ParameterError:  # a predictor step left the parameter's domain (eps <= 0, ...)
@@ -391,7 +391,8 @@ class _Shooting:
             # the state alone takes larger steps than with the variational equations in the
             # error norm; its error e becomes an orbit error (M - I)^-1 e, large for light
             # damping (|mu| near 1): integrate it tighter
-            rtol, atol = max(rtol * self.opts.state_tol_factor, 1e-14), atol * self.opts.state_tol_factor
+            if tight:
+                rtol, atol = max(rtol * self.opts.state_tol_factor, 1e-14), atol * self.opts.state_tol_factor
         Y, n_out, status, _ns, _na, _nr, n_rhs = integrate_raw(mid, y0, pk, te, rtol, atol)
         self.n_integrations += 1
         self.n_rhs += n_rhs
@@ -443,7 +444,8 @@ class _Shooting:
             return d
         Mo = Y[-1, 4:].reshape(4, 4).copy()
         mu = floquet_multipliers(Mo)
-        st = orbit_stats(Y[:N, :4], T, self.params_at(lam), self.model)
+        # the linear frequencies and eps (all orbit_stats reads) move only with eps
+        st = orbit_stats(Y[:N, :4], T, self.params_at(lam) if self.vary == "eps" else self.params, self.model)
         st.update(stable=bool(np.max(np.abs(mu)) <= 1 + self.opts.unit_tol), multipliers=mu, period=T,
                   monodromy=Mo)
         self._last = (x.copy(), lam, Mo)
@@ -472,7 +474,9 @@ class _Shooting:
             if Y0 is None:
                 return Jx, np.full(4, np.nan)
             base = Y0[-1]
-        Yp, _ = self.flow(x, lam + h, False)
+        # at the base's own tolerance: the base (a variational run) sets the difference's error,
+        # and a tighter perturbed run costs ~1.8x the steps for nothing
+        Yp, _ = self.flow(x, lam + h, False, tight=not self._same(self._end, x, lam))
         if Yp is None:
             return Jx, np.full(4, np.nan)
         return Jx, (Yp[-1] - base) / h
@@ -604,7 +608,7 @@ class OrbitBranch:
 _TURN_TARGET = 0.15  # rad between consecutive unit tangents on a well-resolved stretch
 _TURN_MAX = 0.4  # a step that turns the tangent more is retried shorter
 _TRACK_MIN = 80  # tracked steps over the estimated arclength, whatever the output density
-_TRACK_PER_ROW = 0.5  # and at most this many per requested output row (the rest is thinned)
+_TRACK_PER_ROW = 0.35  # and at most this many per requested output row (the rest is thinned)
 
 
 @dataclass
@@ -729,7 +733,7 @@ class _Tracker:
     def bp_test(J, t) -> float:
         return float(np.linalg.det(np.vstack([J, t[None, :]])))
 
-    def locate(self, z, t, ds, g0, gfun):
+    def locate(self, z, t, ds, g0, gfun, gtol=0.0):
         """Zero of ``gfun(z_s, J_s, t_s)`` on the arc ``s`` in ``(0, ds]`` from ``z`` (Illinois secant).
 
         Returns (z, J, tangent) at the zero, or None when the bracket is lost.
@@ -762,7 +766,7 @@ class _Tracker:
                 return best
             fc, zc, Jc, tc = e
             best = (zc, Jc, tc)
-            if abs(b - a) <= 1e-10 * ds or fc == 0.0:
+            if abs(b - a) <= 1e-10 * ds or abs(fc) <= gtol:
                 break
             if fc * fb < 0:
                 a, fa = b, fb
@@ -852,15 +856,24 @@ class _Tracker:
             # a sign change of D is a BP even where the tangent's lam-component turns too: a
             # branch that meets another at a symmetry-breaking pitchfork turns there in lam
             if fold and D * Dc >= 0:
-                loc = self.locate(z, t, ds, t[4], lambda zz, JJ, tt: tt[4])
+                loc = self.locate(z, t, ds, t[4], lambda zz, JJ, tt: tt[4], 1e-9)
                 if loc is not None and lo <= loc[0][4] <= hi:
                     accept(loc[0], "fold")
-            elif D * Dc < 0 and np.linalg.det(J[:, :4]) * np.linalg.det(Jc[:, :4]) < 0:
-                # confirmed by a multiplier through +1 (det(M - I) changes sign too), and located
-                # on det(M - I): the monodromy is exact, while the lam-column in D is a forward
-                # difference whose error moves D's zero where two multipliers are near +1
-                loc = self.locate(z, t, ds, float(np.linalg.det(J[:, :4])),
-                                  lambda zz, JJ, tt: float(np.linalg.det(JJ[:, :4])))
+            elif D * Dc < 0:
+                gx0 = float(np.linalg.det(J[:, :4]))
+                if gx0 * float(np.linalg.det(Jc[:, :4])) < 0:
+                    # a multiplier through +1 as well: locate on det(M - I) (the monodromy is
+                    # exact, while D's lam-column is a difference whose error moves D's zero
+                    # where two multipliers are near +1)
+                    loc = self.locate(z, t, ds, gx0, lambda zz, JJ, tt: float(np.linalg.det(JJ[:, :4])),
+                                      1e-8 * abs(gx0))
+                elif fold:
+                    # a pitchfork met along its bifurcating branch: det(M - I) keeps its sign
+                    # there (the critical multiplier is even in the arclength), the lam-tangent
+                    # turns exactly at the branch point
+                    loc = self.locate(z, t, ds, t[4], lambda zz, JJ, tt: tt[4], 1e-9)
+                else:
+                    loc = self.locate(z, t, ds, D, lambda zz, JJ, tt: self.bp_test(JJ, tt))
                 if loc is not None and lo <= loc[0][4] <= hi:
                     zb, Jb, tb = loc
                     xb, lb = self.xl(zb)
@@ -1028,22 +1041,33 @@ def _check_vary(params, vary, start, stop):
         raise ParameterError("start" if start <= 0 else "stop", lo, f"{vary} > 0 rad/s")
 
 
-def _linear_estimate(params: Parameters, model: str) -> tuple[float, float]:
+def _linear_estimate(params: Parameters, model: str, vary: str | None = None, values=None):
     """(phi, u) amplitudes of ``model``'s own linearisation (its frequencies and inertia), each
-    forcing on its own coordinate: a size estimate for scaling the arclength."""
+    forcing on its own coordinate: a size estimate for scaling the arclength.
+
+    With ``vary`` one of ``Omega1, Omega, F, a, b`` and ``values`` an array, the estimates at
+    those values (arrays; nothing else in the linearisation depends on them).
+    """
     r = params.reduced
     w1, w2 = params.omega_linear(model)
     I0 = r.inertia0[model]
     G0 = 1.0 / r.ellc + r.beta * r.u_s[model]
+    v = {"Omega1": params.Omega1, "Omega": params.Omega, "F": params.F, "a": params.a, "b": params.b}
+    if vary is not None:
+        v[vary] = np.asarray(values, dtype=float)
+    f = r.f * (v["F"] / params.F) if params.F > 0 else v["F"] / (params.ell**2 * (params.m + params.M))
     phi = u = 0.0
-    if params.F > 0 and params.Omega1 > 0:
-        W = params.Omega1
-        phi += r.f / abs(I0 * (w1 * w1 - W * W) + 1j * r.c1 * W)
-    if params.Omega > 0 and (params.a > 0 or params.b > 0):
-        W = params.Omega
-        phi += W * W * G0 * params.b / abs(I0 * (w1 * w1 - W * W) + 1j * r.c1 * W)
-        u += W * W * params.a / abs(w2 * w2 - W * W + 1j * r.c2 * W)
-    return phi, u
+    W1, W = v["Omega1"], v["Omega"]
+    phi = phi + np.where((v["F"] > 0) & (W1 > 0), f / np.abs(I0 * (w1 * w1 - W1 * W1) + 1j * r.c1 * W1 + 1e-300),
+                         0.0)
+    piv = (W > 0) & ((v["a"] > 0) | (v["b"] > 0))
+    den1 = np.abs(I0 * (w1 * w1 - W * W) + 1j * r.c1 * W) + 1e-300
+    den2 = np.abs(w2 * w2 - W * W + 1j * r.c2 * W) + 1e-300
+    phi = phi + np.where(piv, W * W * G0 * v["b"] / den1, 0.0)
+    u = u + np.where(piv, W * W * v["a"] / den2, 0.0)
+    if vary is None:
+        return float(phi), float(u)
+    return np.broadcast_to(phi, np.shape(values)), np.broadcast_to(u, np.shape(values))
 
 
 def _scales(S: _Shooting, x0, start, stop, points: int | None, copts: ContinuationOptions | None):
@@ -1053,7 +1077,7 @@ def _scales(S: _Shooting, x0, start, stop, points: int | None, copts: Continuati
     range, evaluated on a fine grid plus the linear resonance frequencies inside it (closed
     form, cheap; a coarse grid misses a lightly damped peak and then the arclength through it
     is underestimated by its height over the grid's largest value).  ``ds_max`` is that
-    arclength over ``max(_TRACK_MIN, (points - 1)/2)``: the output density never makes the
+    arclength over ``max(_TRACK_MIN, 0.35 (points - 1))``: the output density never makes the
     tracking coarser (curvature control refines it where the branch turns).
     Returns ``(_Scales, ds, ds_min, ds_max, max_steps, arc)``.
     """
@@ -1068,13 +1092,16 @@ def _scales(S: _Shooting, x0, start, stop, points: int | None, copts: Continuati
                 grid += [w] + [v for v in np.concatenate([w - off, w + off]) if lo < v < hi]
     grid = sorted(set(grid))
     lin = []
-    for lam in grid:
-        try:
-            P = S.params if lam == S.lam_base else params_with(S.params, S.vary, float(lam))
-            lin.append(_linear_estimate(P, S.model))
-        except ParameterError:
-            continue
-    lin = np.array(lin) if lin else np.zeros((1, 2))
+    if S.vary in ("Omega1", "Omega", "F", "a", "b"):
+        lin = np.column_stack(_linear_estimate(S.params, S.model, S.vary, np.asarray(grid)))
+    else:  # eps moves every scaled quantity: one parameter set per value
+        for lam in grid:
+            try:
+                P = S.params if lam == S.lam_base else params_with(S.params, S.vary, float(lam))
+                lin.append(_linear_estimate(P, S.model))
+            except ParameterError:
+                continue
+    lin = np.array(lin) if len(lin) else np.zeros((1, 2))
     ws = [2 * math.pi / S.setup(lam)[1] * S.multiple for lam in (start, stop)]
     w = max(ws)
     amp_phi = max(d.get("phi_amp", 0.0), float(np.max(lin[:, 0])), 1e-6)
@@ -1117,7 +1144,7 @@ def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "O
     Step control (``_Tracker``): the step is sized on the turning of the branch's tangent in
     scaled variables (amplitudes over their size along the range, ``lam`` over the range), so
     narrow peaks and folds are resolved whatever ``points`` is; ``points`` only caps the longest
-    step (at least 100 steps per estimated arclength, ``(points - 1)/2`` for more points).
+    step (at least 80 steps per estimated arclength, ``0.35 (points - 1)`` for more points).
     Every tracked orbit is returned; :func:`resonance_orbits` thins curves to about ``points``
     rows.
 
@@ -1140,7 +1167,7 @@ def follow_orbits(params: Parameters, *, model: str = "centered", vary: str = "O
         Follow orbits of ``period_multiple`` forcing periods.
     points : int, optional
         Output density (default 200): the longest step is the estimated arclength over
-        ``max(100, (points - 1)/2)``.
+        ``max(80, 0.35 (points - 1))``.
     on_point : callable, optional
         ``on_point(lam, description)`` after each accepted orbit (points stream to a UI as they
         are computed); returning ``False`` cancels: the branch so far comes back with status
