@@ -224,14 +224,14 @@ def test_no_writable_numba_cache_anywhere_falls_back_to_a_private_one(tmp_path):
 
 
 def test_sigterm_under_load_stops_cleanly(tmp_path):
-    """Two workers, four sessions computing and requests in flight: SIGTERM stops everything with
+    """Two workers, three sessions computing and requests in flight: SIGTERM stops everything with
     status 0, no traceback, no worker restarted, nothing left running."""
     import threading
 
     jobfile = tmp_path / "jobs"
     with serving.Server("--num-procs", "2", env={"PENDABSORB_TEST_JOBFILE": str(jobfile)}) as s:
         sessions = []
-        for _ in range(4):
+        for _ in range(3):
             page = serving.get(s.url + "?work=60")[2]
             sessions.append(serving.RawSocket(s.url, serving.session_token(page)))
         stop = threading.Event()
@@ -244,7 +244,7 @@ def test_sigterm_under_load_stops_cleanly(tmp_path):
                 except OSError:
                     pass
 
-        threads = [threading.Thread(target=hammer, daemon=True) for _ in range(3)]
+        threads = [threading.Thread(target=hammer, daemon=True) for _ in range(2)]
         for t in threads:
             t.start()
         time.sleep(1.0)

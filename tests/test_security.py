@@ -328,13 +328,13 @@ def test_page_works_in_a_browser_and_only_allowed_sites_frame_it(tmp_path):
 
                 def framed(site_url):
                     pg = browser.new_page()
-                    pg.goto(site_url + "/frame.html", timeout=60_000)
-                    frame = [f for f in pg.frames if f != pg.main_frame][0]
                     try:
-                        frame.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0", timeout=5_000)
+                        pg.goto(site_url + "/frame.html", timeout=60_000)  # "load" waits for the frame too
+                        frame = [f for f in pg.frames if f != pg.main_frame][0]
+                        if not frame.url.startswith(s.url.rstrip("/")):  # refused: an error page instead
+                            return False
+                        frame.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0", timeout=60_000)
                         return True
-                    except pw.Error:
-                        return False
                     finally:
                         pg.close()
 

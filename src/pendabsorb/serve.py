@@ -786,8 +786,8 @@ class ReadinessProbe:
         import time
 
         try:
+            self._build(application)  # first: a page that cannot be built needs no kernel
             await asyncio.get_running_loop().run_in_executor(None, self._kernels)
-            self._build(application)
             self.ok, self.reason = True, "ready"
         except Exception as exc:  # noqa: BLE001 - any failure means "not ready", said in one line
             self.ok, self.reason = False, _short(f"{type(exc).__name__}: {exc}")
