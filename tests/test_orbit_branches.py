@@ -209,3 +209,21 @@ def test_branch_zero_keeps_the_half_period_symmetry_and_the_switched_branch_brea
     i1 = int(np.argmax(B1.u_amp))
     assert asym(B1, i1) > 0.1
     assert any("mirror image" in r["note"] for r in c.branch_points)
+
+
+def test_a_branch_that_folds_back_to_the_start_is_joined_by_one_from_the_stop():
+    # forcing high enough that the peak's fold lies below the range: the branch from the start
+    # (lower, then middle branch) folds back and leaves through the start; the upper branch
+    # crosses the whole range and is only reached from the stop
+    p = preset("internal-1to1", "centered", eps=0.05).with_values(f_hat=14.0, c1_hat=0.5, c2_hat=0.5)
+    w1 = p.omega_linear("centered")[0]
+    lo, hi = 0.994 * w1, 1.002 * w1
+    c = resonance_orbits(p, model="centered", vary="Omega1", start=lo, stop=hi, points=100, switch=False)
+    assert c.status == "ok", c.message
+    B0, B1 = c.branches[:2]
+    assert B0.lam[-1] == pytest.approx(lo, rel=1e-12) and B0.indices("fold")
+    assert c.parents[1] is None and B1.lam[0] == pytest.approx(hi, rel=1e-12)
+    assert B1.lam[-1] == pytest.approx(lo, rel=1e-12)
+    # at the start: branch 0 returns on the (unstable) middle branch, below the stable upper one
+    assert not B0.stable[-1] and B1.stable[-1] and B1.phi_amp[-1] > B0.phi_amp[-1]
+    assert B1.stable.all() and not B1.indices("fold")

@@ -1592,13 +1592,16 @@ class OrbitCurve:
         branch continued from ``start``; the others were switched onto at branch points (or
         period doubling, with ``follow_pd``).
     parents : list of dict or None
-        Per branch: ``None`` for branch 0, else ``{"branch": parent number, "lam": value at the
-        branch point, "side": +1 or -1 (direction along the null vector)}``.
+        Per branch: ``None`` for a branch continued from an end of the range (branch 0 from
+        ``start``; branch 1 from ``stop`` when branch 0 folds back to ``start``), else
+        ``{"branch": parent number, "lam": value at the branch point, "side": +1 or -1
+        (direction along the null vector)}``.
     branch_points : list of dict
         Every located BP: ``branch, index, lam, phi_amp, u_amp, depth, children`` (branch numbers
         started there) and ``note`` (why none, e.g. "reached from branch 1", "mirror image").
     status : str
-        ``"ok"`` when branch 0 covered the requested range and every switch was tried;
+        ``"ok"`` when the branches from the ends covered the requested range and every switch
+        was tried;
         ``"incomplete"`` otherwise (``message`` says where and why), ``"cancelled"``.
     message : str
     points : int
@@ -1795,15 +1798,40 @@ def resonance_orbits(params: Parameters, *, model: str = "centered", vary: str =
     br0, T, _res = _follow_impl(p0, model, vary, start, stop, None, opts, copts, 1, points, cb, want_tracker=True)
     branches, parents, bps = [br0], [None], []
     problems = []
-    if br0.status != "done" or not math.isclose(float(br0.lam[-1]), stop, rel_tol=0, abs_tol=1e-9 * abs(stop - start)):
-        problems.append(f"branch 0 stopped at {vary} = {float(br0.lam[-1]):.10g}: {br0.message}")
+    tol_end = 1e-9 * abs(stop - start)
     cancelled = br0.status == "cancelled"
+    seeds = [(0, _res)]
+    if br0.status == "done" and math.isclose(float(br0.lam[-1]), start, rel_tol=0, abs_tol=tol_end):
+        # branch 0 folded back to the start: the stretch at the other end is continued from stop
+        current[0] = 1
+        try:
+            p1 = params_with(params, vary, stop)
+            brR, _TR, resR = _follow_impl(p1, model, vary, stop, start, None, opts, copts, 1, points, cb,
+                                          want_tracker=True)
+        except ParameterError as exc:
+            problems.append(f"branch 0 folded back to {vary} = {start:.10g} and no orbit was found at {stop:.10g}: "
+                            f"{exc}")
+        else:
+            if _on_branches(T, T.z_of(brR.x0[0], float(brR.lam[0])), [br0], 0.02) is None:
+                branches.append(brR)
+                parents.append(None)
+                seeds.append((1, resR))
+                cancelled = brR.status == "cancelled"
+                if brR.status != "done":
+                    problems.append(f"branch 1 (from {vary} = {stop:.10g}) stopped at {vary} = "
+                                    f"{float(brR.lam[-1]):.10g}: {brR.message}")
+    elif br0.status != "done" or not math.isclose(float(br0.lam[-1]), stop, rel_tol=0, abs_tol=tol_end):
+        problems.append(f"branch 0 stopped at {vary} = {float(br0.lam[-1]):.10g}: {br0.message}")
     queue = []
-    for bp in _res["bps"]:
-        rec = {"branch": 0, "index": bp["index"], "lam": bp["lam"], "phi_amp": float(br0.phi_amp[bp["index"]]),
-               "u_amp": float(br0.u_amp[bp["index"]]), "depth": 1, "children": [], "note": "", "_bp": bp}
-        bps.append(rec)
-        queue.append(rec)
+    for num, res0 in seeds:
+        Bs = branches[num]
+        for bp in res0["bps"]:
+            rec = {"branch": num, "index": bp["index"], "lam": bp["lam"], "phi_amp": float(Bs.phi_amp[bp["index"]]),
+                   "u_amp": float(Bs.u_amp[bp["index"]]), "depth": 1, "children": [], "note": "", "_bp": bp}
+            if any(_bp_close(T, b["_bp"], bp) for b in bps):
+                continue
+            bps.append(rec)
+            queue.append(rec)
     while queue and switch and not cancelled:
         rec = queue.pop(0)
         if rec["depth"] > max_depth:
