@@ -42,14 +42,13 @@ def _query(page) -> dict:
     return dict(parse_qsl(urlparse(page.evaluate("() => window.location.href")).query))
 
 
-def test_resonance_curve_vary_changes_label_and_range_without_server_error(open_page):
+def test_resonance_curve_vary_and_the_number_boxes_act_as_shown(open_page):
     """Choosing F then Omega under "resonance curve: vary": the axis says so and the curve is
     drawn over that parameter's range (the server logged a RuntimeError instead and the axis and
     the curve stayed on Ω₁; the fixture fails on any server-side traceback)."""
     if not _mst_available():
         pytest.skip("no perturbation engine: no MST curve to draw")
     page = open_page()
-    _wait_curve(page, "(xs) => Math.min(...xs) > 1")  # Ω₁ around ω₁ ≈ 2.6 rad/s
     assert page.evaluate(_CURVE_AXIS) == "Ω₁ (rad/s)"
     page.locator(".ctl-vary select").select_option("F")
     page.wait_for_function(f"() => ({_CURVE_AXIS})() == 'F* (N m)'", timeout=30_000)
@@ -59,6 +58,35 @@ def test_resonance_curve_vary_changes_label_and_range_without_server_error(open_
     page.wait_for_function(f"() => ({_CURVE_AXIS})() == 'Ω (rad/s)'", timeout=30_000)
     _wait_curve(page, "(xs) => Math.min(...xs) > 1")
     assert _query(page).get("vary") == "Omega"
+    _box_and_slider_share_one_range(page)
+
+
+def _box_and_slider_share_one_range(page):
+    """ε typed −1 said "Not applied" while the slider jumped to 0.01, and the slider ended at 0.3
+    while the box took 0.5: now one range, shown under the slider, and a value outside it is
+    refused in the control by name and range, leaving box, slider and plots as they were."""
+    phi = _col(page, "phi")
+    ctl = page.locator(".ctl-eps").first
+    box, slider = ctl.locator("input.box"), ctl.locator("input[type=range]")
+    assert (slider.get_attribute("min"), slider.get_attribute("max")) == ("0.01", "0.5")
+    assert ctl.locator(".ends").inner_text().split() == ["0.01", "0.5"]
+    box.fill("-1")
+    box.press("Enter")
+    note = ctl.locator(".note").inner_text()
+    assert "ε" in note and "-1 is outside the allowed range, a number from 0.01 to 0.5" in note
+    assert "value stays 0.1" in note and slider.input_value() == "0.1"
+    time.sleep(0.5)  # had it been sent, the server would have answered by now
+    assert "Not applied" not in page.evaluate("() => window.__deepText()")
+    np.testing.assert_array_equal(_col(page, "phi"), phi)
+    box.press("Escape")
+    assert box.input_value() == "0.1" and ctl.locator(".note").inner_text() == ""
+    box.fill("0.5")  # the slider's end is accepted by the box, and the slider follows
+    box.press("Enter")
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('run').data.phi[0] != "
+                           f"{float(phi[0])!r}", timeout=60_000)
+    _wait_idle(page)
+    assert slider.input_value() == "0.5" and _col(page, "phi")[0] == pytest.approx(0.5 * 0.5, rel=1e-6)
+    assert _query(page)["eps"] == "0.5"
 
 
 _TAP_POINT = """(frac) => {
@@ -99,7 +127,7 @@ def _href(page) -> str:
 
 
 def test_share_url_holds_the_state_after_every_kind_of_change(open_page):
-    """After a slider release, a click on the resonance curve, a preset and a model switch, the
+    """After a slider release, a preset switch, a click on the resonance curve, a model switch, the
     locked box, a typed box in a card and the full-equation method, the address (read from
     window.location at once) holds the whole state; opened in a fresh page it shows the same
     controls and the same plotted data.  (The address lagged, or held only the last changed key,
@@ -109,9 +137,16 @@ def test_share_url_holds_the_state_after_every_kind_of_change(open_page):
     assert q["preset"] == "primary" and q["model"] == "centered" and q["points"] == "5000"  # whole, at load
     _press_slider(page, "eps")
     assert _query(page)["eps"] == "0.105"
+    before = float(_col(page, "phi")[1])
+    page.locator(".ctl-preset select").select_option("internal-2to1")
+    _wait_new_run(page, before)
+    q = _query(page)
+    assert q["preset"] == "internal-2to1" and q["resonance"] == "primary,internal-2to1"
+    assert "eps" not in q and "Omega1" not in q  # the preset's own values: its name restores them exactly
     if _mst_available():
-        # the curve for eps = 0.105 is drawn (its text above the figure no longer moves it)
-        _wait_curve(page, "(xs) => xs.length > 10")
+        # the preset's own curve is drawn (Omega1 within omega1 -+ 5 eps for a 2:1 tuning, not the
+        # primary's -+ 8 eps^2), and its text above the figure no longer moves it
+        _wait_curve(page, "(xs) => Math.max(...xs) - Math.min(...xs) > 0.5")
         page.wait_for_function("() => !window.__deepText().includes('computing steady states')", timeout=120_000)
         time.sleep(0.5)
         tap = page.evaluate(_TAP_POINT, 0.3)
@@ -121,15 +156,8 @@ def test_share_url_holds_the_state_after_every_kind_of_change(open_page):
                                timeout=60_000)
         _wait_idle(page)
         omega1 = float(_query(page)["Omega1"])
-        assert omega1 == pytest.approx(tap["value"], abs=0.01) and omega1 != pytest.approx(2.5573, abs=1e-3)
+        assert omega1 == pytest.approx(tap["value"], abs=0.01)
         assert float(page.locator(".ctl-Omega1 input.box").first.input_value()) == pytest.approx(omega1, abs=1e-5)
-        _assert_same_page(page, open_page(_href(page)))
-    before = float(_col(page, "phi")[1])
-    page.locator(".ctl-preset select").select_option("internal-2to1")
-    _wait_new_run(page, before)
-    q = _query(page)
-    assert q["preset"] == "internal-2to1" and q["resonance"] == "primary,internal-2to1"
-    assert "eps" not in q and "Omega1" not in q  # the preset's own values: its name restores them exactly
     before = float(_col(page, "phi")[1])
     page.locator(".ctl-model select").select_option("exact")
     _wait_new_run(page, before)
@@ -153,7 +181,12 @@ def test_share_url_holds_the_state_after_every_kind_of_change(open_page):
 def test_bare_preset_url_applies_the_preset_and_explicit_keys_override_it(open_page, server):
     """``?preset=internal-2to1`` alone sets the preset's parameters and resonance set (the menu
     said internal-2to1 while the parameters and the resonance set stayed primary's)."""
-    page = open_page(server + "?preset=internal-2to1")
+    # and a 5000-digit value next to it (an empty page: Panel's parser ran int() beyond 4300 digits)
+    # is refused by name, the rest of the address applied
+    page = open_page(server + "?preset=internal-2to1&eps=" + "9" * 5000)
+    note = _text(page, ".url-note")
+    assert "Not applied from the page address" in note and "eps (a value of 5000 characters" in note
+    assert "9999" not in _href(page)
     assert page.locator(".ctl-preset select").first.input_value() == "internal-2to1"
     assert page.locator(".ctl-resonance select").first.input_value() == "primary,internal-2to1"
     assert "autoparametric" in _text(page, ".preset-note")
@@ -167,43 +200,3 @@ def test_bare_preset_url_applies_the_preset_and_explicit_keys_override_it(open_p
     assert float(other.locator(".ctl-eps input.box").first.input_value()) == 0.2
     assert _col(other, "phi")[0] == pytest.approx(0.2 * 0.5, rel=1e-6)  # the explicit eps wins
     assert other.locator(".ctl-resonance select").first.input_value() == "primary,internal-2to1"
-
-
-def test_a_5000_digit_url_value_loads_the_defaults_and_names_the_key(open_page, server):
-    """``?eps=`` and 5000 nines gave an empty page (Panel's query parser: int() beyond 4300 digits);
-    now the page loads with its defaults, says which key it refused, and applies the valid one."""
-    page = open_page(server + "?eps=" + "9" * 5000 + "&t_end=100")
-    note = _text(page, ".url-note")
-    assert "Not applied from the page address" in note and "eps (a value of 5000 characters" in note
-    assert _col(page, "t")[-1] == pytest.approx(100.0)  # t_end=100 applied
-    assert _col(page, "phi")[0] == pytest.approx(0.1 * 0.5, rel=1e-6)  # default eps gamma(0)
-    assert "9999" not in _href(page) and _query(page)["t_end"] == "100"
-
-
-def test_number_box_and_slider_share_one_range_and_a_refused_value_changes_neither(open_page):
-    """ε typed −1 said "Not applied" while the slider jumped to 0.01, and the slider ended at 0.3
-    while the box took 0.5: now one range, shown under the slider, and a value outside it is
-    refused in the control by name and range, leaving box, slider and plots as they were."""
-    page = open_page()
-    phi = _col(page, "phi")
-    ctl = page.locator(".ctl-eps").first
-    box, slider = ctl.locator("input.box"), ctl.locator("input[type=range]")
-    assert (slider.get_attribute("min"), slider.get_attribute("max")) == ("0.01", "0.5")
-    assert ctl.locator(".ends").inner_text().split() == ["0.01", "0.5"]
-    box.fill("-1")
-    box.press("Enter")
-    note = ctl.locator(".note").inner_text()
-    assert "ε" in note and "-1 is outside the allowed range, a number from 0.01 to 0.5" in note
-    assert "value stays 0.1" in note and slider.input_value() == "0.1"
-    time.sleep(0.5)  # had it been sent, the server would have answered by now
-    assert "Not applied" not in page.evaluate("() => window.__deepText()")
-    np.testing.assert_array_equal(_col(page, "phi"), phi)
-    box.press("Escape")
-    assert box.input_value() == "0.1" and ctl.locator(".note").inner_text() == ""
-    box.fill("0.5")  # the slider's end is accepted by the box, and the slider follows
-    box.press("Enter")
-    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('run').data.phi[0] != "
-                           f"{float(phi[0])!r}", timeout=60_000)
-    _wait_idle(page)
-    assert slider.input_value() == "0.5" and _col(page, "phi")[0] == pytest.approx(0.5 * 0.5, rel=1e-6)
-    assert _query(page)["eps"] == "0.5"

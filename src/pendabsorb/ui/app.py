@@ -231,10 +231,11 @@ class App(pn.viewable.Viewer):
         # Panel runs a widget's handler without the document lock (its changes to Panel objects
         # go out through pn.io.unlocked); every plain Bokeh change made from these watchers must
         # be held the same way, or Bokeh's server session refuses it (_in_document)
+        # the address first: it is written (one small message) before the change's work starts
+        self.state.param.watch(self._in_document(lambda *e: self._write_url()), list(URL_KEYS))
         self.state.param.watch(self._in_document(self._on_change), list(_RECOMPUTE_KEYS))
         self.state.param.watch(self._in_document(self._on_preset_state), ["preset"])
         self.state.param.watch(self._in_document(lambda *e: self._update_curve()), ["vary"])
-        self.state.param.watch(self._in_document(lambda *e: self._write_url()), list(URL_KEYS))
         self.player.param.watch(lambda e: self._update_frame(e.new), ["value"])
         self._layout = self._build_layout()
         if self._location is not None:
@@ -1141,9 +1142,11 @@ class App(pn.viewable.Viewer):
         _trace("curve ready")
         v = self.views
         if curve is None or isinstance(curve, Exception):
-            for s in (v.curve_s, v.curve_u, v.curve_s2, v.curve_u2):
-                s.data = {"x": np.zeros(0), "y": np.zeros(0)}
+            for s in (v.curve_s, v.curve_u, v.curve_s2, v.curve_u2, v.curve_out, v.curve_out2):
+                s.data = {"x": np.zeros(0), "y": np.zeros(0), "branch": np.zeros(0)}
             v.folds.data = {"x": np.zeros(0), "y": np.zeros(0), "label": []}
+            v.branch_points.data = {"x": np.zeros(0), "y": np.zeros(0), "label": []}
+            v.show_curve_items()
             if curve is not None:
                 self.curve_msg.object = (f"<b>Resonance curve not available:</b> {html.escape(str(curve))}"
                                          if isinstance(curve, ParameterError) else html.escape(_CURVE_FAILED))
@@ -1163,9 +1166,11 @@ class App(pn.viewable.Viewer):
         with pn.io.hold(self._doc):
             v.curve_s.data, v.curve_u.data = d["phi_s"], d["phi_u"]
             v.curve_s2.data, v.curve_u2.data = d["u_s"], d["u_u"]
+            v.curve_out.data, v.curve_out2.data = d["phi_out"], d["u_out"]
             v.folds.data = d["folds"]
-            self.curve_msg.object = ("Solid: stable steady states, dashed: unstable; diamonds: folds (jumps); "
-                                     "star: numerical amplitude over the last quarter of the run. " + msg)
+            v.branch_points.data = d["branch_points"]
+            v.show_curve_items()
+            self.curve_msg.object = _curve_words(d) + msg
             self.full.curve_changed()
 
     # ------------------------------------------------------------------------------------
@@ -1455,39 +1460,81 @@ def _run_columns(req, chunk) -> dict:
     return {k: np.ascontiguousarray(out[k], dtype=PLOT_DTYPE) for k in RUN_COLUMNS}
 
 
-def _curve_data(curve) -> dict:
-    """NaN-separated stable/unstable polylines and fold markers from a ResonanceCurve."""
-    def split(x, y, stable):
-        xs, ys, xu, yu = [], [], [], []
-        for i in range(len(x)):
-            s = bool(stable[i])
-            # a point joins the polyline of its stability; neighbours of a switch are shared so lines meet
-            nb = (i > 0 and bool(stable[i - 1]) != s) or (i + 1 < len(x) and bool(stable[i + 1]) != s)
-            for arr_x, arr_y, keep in ((xs, ys, s or nb), (xu, yu, (not s) or nb)):
-                arr_x.append(x[i] if keep else np.nan)
-                arr_y.append(y[i] if keep else np.nan)
-        return (np.array(xs, float), np.array(ys, float)), (np.array(xu, float), np.array(yu, float))
+def _curve_words(d) -> str:
+    """What the resonance figure shows, in words (HTML), from :func:`_curve_data`'s output."""
+    n, nbp = d["n_branches"], len(d["branch_points"]["x"])
+    parts = [f"{n} branch{'es' if n != 1 else ''} of steady states. Solid: stable, dashed: unstable; "
+             "diamonds: folds (jumps)"]
+    if nbp:
+        parts.append(f"triangles BP: {nbp} branch point{'s' if nbp != 1 else ''}, where another branch of "
+                     "steady states starts")
+    parts.append("star: numerical amplitude over the last quarter of the run. ")
+    text = html.escape("; ".join(parts[:-1]) + "; " + parts[-1])
+    if d["out_words"]:
+        text += ("<b>Grey band: outside the expansion's range</b>, the third-order solution is not reliable "
+                 "there: " + html.escape("; ".join(d["out_words"])) + ". ")
+    return text
 
-    acc = {k: ([], []) for k in ("phi_s", "phi_u", "u_s", "u_u")}
+
+def _curve_data(curve) -> dict:
+    """Plot data of a ResonanceCurve: per stability NaN-separated polylines of every branch (with
+    its ``branch`` number), fold and branch-point (``BP``) markers, the stretches outside the
+    expansion's range (``ResonanceBranch.valid`` False) and their reasons in words (``out_words``)."""
+    from .fullcurves import SYMBOL
+
+    def split(x, y, keep_mask):
+        # a point joins the polyline of its mask; neighbours of a switch are shared so lines meet
+        xs, ys = [], []
+        for i in range(len(x)):
+            m = bool(keep_mask[i])
+            nb = (i > 0 and bool(keep_mask[i - 1])) or (i + 1 < len(x) and bool(keep_mask[i + 1]))
+            keep = m or nb
+            xs.append(x[i] if keep else np.nan)
+            ys.append(y[i] if keep else np.nan)
+        return xs, ys
+
+    keys = ("phi_s", "phi_u", "u_s", "u_u", "phi_out", "u_out")
+    acc = {k: ([], [], []) for k in keys}
     fx, fy, fl = [], [], []
-    for br in getattr(curve, "branches", []):
+    bx, by = [], []
+    words = []
+    sym = SYMBOL.get(getattr(curve, "vary", ""), getattr(curve, "vary", "λ"))
+    for b, br in enumerate(getattr(curve, "branches", [])):
         x = np.asarray(br.values, float)
+        num = float(getattr(br, "index", b))
         stable = np.asarray(getattr(br, "stable", np.ones_like(x, bool)), bool)
+        valid = np.asarray(getattr(br, "valid", np.ones_like(x, bool)), bool)
         for key, ycol in (("phi", "phi_amp"), ("u", "u_amp")):
             y = np.asarray(getattr(br, ycol), float)
-            (sx, sy), (ux, uy) = split(x, y, stable)
-            for k, (a, b) in ((f"{key}_s", (sx, sy)), (f"{key}_u", (ux, uy))):
-                acc[k][0].extend(list(a) + [np.nan])
-                acc[k][1].extend(list(b) + [np.nan])
-        labels = list(getattr(br, "labels", []) or [])
+            for k, mask in ((f"{key}_s", stable), (f"{key}_u", ~stable), (f"{key}_out", ~valid)):
+                if k.endswith("_out") and valid.all():
+                    continue
+                xs, ys = split(x, y, mask)
+                acc[k][0].extend(xs + [np.nan])
+                acc[k][1].extend(ys + [np.nan])
+                acc[k][2].extend([num if np.isfinite(v) else np.nan for v in xs] + [np.nan])
         phi_amp = np.asarray(br.phi_amp, float)
-        for i, lab in enumerate(labels):
-            if lab:
+        for i, lab in enumerate(list(getattr(br, "labels", []) or [])):
+            if lab == "BP" and not hasattr(curve, "branch_points"):
+                bx.append(float(x[i]))
+                by.append(float(phi_amp[i]))
+            elif lab and lab != "BP":
                 fx.append(float(x[i]))
                 fy.append(float(phi_amp[i]))
                 fl.append(str(lab))
-    out = {k: {"x": np.array(v[0], float), "y": np.array(v[1], float)} for k, v in acc.items()}
+        for note in getattr(br, "notes", []) or []:
+            i0, i1 = int(note["from"]), int(note["to"])
+            lo, hi = sorted((float(x[i0]), float(x[min(i1, len(x) - 1)])))
+            words.append(f"branch {int(num)} for {sym} from {lo:.6g} to {hi:.6g} ({note['reason']})")
+    for bp in getattr(curve, "branch_points", []) or []:  # one marker per BP (it lies on two branches)
+        bx.append(float(bp["value"]))
+        by.append(float(bp["phi_amp"]))
+    out = {k: {"x": np.array(v[0], float), "y": np.array(v[1], float), "branch": np.array(v[2], float)}
+           for k, v in acc.items()}
     out["folds"] = {"x": np.array(fx, float), "y": np.array(fy, float), "label": fl}
+    out["branch_points"] = {"x": np.array(bx, float), "y": np.array(by, float), "label": ["BP"] * len(bx)}
+    out["out_words"] = words
+    out["n_branches"] = len(getattr(curve, "branches", []))
     return out
 
 
