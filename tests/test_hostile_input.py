@@ -386,8 +386,9 @@ def test_browser_hostile_url_parameters_never_break_the_page():
             page.on("dialog", lambda d: (problems.append(f"injected script ran: {d.message}"), d.dismiss()))
             page.on("console", lambda m: problems.append(f"console error: {m.text}") if m.type == "error" else None)
             page.goto(s.url + HOSTILE_QUERY, timeout=300_000)
-            page.wait_for_function(f"() => ({run_rows})() > 0 || (window.__deepText && "
-                                   "window.__deepText().includes('Not applied'))", timeout=300_000)
+            # the message, not merely the first plot: the run can arrive before the message is drawn
+            page.wait_for_function("() => window.__deepText && window.__deepText().includes('Not applied')",
+                                   timeout=300_000)
             text = page.evaluate("() => window.__deepText()")
             assert "Not applied" in text and "eps" in text  # a clear message naming the bad value
             if page.evaluate(run_rows) > 0:
@@ -397,7 +398,9 @@ def test_browser_hostile_url_parameters_never_break_the_page():
             box = page.locator(".ctl-eps input").first
             box.fill("0.08")
             box.press("Enter")
-            page.wait_for_function("() => !window.__deepText().includes('eps = nan')", timeout=120_000)
+            page.wait_for_function("() => { const t = window.__deepText(); "
+                                   "return !t.includes('eps = nan') && !t.includes(\"eps = 'nan'\"); }",
+                                   timeout=120_000)
             if page.evaluate(run_rows) > 0:
                 assert all(math.isfinite(x) for x in page.evaluate(phi_js))
             assert not problems, problems
