@@ -206,6 +206,9 @@ def test_views_that_do_not_apply_say_why_in_words_never_an_exception_text():
     assert "linear model has no nonlinear terms" in app.latex.object
     assert len(app.views.run.data["t"]) == 201 and not app.error.visible  # the numerical run is shown
     app.state.model = "centered"
+    app.state.k1 = -5.0  # a value the core refuses: named with its range, in words
+    assert "k1 = -5: allowed is k1 &gt; 0" in app.error.object and "is not allowed" not in app.error.object
+    app.state.k1 = 20.0
     app._apply_curve(("k",), RuntimeError("Matrix is singular to machine precision."))
     assert "Matrix" not in app.curve_msg.object and "could not be followed" in app.curve_msg.object
 

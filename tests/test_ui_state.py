@@ -142,7 +142,7 @@ def test_hidden_controls_are_built_when_first_shown():
     assert w.value == 0.4
     w.value = 3.0  # beyond the control's range (the box refuses it; sent by other means it changes nothing)
     assert app.state.C1 == 0.4 and w.value == 0.4
-    assert app.error.visible and "C1 = 3.0" in app.error.object and "from 0 to 1" in app.error.object
+    assert app.error.visible and "C1 = 3: allowed is a number from 0 to 1" in app.error.object
     app.state.M = 25.0  # beyond the slider's soft range (0.1..10 kg), set while the slider does not exist
     card = app._layout[0][4]
     assert card.title == "5. Mechanism"

@@ -460,7 +460,7 @@ class App(pn.viewable.Viewer):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and w.start <= v <= w.end):
             # the control refuses such a number itself; one sent by other means changes nothing either
             kind = "a whole number" if name == "points" else "a number"
-            self._show_error(str(ParameterError(name, v, f"{kind} from {short(w.start)} to {short(w.end)}")))
+            self._show_error(_in_words(ParameterError(name, v, f"{kind} from {short(w.start)} to {short(w.end)}")))
             with self._guarded():
                 w.value = getattr(self.state, name)
             return
@@ -587,7 +587,7 @@ class App(pn.viewable.Viewer):
                 if PRESETS[name].resonance in st.param.resonance.objects:
                     upd["resonance"] = PRESETS[name].resonance
             except ParameterError as exc:
-                problems.append(f"preset = {name!r} for model {model!r} ({exc})")
+                problems.append(f"preset = {name!r} for model {model!r} ({_param_words(exc)})")
                 name = None
         if name is not None:
             upd["preset"] = name
@@ -600,7 +600,7 @@ class App(pn.viewable.Viewer):
             st.request()
         except ParameterError as exc:  # each value in its range, but not together: keep the defaults
             st.param.update(**before)
-            problems.append(f"the address's values taken together ({exc}); the page shows its defaults")
+            problems.append(f"the address's values taken together ({_param_words(exc)}); the page shows its defaults")
         self._url_problems = problems
 
     def _show_url_note(self):
@@ -666,7 +666,7 @@ class App(pn.viewable.Viewer):
         try:
             p = self.params.with_values(**{self.state.vary: x})
         except ParameterError as exc:
-            self._show_error(str(exc))
+            self._show_error(_in_words(exc))
             return
         self.state.param.update(**LabState.values_from(p))
 
@@ -689,7 +689,7 @@ class App(pn.viewable.Viewer):
         except ParameterError as exc:
             self.service.cancel()
             self.busy.value = False
-            self._show_error(str(exc))
+            self._show_error(_in_words(exc))
             return
         if self.error.visible:
             self.error.visible = False
@@ -1049,7 +1049,8 @@ class App(pn.viewable.Viewer):
             words.append(_LINEAR_NO_MST if self.state.model == "linear" else
                          (svc.MST_UNAVAILABLE if not res.mst_message else
                           "The perturbation solution is not available for these values: "
-                          + (res.mst_message if "not allowed" in res.mst_message else "a numerical failure.")))
+                          + (res.mst_message.replace(" is not allowed: ", ": allowed is ")
+                             if " is not allowed: " in res.mst_message else "a numerical failure.")))
         else:
             err = np.nanmax(np.abs(res.full["phi"] - res.mst.get("phi", np.nan)))
             if math.isfinite(err) and math.isfinite(amp) and amp > 0 and err / amp > 0.2:
@@ -1148,7 +1149,7 @@ class App(pn.viewable.Viewer):
             v.branch_points.data = {"x": np.zeros(0), "y": np.zeros(0), "label": []}
             v.show_curve_items()
             if curve is not None:
-                self.curve_msg.object = (f"<b>Resonance curve not available:</b> {html.escape(str(curve))}"
+                self.curve_msg.object = (f"<b>Resonance curve not available:</b> {html.escape(_in_words(curve))}"
                                          if isinstance(curve, ParameterError) else html.escape(_CURVE_FAILED))
                 if not isinstance(curve, ParameterError):
                     _in_words(curve)  # logged
@@ -1563,11 +1564,19 @@ _CURVE_FAILED = ("Resonance curve not available: the steady states could not be 
 _EQUATIONS_FAILED = r"$$\text{Modulation equations: not available for this model and resonance set.}$$"
 
 
+def _param_words(exc: ParameterError) -> str:
+    """``name = value: allowed is <range>`` -- the parameter, the refused value and its range."""
+    value = exc.value if isinstance(exc.value, str) else (short(exc.value) if isinstance(exc.value, float)
+                                                          else repr(exc.value))
+    text = f"{exc.name} = {value}: allowed is {exc.allowed}"
+    return text + (f" ({exc.hint})" if getattr(exc, "hint", "") else "")
+
+
 def _in_words(exc) -> str:
     """A failure as the page shows it: a ParameterError's own message (it names the parameter and
     its range), anything else as one sentence -- the exception itself goes to the server's log."""
     if isinstance(exc, ParameterError):
-        return str(exc)
+        return _param_words(exc)
     _log.warning("computation failed: %s: %s", type(exc).__name__, str(exc)[:200])
     return "the computation failed for these values (a numerical failure, reported in the server's log)"
 
