@@ -406,3 +406,33 @@ def test_app_recompute_updates_the_section(app):
         assert len(app.full.spec.data["omega"]) == 801 // 2 + 1  # spectrum of the run on the page
     finally:
         app.state.eps = 0.1
+
+
+def test_unforced_motion_is_explained_in_words_not_refused():
+    """The free preset drives nothing: the curve says so in words, the card shows the spectrum."""
+    p = Parameters.preset("free", "centered")
+    fc = FullCurves(figure(), lambda: Target(p, "centered", "Omega1", 2.4, 2.7), sync=True)
+    fc.compute()
+    assert len(fc.points.data["x"]) == 0 and fc.last is None
+    assert "nothing drives this motion periodically" in fc.message.object
+    assert "not allowed" not in fc.message.object
+    tr = simulate(p, model="centered", t_end=100.0, points=2001)
+    fc.trajectory_changed(p, "centered", {"t": tr.t, "phi": tr.phi, "u": tr.u})
+    fc.section_panel.collapsed = False
+    assert "no section: nothing drives this motion periodically" in fc.section_kind.object
+    assert "not allowed" not in fc.section_kind.object and len(fc.section.data["phi"]) == 0
+    assert len(fc.spec.data["omega"]) == 1001  # the run's own frequencies are still shown
+
+
+def test_amplitude_curve_from_zero_starts_just_inside_the_range():
+    """Saturation's curve runs over a = 0 … 3a: at a = 0 nothing drives the motion, so the
+    continuation starts a little way in, and the orbits found lie inside the page's range."""
+    p = Parameters.preset("saturation", "centered")
+    page = Target(p, "centered", "a", 0.0, 3 * p.a)
+    fc = FullCurves(figure(), lambda: page, sync=True)
+    fc.compute()
+    x = np.asarray(fc.points.data["x"])
+    assert fc.last["status"] in ("done", "partial") and len(x) > 10, fc.message.object
+    assert "not allowed" not in fc.message.object
+    assert np.all((x > 0) & (x <= 3 * p.a * (1 + 1e-9)))
+    assert fc.last["target"] == page  # the page's problem: a later control change is compared with it

@@ -6,7 +6,8 @@ figures and widgets (the App only constructs it, places its panels and calls thr
 Overlay (issue 5, item 7)
     On **Compute**, the full equations are solved over the same parameter and range as the
     multiple-scales (MST) curve currently shown: periodic orbits by shooting and pseudo-arclength
-    continuation with Floquet stability (:func:`pendabsorb.orbits.follow_orbits`, default), or a
+    continuation with Floquet stability, every branch switched onto at its branch points
+    (:func:`pendabsorb.orbits.resonance_orbits`, default; each point carries its branch number), or a
     settled up/down sweep (:func:`pendabsorb.sweeps.sweep`, one value at a time so each point
     streams).  The work runs in the component's own worker thread; every accepted point is queued
     and streamed (``ColumnDataSource.stream``) onto the resonance figure on the document's next
@@ -50,7 +51,7 @@ from panel.io.state import set_curdoc
 
 from .. import limits
 from ..errors import ParameterError
-from ..orbits import compare_with_mst, follow_orbits
+from ..orbits import compare_with_mst, resonance_orbits
 from ..sweeps import SweepOptions, poincare, spectrum, strobe_period, sweep
 from . import widgets as undebounced
 from .ticks import Once
@@ -60,7 +61,7 @@ __all__ = ["FullCurves", "FullOptions", "Target", "classify_section", "ABBREV"]
 
 PHI_COLOR = "#1f77b4"  # the page's colour of the phi amplitude on the resonance figure
 U_COLOR = "#ff7f0e"    # ... and of the u amplitude
-ABBREV = {"fold": "fold", "period-doubling": "PD", "neimark-sacker": "NS"}
+ABBREV = {"fold": "fold", "BP": "BP", "period-doubling": "PD", "neimark-sacker": "NS"}
 METHODS = {"periodic orbits + Floquet stability": "orbits", "settled up/down sweep": "sweep"}
 _POINT_KEYS = ("x", "phi", "u", "fill", "stable", "branch")
 # default ``points`` per method, each measured to finish well inside the default compute budget
@@ -238,6 +239,20 @@ def _empty_points() -> dict:
             "branch": np.zeros(0)}
 
 
+def _not_forced(tgt: Target) -> str:
+    """Why the full-equation curve has nothing to follow over ``tgt`` (no periodic forcing), or ''."""
+    p = tgt.params
+    val = lambda k: tgt.start if tgt.vary == k else getattr(p, k)  # at the start of the range
+    torque = val("F") > 0 and val("Omega1") > 0
+    pivot = (val("a") > 0 or val("b") > 0) and val("Omega") > 0
+    if torque or pivot:
+        return ""
+    sym = SYMBOL.get(tgt.vary, tgt.vary)
+    return (f"nothing drives this motion periodically at {sym} = {tgt.start:.4g} (no torque F* at Ω₁ > 0 and no "
+            "pivot motion a, b at Ω > 0): the full-equation curve follows forced periodic responses, and "
+            "there are none here. Choose a forced preset, or give the torque or the pivot an amplitude.")
+
+
 class _SweepAsBranch:
     """A sweep direction in the shape :func:`compare_with_mst` reads (lam, amplitudes, stable)."""
 
@@ -355,7 +370,9 @@ class FullCurves:
         for leg in f.legend:
             leg.items.extend([LegendItem(label="full eqs φ (● stable, ○ unstable)", renderers=[r_phi]),
                               LegendItem(label="full eqs u (■ stable, □ unstable)", renderers=[r_u]),
-                              LegendItem(label="fold / PD / NS (full eqs)", renderers=[r_lab])])
+                              LegendItem(label="fold / BP / PD / NS (full eqs)", renderers=[r_lab])])
+        self._items = [it for leg in f.legend for it in leg.items[-3:]]
+        self._show_items()
         o = self.opts
         self.w_method = undebounced.Select.from_param(o.param.method, css_classes=["ctl-full-method"], width=260)
         self.w_points = undebounced.IntInput.from_param(o.param.points, css_classes=["ctl-full-points"], width=90)
@@ -489,9 +506,19 @@ class FullCurves:
 
     def compute(self) -> None:
         """Start a full-equation curve for the MST curve's problem now on the page (Compute)."""
-        tgt = self._target()
+        tgt = page_tgt = self._target()
         if tgt is None:
             self.message.object = "No valid parameter set yet: nothing to compute."
+            return
+        if tgt.vary in ("F", "a", "b") and min(tgt.start, tgt.stop) <= 0 < max(tgt.start, tgt.stop):
+            # an amplitude range from zero: at zero nothing drives the motion and there is no
+            # periodic orbit to start from; begin a little way in (half a percent of the range)
+            lo = 0.005 * max(tgt.start, tgt.stop)
+            tgt = Target(tgt.params, tgt.model, tgt.vary, *((lo, tgt.stop) if tgt.start <= 0 else (tgt.start, lo)))
+        why = _not_forced(tgt)
+        if why:
+            self._clear()
+            self.message.object = f"**Not computed:** {why}"
             return
         self._cancel.set()  # a run still going is superseded
         self._gen += 1
@@ -512,7 +539,7 @@ class FullCurves:
                                    f"{cap:,} {what}. Lower 'points' (the operator sets the limit with {var}).")
             return
         self.counts["runs"] += 1
-        self._run_target = tgt
+        self._run_target = page_tgt
         self._running = True
         self._t0 = time.monotonic()
         self._n_target = n if method == "orbits" else 2 * n
@@ -531,7 +558,7 @@ class FullCurves:
             self.progress_text.object = self._progress_words(0.0)
             self.message.object = (f"Computing the full equations ({self.opts.method}) over "
                                    f"{tgt.vary} = {tgt.start:.5g} … {tgt.stop:.5g}…")
-        self._spawn(self._work, gen, tgt, method, n, self._cancel, lim)
+        self._spawn(self._work, gen, tgt, method, n, self._cancel, lim, page_tgt)
 
     def cancel(self) -> None:
         """Stop the run at its next point; the points already shown stay (Cancel)."""
@@ -569,12 +596,20 @@ class FullCurves:
         gen = self._gen
         self._spawn(self._compare_job, gen, self.last)
 
+    def _show_items(self):
+        """Legend entries of the overlay only for what it draws (points, labels)."""
+        has = [len(self.points.data["x"]) > 0, len(self.points.data["x"]) > 0, len(self.labels.data["x"]) > 0]
+        for k, item in enumerate(self._items):
+            if item.visible != has[k % 3]:
+                item.visible = has[k % 3]
+
     def _clear(self):
         with self._lock:
             self._pending = []
         with self._hold():
             self.points.data = _empty_points()
             self.labels.data = {"x": np.zeros(0), "y": np.zeros(0), "text": []}
+            self._show_items()
             self.discrepancy.object = ""
         self.last = None
 
@@ -638,17 +673,19 @@ class FullCurves:
             self._reach = max(self._reach, float(frac.max()))
         with self._hold():
             self.points.stream(new)
+            self._show_items()
             if self._method == "orbits":
                 self.progress.value = int(round(1000 * self._reach))
             else:
                 self.progress.value = min(self._shown, self.progress.max)
             self.progress_text.object = self._progress_words(time.monotonic() - self._t0)
 
-    def _work(self, gen, tgt: Target, method, n, cancel, lim):
+    def _work(self, gen, tgt: Target, method, n, cancel, lim, page_tgt=None):
         deadline = lim.deadline()
         t0 = time.monotonic()
-        out = {"target": tgt, "method": method, "result": None, "labels": [], "comparison": None, "stop": None,
-               "budget_s": lim.compute_budget_s, "cap": lim.max_continuation_points}
+        # the page's problem (the comparison and the hooks match on it), computed over ``tgt``
+        out = {"target": page_tgt or tgt, "method": method, "result": None, "labels": [], "comparison": None,
+               "stop": None, "budget_s": lim.compute_budget_s, "cap": lim.max_continuation_points}
         try:
             if method == "orbits":
                 out.update(self._work_orbits(gen, tgt, n, cancel, deadline, lim.max_continuation_points))
@@ -670,45 +707,59 @@ class FullCurves:
         self._post(self._finish, gen, out)
 
     def _work_orbits(self, gen, tgt, n, cancel, deadline, cap):
+        """Every branch of periodic orbits over the range (branch switching at each BP), streamed
+        point by point with its branch number (worker thread)."""
         emit = partial(self._emit, gen, cancel, deadline, cap, [0])
         stop = []
+        last = []  # the last orbit streamed: (branch, lam), where a cancel or a cap left off
 
-        def on_point(lam, d):
+        def on_point(branch, lam, d):
             if cancel.is_set() or gen != self._gen:
                 stop.append("cancelled")
-                return False  # the continuation stops here and returns the branch so far
-            why = emit(lam, d.get("phi_amp", np.nan), d.get("u_amp", np.nan), d.get("stable", False), 0)
+                return False  # the continuation stops here and returns the branches so far
+            last[:] = [branch, float(lam)]
+            why = emit(lam, d.get("phi_amp", np.nan), d.get("u_amp", np.nan), d.get("stable", False), branch)
             if why is not None:
                 stop.append(why)
                 return False
             return None
 
-        br = follow_orbits(tgt.params, model=tgt.model, vary=tgt.vary, start=tgt.start, stop=tgt.stop, points=n,
-                           on_point=on_point)
-        labels = [(float(br.lam[i]), float(br.phi_amp[i]), ABBREV.get(lab, lab)) for i, lab in br.labels]
+        oc = resonance_orbits(tgt.params, model=tgt.model, vary=tgt.vary, start=tgt.start, stop=tgt.stop,
+                              points=n, on_point=on_point)
+        brs = [b for b in oc.branches if len(b)]
+        # a BP lies on two branches (and is labelled on both): one label per located BP
+        labels = [(float(b.lam[i]), float(b.phi_amp[i]), ABBREV.get(lab, lab))
+                  for b in brs for i, lab in b.labels if lab != "BP"]
+        labels += [(float(bp["lam"]), float(bp["phi_amp"]), ABBREV["BP"]) for bp in oc.branch_points]
         why = stop[0] if stop else None
         sym = SYMBOL.get(tgt.vary, tgt.vary)
-        end = f"{sym} = {float(br.lam[-1]):.4g}" if len(br) else ""
-        counts = f"{len(br)} periodic orbits ({br.n_steps} continuation steps, {br.n_integrations} integrations)"
-        # the continuation's own status, said in words (its messages are for logs)
+        n_orb = sum(len(b) for b in brs)
+        counts = (f"{n_orb} periodic orbits on {len(brs)} branch{'es' if len(brs) != 1 else ''}, "
+                  f"{len(oc.branch_points)} branch point{'s' if len(oc.branch_points) != 1 else ''} (BP) "
+                  f"({sum(b.n_steps for b in brs)} continuation steps, {sum(b.n_integrations for b in brs)} "
+                  "integrations)")
+        at = f"branch {last[0]} at {sym} = {last[1]:.4g}" if last else ""
         if why in ("budget", "cap"):
             status, words = "capped", ""
-        elif why == "cancelled" or br.status == "cancelled":
-            status, words = "cancelled", f"cancelled at {end}" if end else "cancelled"
-        elif br.success:
-            status, words = "done", f"reached the end of the range at {end}"
-        elif br.status == "start_failed":
+        elif why == "cancelled" or oc.status == "cancelled":
+            status, words = "cancelled", f"cancelled on {at}" if at else "cancelled"
+        elif not brs:
             status, words = "failed", (f"no periodic orbit found at the start of the range, {sym} = {tgt.start:.4g} "
                                        "(the shooting did not converge there)")
-        elif br.status == "step_too_small":
-            status, words = "partial", (f"the branch could not be followed past {end} (the continuation step "
-                                        "became too small there)")
-        elif br.status == "max_steps":
-            status, words = "partial", f"the continuation used all its steps and stopped at {end}"
+        elif oc.status == "ok":
+            ends = [float(b.lam[-1]) for b in brs if b.success and min(abs(b.lam[-1] - tgt.start),
+                                                                        abs(b.lam[-1] - tgt.stop))
+                    <= 1e-9 * max(1.0, abs(tgt.stop))]
+            words = f"reached the end of the range at {sym} = {ends[0]:.4g}" if ends else "covered the range"
+            if len(brs) > 1:
+                words += "; the other branches were switched onto at the branch points and followed to their ends"
+            status = "done"
         else:
-            status, words = "partial", f"the branch ended at {end}"
-        return {"result": br, "labels": labels, "status": status, "stop": why,
-                "message": f"{counts}; {words}" if words else counts}
+            # where a branch stopped and why, in the page's symbols (the API's messages use names)
+            words = oc.message.split("; ", 1)[-1].replace(f"{tgt.vary} = ", f"{sym} = ")
+            status = "partial"
+        return {"result": brs[0] if len(brs) == 1 else (brs or None), "labels": labels, "status": status,
+                "stop": why, "message": f"{counts}; {words}" if words else counts, "curve": oc}
 
     def _work_sweep(self, gen, tgt, n, cancel, deadline):
         emit = partial(self._emit, gen, cancel, deadline, None, [0])
@@ -839,6 +890,7 @@ class FullCurves:
         with self._hold():
             self.labels.data = {"x": np.array([x for x, _, _ in lab], float),
                                 "y": np.array([y for _, y, _ in lab], float), "text": [t for _, _, t in lab]}
+            self._show_items()
             self.b_compute.disabled = False
             self.b_cancel.disabled = True
             self.progress.active = False
@@ -892,7 +944,14 @@ class FullCurves:
 
     @staticmethod
     def _section_impl(params, model, full, periods, skip):
-        T, periodic = strobe_period(params)
+        try:
+            T, periodic = strobe_period(params)
+        except ParameterError:  # nothing periodic drives the motion: no period to sample it at
+            out = FullCurves._spectrum_only(full)
+            out["kind"] = ("no section: nothing drives this motion periodically (Ω₁ = 0 and no pivot motion at "
+                           "Ω > 0), so there is no forcing period to sample it at; the spectrum shows its "
+                           "own frequencies")
+            return out
         note = ""
         lim = limits.current()
         span = (periods + skip) * T
@@ -915,6 +974,13 @@ class FullCurves:
             kind = classify_section(X, scale, periodic)
         us = params.u_s(model)
         sec_data = {"k": sec.k.astype(float), "phi": sec.phi, "dphi": sec.dphi, "v": sec.u - us, "dv": sec.du}
+        out = FullCurves._spectrum_only(full)
+        out.update(section=sec_data, kind=kind, note=note, period=T, message=sec.message)
+        return out
+
+    @staticmethod
+    def _spectrum_only(full) -> dict:
+        """The card's result with the run's spectrum and an empty section."""
         t = np.asarray(full["t"], float)
         spec = None
         if len(t) >= 8 and np.all(np.isfinite(full["phi"])) and np.all(np.isfinite(full["u"])):
@@ -924,8 +990,8 @@ class FullCurves:
             floor = 1e-14
             spec = {"omega": sp.omega, "phi": np.maximum(sp.amplitude, floor * max(sp.amplitude.max(), floor)),
                     "u": np.maximum(su.amplitude, floor * max(su.amplitude.max(), floor))}
-        return {"section": sec_data, "kind": kind, "note": note, "period": T, "spectrum": spec,
-                "message": sec.message}
+        return {"section": {k: np.zeros(0) for k in ("k", "phi", "dphi", "v", "dv")}, "kind": "", "note": "",
+                "period": None, "spectrum": spec, "message": ""}
 
     def _apply_section(self, gen, params, model, out):
         if gen != self._sec_gen:
@@ -948,5 +1014,8 @@ class FullCurves:
             top = 2.5 * max(locs.values())
             if top > 0 and out["spectrum"] is not None:
                 self.fig_spec.x_range.end = min(top, float(out["spectrum"]["omega"][-1]))
-            self.section_kind.object = (f"**Section ({len(out['section']['k'])} points, T = {out['period']:.5g} s):** "
-                                        f"{out['kind']}{out['note']}")
+            if out["period"] is None:
+                self.section_kind.object = f"**Section:** {out['kind']}."
+            else:
+                self.section_kind.object = (f"**Section ({len(out['section']['k'])} points, T = {out['period']:.5g} "
+                                            f"s):** {out['kind']}{out['note']}")
