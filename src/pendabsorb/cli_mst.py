@@ -80,6 +80,22 @@ def _write_rows(path, rows, vary, meta):
             fh.close()
 
 
+def _ordering(values):
+    """``--ordering c2=1 --ordering f=2`` (or ``c2=1,f=2``) -> ``{"c2": 1, "f": 2}`` (checked by the engine)."""
+    out = {}
+    for v in values or ():
+        for item in str(v).split(","):
+            name, sep, val = item.strip().partition("=")
+            try:
+                if not sep:
+                    raise ValueError
+                out[name.strip()] = int(val)
+            except ValueError:
+                raise ParameterError("--ordering", item, "NAME=EXPONENT with NAME in c1, c2, f, a, b and EXPONENT "
+                                     "1, 2 or 3, e.g. --ordering c2=1") from None
+    return out or None
+
+
 def _cmd_resonance(args) -> int:
     from .cli import _positive_int, resolve_parameters
 
@@ -98,11 +114,13 @@ def _cmd_resonance(args) -> int:
         depth = args.depth if args.depth is not None else (3 if args.diagram else 2)
         _positive_int("--depth", depth, 0, 5)
         make = P.bifurcation_diagram if args.diagram else P.resonance_curve
+        ordering = _ordering(args.ordering)
         curve = make(params, model=model, resonance=args.resonance, vary=args.vary, start=args.start, stop=args.stop,
-                     points=args.points, depth=depth)
+                     points=args.points, depth=depth, ordering=ordering, order=args.order)
         rows = curve.rows()
         meta["mst"] = curve.summary()
-        meta["equations"] = P.modulation_equations(model, args.resonance).as_dict()["latex"]
+        meta["order"], meta["ordering"] = args.order, ordering or {}
+        meta["equations"] = P.modulation_equations(model, args.resonance, ordering, args.order).as_dict()["latex"]
         status, message = curve.status, curve.message
         for line in curve.validity:
             if "beyond the expansion's range" in line:  # one line: where the curve leaves the expansion's range
@@ -139,7 +157,7 @@ def _cmd_modulation(args) -> int:
     from . import perturbation as P
 
     model = args.model or "centered"
-    eq = P.modulation_equations(model, args.resonance)
+    eq = P.modulation_equations(model, args.resonance, _ordering(args.ordering), args.order)
     if args.json:
         json.dump(eq.as_dict(), sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -148,6 +166,14 @@ def _cmd_modulation(args) -> int:
     else:
         print(eq.text())
     return 0
+
+
+def _order_options(sp) -> None:
+    sp.add_argument("--order", type=int, choices=(3, 4, 5), default=3,
+                    help="mst: order of the multiple-scales expansion (4, 5: derived once, then cached)")
+    sp.add_argument("--ordering", action="append", default=None, metavar="NAME=EXP",
+                    help="mst: eps exponent of a small parameter, e.g. c2=1 for c2 = eps c2_hat (c1, c2: 1-3; "
+                         "f, a, b: 2-3; default c at eps^2, f, a, b at eps^3); repeat or comma-join")
 
 
 def register(sub) -> None:
@@ -166,6 +192,7 @@ def register(sub) -> None:
                          "3 with --diagram)")
     sp.add_argument("--diagram", action="store_true",
                     help="mst: the automatic bifurcation diagram (deeper switching, denser search for isolas)")
+    _order_options(sp)
     sp.add_argument("--out", default="-", help="output .csv, .json (with the equations in LaTeX) or - (CSV)")
     sp.set_defaults(func=_cmd_resonance)
 
@@ -175,4 +202,5 @@ def register(sub) -> None:
                     help="equation set of the multiple-scales solution (default centered)")
     sp.add_argument("--latex", action="store_true", help="LaTeX instead of plain text")
     sp.add_argument("--json", action="store_true", help="LaTeX blocks and text as JSON")
+    _order_options(sp)
     sp.set_defaults(func=_cmd_modulation)

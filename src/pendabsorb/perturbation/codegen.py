@@ -57,7 +57,7 @@ def _series_rows(der: D.Derivation):
 
 def _mod_rows(der: D.Derivation):
     rows = []  # (amp, order k, slow m, mono, coefficient)
-    for k in (1, 2):
+    for k in range(1, der.order):
         for amp in (0, 1):
             for (_n, m, p), c in sorted(der.DA[k][amp].items(), key=lambda kv: str(kv[0])):
                 rows.append((amp, k, m, p, c))
@@ -100,8 +100,12 @@ def latex_and_text(der: D.Derivation):
     for i, (j, n) in enumerate(der.divisors):
         defs_tex.append(rf"iD_{{{i}}} = 1/(\omega_{j + 1}^2 - (" + sp.latex(D.freq(n)) + ")^2)")
     ex = der.expansion
-    eqs_tex = [r"\ddot G + \omega_1^2 G = \epsilon(" + sp.latex(ex.P[0]) + r") + \epsilon^2(" + sp.latex(ex.P[1]) + ")",
-               r"\ddot X + \omega_2^2 X = \epsilon(" + sp.latex(ex.Q[0]) + r") + \epsilon^2(" + sp.latex(ex.Q[1]) + ")"]
+
+    def rhs(polys):
+        return " + ".join(rf"\epsilon{'' if k == 1 else '^' + str(k)}(" + sp.latex(q) + ")"
+                          for k, q in enumerate(polys, 1))
+
+    eqs_tex = [r"\ddot G + \omega_1^2 G = " + rhs(ex.P), r"\ddot X + \omega_2^2 X = " + rhs(ex.Q)]
     rh = [r"\text{stability of a fixed point } (x_1, y_1, x_2, y_2),\ B_j = x_j + i y_j:\ "
           r"\det(\lambda I - J) = \lambda^n + c_1\lambda^{n-1} + \dots + c_n",
           r"\text{Routh--Hurwitz } (n = 4):\ c_1 > 0,\ c_1 c_2 - c_3 > 0,\ "
@@ -114,9 +118,11 @@ def latex_and_text(der: D.Derivation):
     return tex, txt
 
 
-def generate(model: str, resonance: str) -> str:
-    """Source text of the generated module of one case."""
-    der = D.derive(model, resonance)
+def generate(model: str, resonance: str, ordering: tuple = D.DEFAULT_ORDERING, order: int = 3) -> str:
+    """Source text of the generated module of one case (``ordering``: eps exponents of c1, c2, f, a, b;
+    ``order``: of the multiple-scales expansion, 3 for physics.md section 5's)."""
+    ordering = tuple(ordering)
+    der = D.derive(model, resonance, ordering, order)
     ex = der.expansion
     srows, mrows = _series_rows(der), _mod_rows(der)
     # two cse passes: k's from the inputs, then every coefficient from k's, omegas, sigmas, iD's
@@ -137,6 +143,10 @@ def generate(model: str, resonance: str) -> str:
     w(f"ENGINE_VERSION = {ENGINE_VERSION}")
     w(f"MODEL = {model!r}")
     w(f"RESONANCE = {der.resonance!r}")
+    if ordering != D.DEFAULT_ORDERING:  # the committed (default) modules stay byte-identical
+        w(f"ORDERING = {ordering!r}")
+    if der.order != 3:
+        w(f"ORDER = {der.order!r}")
     w(f"K_NAMES = {[str(s) for s in ex.k_symbols]!r}")
     w(f"K_EXPRS = {[sp.sstr(e) for e in ex.k_exprs]!r}")
     w(f"MOD_AMP = np.array({[r[0] for r in mrows]!r}, dtype=np.int64)")

@@ -106,10 +106,17 @@ class Expansion:
     k_exprs: list = field(default_factory=list)
 
 
+DEFAULT_ORDERING = (2, 2, 3, 3, 3)
+"""eps exponents of (c1, c2, f, a, b): physics.md section 4's ordering."""
+
+
 @cache
-def expand_model(model: str) -> Expansion:
+def expand_model(model: str, ordering: tuple = DEFAULT_ORDERING, order: int = 3) -> Expansion:
+    """Scaled equations of ``model`` to ``eps^(order-1)``; ``ordering``: eps exponents of (c1, c2, f, a, b)."""
     if model not in MST_MODELS:
         raise ValueError(model)
+    N = int(order)
+    oc1, oc2, of, oa, ob = ordering
     Rphi, Ru = S.residuals(model)
     acc = (S.ddphi, S.ddu)
     Mm = sp.Matrix([[sp.expand(R).coeff(a_) for a_ in acc] for R in (Rphi, Ru)])
@@ -117,12 +124,13 @@ def expand_model(model: str) -> Expansion:
     t = S.t
     trig = {sp.cos(S.Omega * t): cW, sp.sin(S.Omega * t): sW, sp.cos(S.Omega1 * t): cW1,
             sp.sin(S.Omega1 * t): sW1}
-    phys = {S.C1: eps**2 * c1h * S.ell**2 * (S.m + S.M), S.C2: eps**2 * c2h * S.m,
-            S.F: eps**3 * fh * S.ell**2 * (S.m + S.M), S.a: eps**3 * ah, S.b: eps**3 * bh}
+    phys = {S.C1: eps**oc1 * c1h * S.ell**2 * (S.m + S.M), S.C2: eps**oc2 * c2h * S.m,
+            S.F: eps**of * fh * S.ell**2 * (S.m + S.M), S.a: eps**oa * ah, S.b: eps**ob * bh}
     ubase = 0 if model == "centered" else us
     state = {S.phi: eps * G, S.dphi: eps * dG, S.u: ubase + eps * X, S.du: eps * dX}
-    # sin/cos of phi to the order a third-order solution needs (phi = O(eps))
-    tay = {sp.sin(S.phi): S.phi - S.phi**3 / 6, sp.cos(S.phi): 1 - S.phi**2 / 2}
+    # sin/cos of phi to the order an N-th order solution needs (phi = O(eps), phi^N/eps = O(eps^(N-1)))
+    tay = {sp.sin(S.phi): sum((-1) ** (k // 2) * S.phi**k / sp.factorial(k) for k in range(1, N + 1, 2)),
+           sp.cos(S.phi): sum((-1) ** (k // 2) * S.phi**k / sp.factorial(k) for k in range(0, N + 1, 2))}
 
     def prep(e):
         e = e.subs(trig).subs(tay).subs(phys).subs(state)
@@ -133,23 +141,29 @@ def expand_model(model: str) -> Expansion:
 
     det = Mm.det()
     adj = Mm.adjugate()
-    det_s = _trunc(prep(det), 2)
+    det_s = _trunc(prep(det), N - 1)
     d0 = det_s[0]
     if d0.has(G, dG, X, dX, eps):
         raise ValueError(f"{model}: inertia at equilibrium depends on the state")
     iI = sp.Symbol("iI0", positive=True)  # 1/d0, kept atomic so products stay short
     # 1/det to O(eps^2): (1/d0)(1 - e1 eps + (e1^2 - e2) eps^2), e_k = d_k/d0
-    e1, e2 = det_s[1] * iI, det_s[2] * iI
-    inv = [iI, -e1 * iI, (e1**2 - e2) * iI]
+    if N == 3:  # spelled out as before, so the committed third-order modules are reproduced
+        e1, e2 = det_s[1] * iI, det_s[2] * iI
+        inv = [iI, -e1 * iI, (e1**2 - e2) * iI]
+    else:  # 1/(d0 + d1 eps + ...) = sum inv_k eps^k, inv_k = -(1/d0) sum_{j=1..k} d_j inv_{k-j}
+        inv = [iI]
+        for k in range(1, N):
+            inv.append(sp.expand(-iI * sum(det_s[j] * inv[k - j] for j in range(1, k + 1))))
     out = []
     for i in range(2):
         num = -(adj[i, 0] * h[0] + adj[i, 1] * h[1])
-        ns = _trunc(prep(num), 3)
+        ns = _trunc(prep(num), N)
         if not _is_zero(ns[0]):
             raise ValueError(f"{model}: the static equilibrium does not cancel (constant {ns[0]})")
-        ser = [sp.expand(sum(ns[j + 1] * inv[k - j] for j in range(k + 1))) for k in range(3)]
+        ser = [sp.expand(sum(ns[j + 1] * inv[k - j] for j in range(k + 1))) for k in range(N)]
         out.append(ser)
-    (g0, g1, g2), (x0, x1, x2) = out
+    gser, xser = out
+    g0, x0 = gser[0], xser[0]
     gens = (G, dG, X, dX, cW, sW, cW1, sW1)
     c0g, c0x = _collect(g0, gens), _collect(x0, gens)
     w1sq = -c0g.pop((1, 0, 0, 0, 0, 0, 0, 0), 0).subs(iI, 1 / d0)
@@ -175,8 +189,8 @@ def expand_model(model: str) -> Expansion:
             res += ks * sp.Mul(*[gv**e for gv, e in zip(gens, mon)])
         return res
 
-    P = [abstract(g1, "P1"), abstract(g2, "P2")]
-    Q = [abstract(x1, "Q1"), abstract(x2, "Q2")]
+    P = [abstract(g_, f"P{k}") for k, g_ in enumerate(gser[1:], 1)]
+    Q = [abstract(x_, f"Q{k}") for k, x_ in enumerate(xser[1:], 1)]
     return Expansion(model, w1sq, w2sq, P, Q, ksyms, kexprs)
 
 
@@ -232,11 +246,11 @@ def freq(n):
 
 
 class _Engine:
-    def __init__(self, exp: Expansion, names):
-        self.exp, self.names = exp, names
+    def __init__(self, exp: Expansion, names, N: int = 3):
+        self.exp, self.names, self.N = exp, names, N
         self.orders = sets.detuning_orders(names)
-        # D_k A_j series for k = 1, 2 (index 0 unused); filled as the orders are solved
-        self.DA = {1: [{}, {}], 2: [{}, {}]}
+        # D_k A_j series for k = 1 .. N-1; filled as the orders are solved
+        self.DA = {k: [{}, {}] for k in range(1, N)}
         self.divisors = []  # (j, n) of every iD symbol
         self.div_sym = {}
 
@@ -273,31 +287,32 @@ class _Engine:
         return out
 
     def ddt(self, gs):
-        """Graded total derivative: (d gs)_j = sum_i D_i gs_{j-i}, truncated at order 2."""
-        return [s_add(*[self.D(i, gs[j - i]) for i in range(j + 1)]) for j in range(3)]
+        """Graded total derivative: (d gs)_j = sum_i D_i gs_{j-i}, truncated at order N-1."""
+        return [s_add(*[self.D(i, gs[j - i]) for i in range(j + 1)]) for j in range(self.N)]
 
 
 def g_mul(a, b):
-    return [s_add(*[s_mul(a[i], b[j - i]) for i in range(j + 1)]) for j in range(3)]
+    n = len(a)
+    return [s_add(*[s_mul(a[i], b[j - i]) for i in range(j + 1)]) for j in range(n)]
 
 
-def _poly_graded(poly, var):
+def _poly_graded(poly, var, N: int = 3):
     """Evaluate polynomial ``poly`` (sympy, in the gens) on graded series ``var`` (gen -> graded)."""
     gens = (G, dG, X, dX, cW, sW, cW1, sW1)
-    res = [{}, {}, {}]
+    res = [{} for _ in range(N)]
     if poly == 0:
         return res
     for mon, c in sp.Poly(poly, *gens).terms():
-        term = [{(Z4, Z4, Z4): c}, {}, {}]
+        term = [{(Z4, Z4, Z4): c}] + [{} for _ in range(N - 1)]
         for gv, e in zip(gens, mon):
             for _ in range(e):
                 term = g_mul(term, var[gv])
-        res = [s_add(res[j], term[j]) for j in range(3)]
+        res = [s_add(res[j], term[j]) for j in range(N)]
     return res
 
 
-def _const(n, c):
-    return [{(n, Z4, Z4): c}, {}, {}]
+def _const(n, c, N: int = 3):
+    return [{(n, Z4, Z4): c}] + [{} for _ in range(N - 1)]
 
 
 @dataclass
@@ -314,29 +329,34 @@ class Derivation:
     divisors: list
     lam: list  # rotating-frame frequencies as sympy in Delta symbols
     deltas: dict  # detuning -> true frequency vector
+    ordering: tuple = DEFAULT_ORDERING
+    order: int = 3
 
 
-def derive(model: str, resonance: str) -> Derivation:
+def derive(model: str, resonance: str, ordering: tuple = DEFAULT_ORDERING, order: int = 3) -> Derivation:
+    """Multiple scales of ``model`` under ``resonance`` to ``order`` (corrections to O(eps^(order-1)))."""
     names = sets.parse(resonance)
-    exp = expand_model(model)
-    E = _Engine(exp, names)
+    N = int(order)
+    exp = expand_model(model, tuple(ordering), N)
+    E = _Engine(exp, names, N)
     e1, e2 = (1, 0, 0, 0), (0, 1, 0, 0)
-    gam = [{(e1, Z4, (1, 0, 0, 0)): sp.Integer(1), (tuple(-x for x in e1), Z4, (0, 1, 0, 0)): sp.Integer(1)}, {}, {}]
-    xi = [{(e2, Z4, (0, 0, 1, 0)): sp.Integer(1), (tuple(-x for x in e2), Z4, (0, 0, 0, 1)): sp.Integer(1)}, {}, {}]
+    more = [{} for _ in range(N - 1)]
+    gam = [{(e1, Z4, (1, 0, 0, 0)): sp.Integer(1), (tuple(-x for x in e1), Z4, (0, 1, 0, 0)): sp.Integer(1)}] + more
+    xi = [{(e2, Z4, (0, 0, 1, 0)): sp.Integer(1), (tuple(-x for x in e2), Z4, (0, 0, 0, 1)): sp.Integer(1)}] + more
     half = sp.Rational(1, 2)
     trig = {cW: s_add(_const((0, 0, 1, 0), half)[0], _const((0, 0, -1, 0), half)[0]),
             sW: s_add(_const((0, 0, 1, 0), -sp.I * half)[0], _const((0, 0, -1, 0), sp.I * half)[0]),
             cW1: s_add(_const((0, 0, 0, 1), half)[0], _const((0, 0, 0, -1), half)[0]),
             sW1: s_add(_const((0, 0, 0, 1), -sp.I * half)[0], _const((0, 0, 0, -1), sp.I * half)[0])}
-    trig = {k: [v, {}, {}] for k, v in trig.items()}
+    trig = {k: [v] + [{} for _ in range(N - 1)] for k, v in trig.items()}
     wsq = (w1**2, w2**2)
-    for j in (1, 2):
+    for j in range(1, N):
         dgam, dxi = E.ddt(gam), E.ddt(xi)
         ddgam, ddxi = E.ddt(dgam), E.ddt(dxi)
         var = {G: gam, dG: dgam, X: xi, dX: dxi, **trig}
         new = []
         for amp, (Pp, sol, dd, own) in enumerate(((exp.P, gam, ddgam, e1), (exp.Q, xi, ddxi, e2))):
-            rhs = s_add(_poly_graded(Pp[0], var)[j - 1], _poly_graded(Pp[1], var)[j - 2] if j >= 2 else {})
+            rhs = s_add(*[_poly_graded(Pp[i - 1], var, N)[j - i] for i in range(1, j + 1)])
             # known part of the left side at order j (gamma_j and D_j A placeholders are zero)
             rhs = s_clean(s_add(rhs, s_scale(dd[j], -1), s_scale(sol[j], -wsq[amp])))
             secular, particular = {}, {}
@@ -357,6 +377,9 @@ def derive(model: str, resonance: str) -> Derivation:
             new.append((secular, particular))
         for amp in (0, 1):
             E.DA[j][amp] = s_clean(new[amp][0])
+        why = nonuniform({k: E.DA[k] for k in range(1, j + 1)}, ordering)
+        if why:  # refuse as soon as the order that shows it is solved
+            raise NonUniform(why)
         gam = gam[:j] + [s_clean(new[0][1])] + gam[j + 1:]
         xi = xi[:j] + [s_clean(new[1][1])] + xi[j + 1:]
     dgam, dxi = E.ddt(gam), E.ddt(xi)
@@ -365,7 +388,7 @@ def derive(model: str, resonance: str) -> Derivation:
     Dsym = {d: sp.Symbol("Delta_" + d[-1], real=True) for d in deltas}
     lam = sp.symbols("lam1 lam2", real=True)
     eqs = set()
-    for k in (1, 2):
+    for k in range(1, N):
         for amp in (0, 1):
             for (_n, m, p), _c in E.DA[k][amp].items():
                 _b, r = sets.reduce(m, names)
@@ -378,11 +401,41 @@ def derive(model: str, resonance: str) -> Derivation:
     lam_sol = list(list(sol)[0])
     frees = set().union(*[e.free_symbols for e in lam_sol]) - set(Dsym.values())
     lam_sol = [sp.expand(e.subs({f_: 0 for f_ in frees})) for e in lam_sol]
-    return Derivation(model, sets.key(names), names, exp, E.DA, gam, dgam, xi, dxi, E.divisors, lam_sol, deltas)
+    return Derivation(model, sets.key(names), names, exp, E.DA, gam, dgam, xi, dxi, E.divisors, lam_sol, deltas,
+                      tuple(ordering), N)
 
 
 class NotAutonomous(Exception):
     pass
+
+
+class NonUniform(Exception):
+    """The ordering makes the expansion non-uniform (the message says why)."""
+
+
+ORDER_NAMES = ("c1", "c2", "f", "a", "b")
+
+
+def nonuniform(DA, ordering) -> str:
+    """Why the solvability conditions of an ordering make the expansion non-uniform ('' if they do not).
+
+    At the lowest order k where ``D_k A_j`` is not zero it must depend on the amplitudes: a
+    condition made of drive terms alone (``D_k A_j = F``, nothing to balance it: damping and
+    detuning act later) lets ``A_j`` grow like ``T_k`` without bound -- secular growth the
+    expansion was built to remove.
+    """
+    for amp in (0, 1):
+        for k in sorted(DA):
+            terms = DA[k][amp]
+            if not terms:
+                continue
+            if all(p == Z4 for (_n, _m, p) in terms):
+                order = ", ".join(f"{n} at eps^{o}" for n, o in zip(ORDER_NAMES, ordering))
+                return (f"with {order} the drive is the only term of D{k}A{amp + 1}: A{amp + 1} would grow without "
+                        f"bound on T{k} = eps^{k} t, with no damping or detuning at that order to balance it; "
+                        f"order the damping c{amp + 1} at eps^{k} too, or the drive one order higher")
+            break
+    return ""
 
 
 def supported_sets():

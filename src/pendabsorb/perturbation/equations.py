@@ -38,7 +38,11 @@ class ModulationEquations:
                 "text": list(self.text_lines), "coefficients": dict(zip(self.k_names, self.k_exprs))}
 
 
-def modulation_equations(model: str = "centered", resonance: str = "primary") -> ModulationEquations:
-    """The modulation equations of ``model`` under ``resonance`` (from the cached derivation)."""
-    c = get_case(model, resonance)
+def modulation_equations(model: str = "centered", resonance: str = "primary", ordering=None,
+                         order: int = 3) -> ModulationEquations:
+    """The modulation equations of ``model`` under ``resonance`` (from the cached derivation).
+
+    ``ordering`` (e.g. ``{"c2": 1}``): eps exponents of c1, c2, f, a, b, as in :func:`resonance_curve`.
+    """
+    c = get_case(model, resonance, ordering, order)
     return ModulationEquations(c.model, c.resonance, dict(c.LATEX), list(c.TEXT), list(c.K_NAMES), list(c.K_EXPRS))

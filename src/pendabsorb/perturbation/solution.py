@@ -206,10 +206,19 @@ def validity_warnings(params: Parameters, ev: Evaluated, amps=None) -> list:
     inp = ev.inputs if ev.inputs is not None else ev.case.inputs(params)
     hatted = dict(zip(("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat"), inp[8:13]))
     hatted.update(gamma0=params.phi0 / e, dgamma0=params.dphi0 / e, xi0=params.u0 / e, dxi0=params.du0 / e)
+    orders = dict(zip(("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat"), getattr(ev.case, "ordering", ())))
+    lowest = {"c1_hat": 1, "c2_hat": 1, "f_hat": 2, "a_hat": 2, "b_hat": 2}
     for name, v in hatted.items():
         if abs(v) > 5:
-            out.append(f"{name} = {v:.3g} is far from O(1): that effect is stronger than the expansion assumes at "
-                       f"eps = {params.eps:g}; expect the perturbation solution to drift from the numerics.")
+            line = (f"{name} = {v:.3g} is far from O(1): that effect is stronger than the expansion assumes at "
+                    f"eps = {params.eps:g}; expect the perturbation solution to drift from the numerics.")
+            o = orders.get(name)
+            if o is not None and o > lowest[name]:
+                # one order lower makes the hatted value eps times smaller, i.e. closer to O(1)
+                sym = name[:-4]
+                line += (f" Order {sym} at eps^{o - 1} instead (ordering={{'{sym}': {o - 1}}}, "
+                         f"{name} = {v * params.eps:.3g}).")
+            out.append(line)
     if amps is not None:
         a1, a2 = amps
         if params.eps * a1 > 0.5:
@@ -236,7 +245,7 @@ def validity_warnings(params: Parameters, ev: Evaluated, amps=None) -> list:
 
 
 def solve(params: Parameters, *, model: str = "centered", resonance: str = "primary", t=None, t_end: float = 100.0,
-          points: int = 2001, entry: str = "scaled") -> MSTSolution:
+          points: int = 2001, entry: str = "scaled", ordering=None, order: int = 3) -> MSTSolution:
     """Third-order multiple-scales solution of ``model`` under ``resonance``.
 
     Parameters
@@ -251,6 +260,10 @@ def solve(params: Parameters, *, model: str = "centered", resonance: str = "prim
     entry : {"scaled", "physical"}
         Only documents how ``params`` was built: the result is the same (the reconstituted
         solution in physical variables does not depend on eps), validity warnings differ in wording.
+    ordering : dict, optional
+        eps exponents of small parameters, e.g. ``{"c2": 1}`` (see :func:`resonance_curve`).
+    order : {3, 4, 5}
+        Order of the expansion (see :func:`resonance_curve`).
 
     Returns
     -------
@@ -265,7 +278,7 @@ def solve(params: Parameters, *, model: str = "centered", resonance: str = "prim
         raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
     if entry not in ("scaled", "physical"):
         raise ParameterError("entry", entry, "'scaled' or 'physical'")
-    case = get_case(model, resonance)
+    case = get_case(model, resonance, ordering, order)
     if t is None:
         if not (isinstance(points, (int, np.integer)) and 2 <= points <= 10_000_000):
             raise ParameterError("points", points, "an integer in [2, 10000000]")
@@ -284,7 +297,8 @@ def _check_grid(t) -> np.ndarray:
     return t
 
 
-def modulate(params: Parameters, *, model: str = "centered", resonance: str = "primary", t) -> Modulation:
+def modulate(params: Parameters, *, model: str = "centered", resonance: str = "primary", t,
+             ordering=None, order: int = 3) -> Modulation:
     """The solved modulation equations of ``model`` under ``resonance`` on the grid ``t``.
 
     The part of :func:`solve` that does not depend on which output samples are wanted:
@@ -301,7 +315,7 @@ def modulate(params: Parameters, *, model: str = "centered", resonance: str = "p
     """
     if not isinstance(params, Parameters):
         raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
-    return _modulate_impl(get_case(model, resonance), params, _check_grid(t))
+    return _modulate_impl(get_case(model, resonance, ordering, order), params, _check_grid(t))
 
 
 @dataclass(frozen=True)

@@ -159,7 +159,8 @@ def _state(case: Case, ev: Evaluated, x: np.ndarray) -> SteadyState:
                        eigenvalues=eig, stable=st, routh_hurwitz=rh, kind=_kind(a1, a2), phi_amp=pa, u_amp=ua)
 
 
-def steady_states(params: Parameters, *, model: str = "centered", resonance: str = "primary") -> list:
+def steady_states(params: Parameters, *, model: str = "centered", resonance: str = "primary",
+                  ordering=None, order: int = 3) -> list:
     """All fixed points of the modulation equations found from a fixed grid of Newton starts.
 
     Returns
@@ -170,7 +171,7 @@ def steady_states(params: Parameters, *, model: str = "centered", resonance: str
     """
     if not isinstance(params, Parameters):
         raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
-    case = get_case(model, resonance)
+    case = get_case(model, resonance, ordering, order)
     ev = evaluate(case, params)
     states = [_state(case, ev, x) for x in _find_fixed_points(case, ev)]
     uniq = []
@@ -321,11 +322,11 @@ def _inputs_along(case: Case, params: Parameters, vary: str, values: np.ndarray)
     elif vary == "Omega":
         inp[13] = values
     elif vary == "F":
-        inp[10] = values / (params.ell**2 * (params.m + params.M)) / e**3
+        inp[10] = values / (params.ell**2 * (params.m + params.M)) / e ** case.exponent("f")
     elif vary == "a":
-        inp[11] = values / e**3
+        inp[11] = values / e ** case.exponent("a")
     elif vary == "b":
-        inp[12] = values / e**3
+        inp[12] = values / e ** case.exponent("b")
     elif vary == "eps":
         inp[15] = values
     elif vary == "sigma1":
@@ -430,7 +431,7 @@ class _Table:
 
 def resonance_curve(params: Parameters, *, model: str = "centered", resonance: str = "primary", vary: str = "Omega1",
                     start: float, stop: float, points: int = 400, engine: str = "compiled",
-                    depth: int = 2) -> ResonanceCurve:
+                    depth: int = 2, ordering=None, order: int = 3) -> ResonanceCurve:
     """Every steady-state branch of the modulation equations along ``vary`` in [start, stop].
 
     Branches are seeded with every fixed point at the ends and a few interior values and
@@ -451,6 +452,16 @@ def resonance_curve(params: Parameters, *, model: str = "centered", resonance: s
         used to cross-check.
     depth : int
         Levels of branch switching at branch points (0: locate and label them only).
+    ordering : dict, optional
+        eps exponents of small parameters, e.g. ``{"c2": 1}`` for ``c2 = eps c2_hat`` (1, 2 or 3
+        for c1, c2; 2 or 3 for f, a, b; default physics.md section 4's: c at eps^2, f, a, b at
+        eps^3).  A hatted value is then the physical one over its own power of eps.  An ordering
+        whose solvability conditions leave a drive unbalanced is refused
+        (``ParameterError("ordering")``).  Not committed orderings are derived once (seconds) and
+        cached in the user cache dir.
+    order : {3, 4, 5}
+        Order of the multiple-scales expansion (corrections to O(eps^(order-1)); 3: physics.md
+        section 5).  Orders above 3 are derived on demand (tens of seconds once, then cached).
 
     Returns
     -------
@@ -461,7 +472,7 @@ def resonance_curve(params: Parameters, *, model: str = "centered", resonance: s
         raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
     if engine not in ("compiled", "shared"):
         raise ParameterError("engine", engine, "'compiled' or 'shared'")
-    case = get_case(model, resonance)
+    case = get_case(model, resonance, ordering, order)
     _check_vary(case, vary, start, stop, points)
     if not (isinstance(depth, (int, np.integer)) and 0 <= depth <= 5):
         raise ParameterError("depth", depth, "an integer in [0, 5] (levels of branch switching)")
@@ -472,7 +483,7 @@ def resonance_curve(params: Parameters, *, model: str = "centered", resonance: s
 
 def bifurcation_diagram(params: Parameters, *, model: str = "centered", resonance: str = "primary",
                         vary: str = "Omega1", start: float, stop: float, points: int = 400,
-                        depth: int = 3) -> ResonanceCurve:
+                        depth: int = 3, ordering=None, order: int = 3) -> ResonanceCurve:
     """The automatic bifurcation diagram: every branch over the range, in one call.
 
     :func:`resonance_curve` with deeper switching (``depth`` levels) and a denser global search
@@ -482,7 +493,7 @@ def bifurcation_diagram(params: Parameters, *, model: str = "centered", resonanc
         raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
     if not (isinstance(depth, (int, np.integer)) and 0 <= depth <= 5):
         raise ParameterError("depth", depth, "an integer in [0, 5] (levels of branch switching)")
-    case = get_case(model, resonance)
+    case = get_case(model, resonance, ordering, order)
     _check_vary(case, vary, start, stop, points)
     return _curve_compiled(case, params, vary, float(start), float(stop), int(points), int(depth),
                            2 * SEARCH_SAMPLES - 1)
