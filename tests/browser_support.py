@@ -237,12 +237,14 @@ class _Watch:
             self.problems.append(f"request outside the server: {req.url}")
 
 
-def new_page(browser, url, watches=None, contexts=None, wait=True):
+def new_page(browser, url, watches=None, contexts=None, wait=True, init_scripts=()):
     """A fresh context and page on ``url`` (a new session), watched; loaded like :func:`open_page`."""
     ctx = browser.new_context(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
     page = ctx.new_page()
     page.add_init_script(DEEP_TEXT)
     page.add_init_script(FIRST_PAINT)
+    for js in init_scripts:
+        page.add_init_script(js)
     if watches is not None:
         watches.append(_Watch(page))
     if contexts is not None:
@@ -267,8 +269,8 @@ def watched_pages(browser, server):
     contexts, watches = [], []
     server.log.mark()
 
-    def _open(url=None):
-        return new_page(browser, url or server, watches, contexts)
+    def _open(url=None, **kw):
+        return new_page(browser, url or server, watches, contexts, **kw)
 
     yield _open
     problems = [p for w in watches for p in w.problems]
