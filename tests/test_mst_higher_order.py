@@ -120,8 +120,9 @@ def test_stress_case_peak_against_the_sweep_oracle():
     assert abs(gap4) < 0.005
 
 
-def test_fourth_order_time_solution_converges_like_eps4():
-    """The third-order test's set-up (tests/test_mst_order.py) at order 4: fitted order >= 3.5."""
+@pytest.mark.parametrize("order", [4, 5])
+def test_higher_order_time_solution_converges_like_eps_n(order):
+    """The third-order test's set-up (tests/test_mst_order.py) at order N: fitted order >= N - 0.5."""
     from test_mst_order import EPSILONS, fitted_order, scaled_at
 
     from pendabsorb import simulate
@@ -131,10 +132,50 @@ def test_fourth_order_time_solution_converges_like_eps4():
         p = scaled_at("primary", "centered", eps)
         w1, _ = p.omega_linear("centered")
         tr = simulate(p, model="centered", t_end=10 * 2 * np.pi / w1, points=1501, rtol=1e-12, atol=1e-14)
-        sol = solve(p, model="centered", resonance="primary", t=tr.t, order=4)
+        sol = solve(p, model="centered", resonance="primary", t=tr.t, order=order)
         xi = (tr.u - p.u_s("centered")) / eps
         errs.append((np.max(np.abs(tr.phi / eps - sol.gamma)), np.max(np.abs(xi - sol.xi))))
     e = np.array(errs)
     og, ox = fitted_order(e[:, 0]), fitted_order(e[:, 1])
-    print(f"order 4: gamma errors {e[:, 0]}, order {og:.2f}; xi errors {e[:, 1]}, order {ox:.2f}")
-    assert og >= 3.5 and ox >= 3.5, (e, og, ox)
+    print(f"order {order}: gamma errors {e[:, 0]}, order {og:.2f}; xi errors {e[:, 1]}, order {ox:.2f}")
+    assert og >= order - 0.5 and ox >= order - 0.5, (e, og, ox)
+
+
+def test_cli_order_and_ordering(tmp_path, capsys):
+    from pendabsorb.cli import main
+
+    js = tmp_path / "r.json"
+    assert main(["resonance", "--preset", "primary", "--set", "c2_hat=20", "--vary", "sigma1", "--from", "-1",
+                 "--to", "1", "--points", "40", "--order", "4", "--ordering", "c2=1", "--out", str(js)]) == 0
+    doc = json.loads(js.read_text())
+    assert doc["order"] == 4 and doc["ordering"] == {"c2": 1}
+    assert main(["modulation", "--order", "4", "--ordering", "c2=1"]) == 0
+    assert "epsilon**3" in capsys.readouterr().out  # the fourth-order terms D3 A_j
+    capsys.readouterr()
+    assert main(["modulation", "--ordering", "f=1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "ordering" in err[0] and "Traceback" not in err[0]
+    assert main(["modulation", "--ordering", "c2"]) == 2
+    assert "--ordering" in capsys.readouterr().err
+
+
+def test_convergence_table(capsys):
+    from pendabsorb.cli import main
+    from pendabsorb.perturbation import convergence
+
+    # the stress case: c2 at eps, orders 3 and 4, time window and steady amplitude
+    p = preset("primary", "centered", eps=0.05).with_values(c2_hat=20.0)
+    c = convergence(p, "centered", "primary", orders=(3, 4), ordering={"c2": 1})
+    r3, r4 = c.rows
+    assert (r3.order, r4.order) == (3, 4) and c.full_settled
+    assert r4.phi_error < 0.2 * r3.phi_error and r4.u_error < 0.2 * r3.u_error
+    assert r4.steady_error_rel < 0.2 * r3.steady_error_rel
+    json.dumps(c.as_dict())
+    with pytest.raises(ParameterError) as exc:
+        convergence(p, orders=(3, 6))
+    assert exc.value.name == "order"
+    assert main(["convergence", "--preset", "primary", "--orders", "3,5", "--no-steady"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[:2] == ["order", "max|dphi|"] and [ln.split()[0] for ln in lines[2:]] == ["3", "5"]
+    e3, e5 = (float(ln.split()[1]) for ln in lines[2:])
+    assert e5 < 0.1 * e3

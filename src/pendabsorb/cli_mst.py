@@ -1,4 +1,4 @@
-"""``pendabsorb resonance`` and ``pendabsorb modulation`` (registered into :mod:`pendabsorb.cli`).
+"""``pendabsorb resonance``, ``modulation`` and ``convergence`` (registered into :mod:`pendabsorb.cli`).
 
 ``resonance --method mst`` continues the steady states of the modulation equations;
 ``--method orbits|sweep`` asks :func:`pendabsorb.orbits.resonance_rows` for the full equations'
@@ -168,6 +168,26 @@ def _cmd_modulation(args) -> int:
     return 0
 
 
+def _cmd_convergence(args) -> int:
+    from . import perturbation as P
+    from .cli import _positive_int, resolve_parameters
+
+    params, model = resolve_parameters(args)
+    _positive_int("--points", args.points, 2, 1_000_000)
+    try:
+        orders = tuple(int(o) for o in str(args.orders).split(",") if o.strip())
+    except ValueError:
+        raise ParameterError("--orders", args.orders, "comma-joined orders among 3, 4, 5, e.g. 3,4,5") from None
+    table = P.convergence(params, model, args.resonance, orders, ordering=_ordering(args.ordering), t_end=args.t_end,
+                          points=args.points, steady=not args.no_steady)
+    if args.json:
+        json.dump(table.as_dict(), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(table.text())
+    return 0
+
+
 def _order_options(sp) -> None:
     sp.add_argument("--order", type=int, choices=(3, 4, 5), default=3,
                     help="mst: order of the multiple-scales expansion (4, 5: derived once, then cached)")
@@ -204,3 +224,16 @@ def register(sub) -> None:
     sp.add_argument("--json", action="store_true", help="LaTeX blocks and text as JSON")
     _order_options(sp)
     sp.set_defaults(func=_cmd_modulation)
+
+    sp = sub.add_parser("convergence", help="MST error against the full equations at orders 3, 4, 5 (table)")
+    add_parameter_options(sp)
+    sp.add_argument("--resonance", default="primary", help="resonance set of the MST, e.g. primary,internal-2to1")
+    sp.add_argument("--orders", default="3,4,5", help="comma-joined orders of the expansion (3, 4, 5)")
+    sp.add_argument("--ordering", action="append", default=None, metavar="NAME=EXP",
+                    help="eps exponent of a small parameter, e.g. c2=1 (see resonance --help)")
+    sp.add_argument("--t-end", dest="t_end", type=float, default=None,
+                    help="time window (s; default ten periods of omega1)")
+    sp.add_argument("--points", type=int, default=1501, help="samples of the time window")
+    sp.add_argument("--no-steady", action="store_true", help="skip the steady-amplitude column (no settling)")
+    sp.add_argument("--json", action="store_true", help="the table as JSON")
+    sp.set_defaults(func=_cmd_convergence)
