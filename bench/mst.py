@@ -13,7 +13,11 @@
 
 Every timing is taken after a warm-up (numba caches loaded) as the median of repeats (the
 default-view comparison: best of interleaved rounds).
-Run: ``python bench/mst.py [--no-derive] [--view-only] [--branches] [--validity]``
+* ``--orders``: orders 3, 4, 5 in the same run (400-point curve, 5000-point solution; ratios
+  against order 3); ``--orders --derive``: also cold order-4 and order-5 derivations of the
+  largest case (target <= 60 s and <= 300 s).
+
+Run: ``python bench/mst.py [--no-derive] [--view-only] [--branches] [--validity] [--orders [--derive]]``
 """
 
 from __future__ import annotations
@@ -400,7 +404,44 @@ def validity(n_per_branch=12):
                       f"{orb.stable})")
 
 
+def orders(derive_cases=()):
+    """Orders 3, 4, 5 in one run: 400-point resonance curve and 5000-point time solution (warm,
+    committed modules of centered/primary), ratios against order 3; optionally cold derivations."""
+    from pendabsorb.perturbation.cases import get_case
+    from pendabsorb.presets import preset
+
+    p = preset("primary", "centered", eps=0.05)
+    base = {}
+    for n in (3, 4, 5):
+        case = get_case("centered", "primary", None, n)
+
+        def curve(n=n):
+            return resonance_curve(p, model="centered", resonance="primary", vary="sigma1", start=-4, stop=4,
+                                   points=400, order=n)
+
+        def sol(n=n):
+            return solve(p, model="centered", resonance="primary", t_end=100.0, points=5000, order=n)
+
+        curve(), sol()
+        tc, ts = median_time(curve), median_time(sol)
+        base.setdefault("c", tc)
+        base.setdefault("s", ts)
+        print(f"order {n} ({case.source}, {len(case.MOD_AMP)} modulation terms, {len(case.SER_VAR)} series terms): "
+              f"curve of 400 points median {1e3 * tc:.1f} ms (x{tc / base['c']:.2f} of order 3; target at order 5 "
+              f"<= 100 ms), time solution 5000 points {1e3 * ts:.1f} ms (x{ts / base['s']:.2f})")
+    for model, res, n in derive_cases:
+        code = ("import time; t=time.perf_counter(); from pendabsorb.perturbation import codegen; "
+                f"codegen.generate({model!r}, {res!r}, order={n}); print(time.perf_counter()-t)")
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+        print(f"cold derivation ({model}, {res}, order {n}, fresh interpreter): {float(out.stdout):.1f} s "
+              f"(target <= {60 if n == 4 else 300} s)")
+
+
 def main(argv):
+    if "--orders" in argv:
+        big = [("exact", "pivot-absorber,internal-2to1", n) for n in (4, 5)] if "--derive" in argv else []
+        orders(big)
+        return
     if "--validity" in argv:
         validity()
         return
