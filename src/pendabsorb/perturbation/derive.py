@@ -87,8 +87,11 @@ def _is_zero(expr) -> bool:
     syms = sorted(expr.free_symbols, key=str)
     rng = random.Random(1)
     for _ in range(2):
-        vals = {s_: rng.uniform(0.5, 2.0) for s_ in syms}
-        if abs(complex(expr.evalf(30, subs=vals))) > 1e-20:
+        # 50-digit Floats put in place: sympy's arithmetic folds them as the tree is rebuilt,
+        # many times faster than evalf(subs=...) on the large coefficients of orders 4 and 5
+        vals = {s_: sp.Float(rng.uniform(0.5, 2.0), 50) for s_ in syms}
+        v = expr.xreplace(vals)
+        if abs(complex(v if v.is_Number else v.evalf(50))) > 1e-20:
             return False
     return True
 
@@ -286,19 +289,24 @@ class _Engine:
                     out[kk] = out.get(kk, 0) + cc
         return out
 
-    def ddt(self, gs):
-        """Graded total derivative: (d gs)_j = sum_i D_i gs_{j-i}, truncated at order N-1."""
-        return [s_add(*[self.D(i, gs[j - i]) for i in range(j + 1)]) for j in range(self.N)]
+    def ddt(self, gs, upto=None):
+        """Graded total derivative: (d gs)_j = sum_i D_i gs_{j-i}, for grades j <= ``upto`` (default N-1)."""
+        top = self.N - 1 if upto is None else upto
+        return [s_add(*[self.D(i, gs[j - i]) for i in range(j + 1)]) if j <= top else {} for j in range(self.N)]
 
 
-def g_mul(a, b):
+def g_mul(a, b, upto=None):
+    """Graded product, grades <= ``upto`` only (the others left empty: not needed by the caller)."""
     n = len(a)
-    return [s_add(*[s_mul(a[i], b[j - i]) for i in range(j + 1)]) for j in range(n)]
+    top = n - 1 if upto is None else upto
+    return [s_add(*[s_mul(a[i], b[j - i]) for i in range(j + 1)]) if j <= top else {} for j in range(n)]
 
 
-def _poly_graded(poly, var, N: int = 3):
-    """Evaluate polynomial ``poly`` (sympy, in the gens) on graded series ``var`` (gen -> graded)."""
+def _poly_graded(poly, var, N: int = 3, upto=None):
+    """Evaluate polynomial ``poly`` (sympy, in the gens) on graded series ``var`` (gen -> graded),
+    grades <= ``upto`` (default all N)."""
     gens = (G, dG, X, dX, cW, sW, cW1, sW1)
+    top = N - 1 if upto is None else upto
     res = [{} for _ in range(N)]
     if poly == 0:
         return res
@@ -306,8 +314,8 @@ def _poly_graded(poly, var, N: int = 3):
         term = [{(Z4, Z4, Z4): c}] + [{} for _ in range(N - 1)]
         for gv, e in zip(gens, mon):
             for _ in range(e):
-                term = g_mul(term, var[gv])
-        res = [s_add(res[j], term[j]) for j in range(N)]
+                term = g_mul(term, var[gv], top)
+        res = [s_add(res[j], term[j]) if j <= top else {} for j in range(N)]
     return res
 
 
@@ -351,12 +359,13 @@ def derive(model: str, resonance: str, ordering: tuple = DEFAULT_ORDERING, order
     trig = {k: [v] + [{} for _ in range(N - 1)] for k, v in trig.items()}
     wsq = (w1**2, w2**2)
     for j in range(1, N):
-        dgam, dxi = E.ddt(gam), E.ddt(xi)
-        ddgam, ddxi = E.ddt(dgam), E.ddt(dxi)
+        # grades <= j only: grade j of the left side, grades < j of the right side's arguments
+        dgam, dxi = E.ddt(gam, j), E.ddt(xi, j)
+        ddgam, ddxi = E.ddt(dgam, j), E.ddt(dxi, j)
         var = {G: gam, dG: dgam, X: xi, dX: dxi, **trig}
         new = []
         for amp, (Pp, sol, dd, own) in enumerate(((exp.P, gam, ddgam, e1), (exp.Q, xi, ddxi, e2))):
-            rhs = s_add(*[_poly_graded(Pp[i - 1], var, N)[j - i] for i in range(1, j + 1)])
+            rhs = s_add(*[_poly_graded(Pp[i - 1], var, N, j - i)[j - i] for i in range(1, j + 1)])
             # known part of the left side at order j (gamma_j and D_j A placeholders are zero)
             rhs = s_clean(s_add(rhs, s_scale(dd[j], -1), s_scale(sol[j], -wsq[amp])))
             secular, particular = {}, {}
