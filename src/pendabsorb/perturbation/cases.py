@@ -1,5 +1,8 @@
-"""Derived cases: the committed generated modules, or (for a case not generated) a derivation
-run once in-process.  The dashboard and CLI only ever import generated code.
+"""Derived cases: the committed generated modules, or (for a case not generated: another
+ordering of the small parameters, an order above 3) a derivation run once in-process and kept
+in the user cache dir (``$PENDABSORB_CACHE``, else ``$XDG_CACHE_HOME/pendabsorb/mst`` or
+``~/.cache/pendabsorb/mst``; in memory only when not writable).  A cached file's name carries a
+digest of the derivation's sources, so an engine change never reads a stale one.
 """
 
 from __future__ import annotations

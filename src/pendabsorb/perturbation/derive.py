@@ -1,12 +1,13 @@
-"""Symbolic derivation: Taylor expansion of a model and third-order multiple scales.
+"""Symbolic derivation: Taylor expansion of a model and multiple scales of order N (3 by default).
 
 Pipeline (physics.md sections 4-5), all in sympy, no hand-typed coefficient:
 
 1. :func:`expand_model` takes ``symbolic.residuals(model)``, solves the (u-dependent) inertia
    out of the accelerations, substitutes ``phi = eps G``, ``u = u_s + eps X``, ``c_j = eps^2
-   c_j_hat``, ``f = eps^3 f_hat``, ``a = eps^3 a_hat``, ``b = eps^3 b_hat`` and returns
+   c_j_hat``, ``f = eps^3 f_hat``, ``a = eps^3 a_hat``, ``b = eps^3 b_hat`` (the default
+   ``ordering``; any exponent per parameter otherwise) and returns, for order N,
 
-       G'' + omega1^2 G = eps P1 + eps^2 P2,    X'' + omega2^2 X = eps Q1 + eps^2 Q2,
+       G'' + omega1^2 G = eps P1 + ... + eps^(N-1) P_(N-1),   X'' + omega2^2 X = eps Q1 + ...,
 
    with P, Q polynomials in ``G, G', X, X'`` and ``cos/sin`` of ``Omega t`` and ``Omega1 t``.
    Every distinct coefficient becomes a symbol ``k_i`` whose formula in the physical inputs is
@@ -18,7 +19,9 @@ Pipeline (physics.md sections 4-5), all in sympy, no hand-typed coefficient:
    solvability results and the slow factors with their detunings.  Secular terms (those whose
    fast frequency reduces, under the relations, to the oscillator's own) go to ``D_k A_j``;
    the others get ``coefficient * iD`` with ``iD = 1/(omega_j^2 - nu^2)`` kept as a symbol so
-   the numeric side can refuse a small divisor instead of dividing by it.
+   the numeric side can refuse a small divisor instead of dividing by it.  Order N solves the
+   orders eps .. eps^(N-1) (``D_1 A_j .. D_(N-1) A_j``); :func:`nonuniform` refuses an
+   ordering whose lowest solvability condition for an amplitude holds drive terms only.
 """
 
 from __future__ import annotations

@@ -246,7 +246,7 @@ def validity_warnings(params: Parameters, ev: Evaluated, amps=None) -> list:
 
 def solve(params: Parameters, *, model: str = "centered", resonance: str = "primary", t=None, t_end: float = 100.0,
           points: int = 2001, entry: str = "scaled", ordering=None, order: int = 3) -> MSTSolution:
-    """Third-order multiple-scales solution of ``model`` under ``resonance``.
+    """Multiple-scales solution of ``model`` under ``resonance`` (third order unless ``order`` says).
 
     Parameters
     ----------
