@@ -1163,7 +1163,9 @@ class App(pn.viewable.Viewer):
         self.curve = curve
         self.counts["curves"] += 1
         d = _curve_data(curve)
-        msg = html.escape(str(getattr(curve, "message", "") or ""))
+        # the curve's own message only when it has something to say (a branch cut short); "2
+        # branch(es)" is said in words already
+        msg = "" if getattr(curve, "status", "ok") == "ok" else html.escape(str(getattr(curve, "message", "") or ""))
         with pn.io.hold(self._doc):
             v.curve_s.data, v.curve_u.data = d["phi_s"], d["phi_u"]
             v.curve_s2.data, v.curve_u2.data = d["u_s"], d["u_u"]

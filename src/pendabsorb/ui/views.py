@@ -11,14 +11,26 @@ Sources
             dv_m``; differences ``phi_e, v_e``; numerical envelopes ``env1, env2`` and MST
             amplitudes ``A1, A2`` (physical units); locked-absorber ``phi_l, v_l``.
 ``frame``   the mechanism at the scrubber's time; ``rod`` its rod; ``ellipse`` the pivot's path.
-``curve_s`` / ``curve_u``  stable / unstable resonance-curve points (NaN-separated);
-``folds``, ``operating``.
+``curve_s`` / ``curve_u``  stable / unstable resonance-curve points of φ (``curve_s2`` / ``curve_u2``: u),
+            NaN-separated between branches, with the ``branch`` number of each point;
+``curve_out`` / ``curve_out2``  the stretches outside the expansion's range (φ, u);
+``folds``, ``branch_points`` (``BP``), ``operating``.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from bokeh.models import AllIndices, AllLabels, ColumnDataSource, HoverTool, Legend, Range1d, Span, UnionRenderers
+from bokeh.models import (
+    AllIndices,
+    AllLabels,
+    ColumnDataSource,
+    HoverTool,
+    LabelSet,
+    Legend,
+    Range1d,
+    Span,
+    UnionRenderers,
+)
 from bokeh.plotting import figure
 
 RUN_COLUMNS = ("t", "phi", "dphi", "v", "dv", "phi_m", "dphi_m", "v_m", "dv_m", "phi_e", "v_e", "env1",
@@ -29,6 +41,7 @@ FULL_COLOR = "#1f77b4"   # numerical solution: blue
 MST_COLOR = "#ff7f0e"    # multiple scales: orange
 LOCK_COLOR = "#7f7f7f"   # locked absorber: grey
 ERR_COLOR = "#d62728"
+BP_COLOR = "#9467bd"     # branch points: purple
 
 _TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 
@@ -63,11 +76,18 @@ class Views:
         self.rod = ColumnDataSource({"x": [0.0, 0.0], "y": [0.0, 0.0]}, name="rod")
         self.ellipse = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="ellipse")
         self.trail = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="trail")
-        self.curve_s = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="curve_s")
-        self.curve_u = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="curve_u")
-        self.curve_s2 = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="curve_s2")
-        self.curve_u2 = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="curve_u2")
+        self.curve_s = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0), "branch": np.zeros(0)}, name="curve_s")
+        self.curve_u = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0), "branch": np.zeros(0)}, name="curve_u")
+        self.curve_s2 = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0), "branch": np.zeros(0)}, name="curve_s2")
+        self.curve_u2 = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0), "branch": np.zeros(0)}, name="curve_u2")
         self.folds = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0), "label": []}, name="folds")
+        # branch points (BP) apart from folds: a fold is a jump, a BP is where another branch starts
+        self.branch_points = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0), "label": []},
+                                              name="branch_points")
+        # the stretches outside the expansion's range (ResonanceBranch.valid False), φ and u
+        self.curve_out = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="curve_out")
+        self.curve_out2 = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="curve_out2")
+        self.curve_items: dict = {}  # legend entries of the resonance figure shown only when drawn
         self.operating = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="operating")
 
         src = self.run
@@ -121,6 +141,16 @@ class Views:
     fig_curve = property(lambda self: self.below_figures()["curve"], doc="resonance curve")
     fig_anim = property(lambda self: self.below_figures()["anim"], doc="the mechanism")
 
+    def show_curve_items(self) -> None:
+        """Show the resonance figure's legend entries for folds, BPs and the out-of-range band only
+        where that source holds points (a legend names what is drawn)."""
+        src = {"folds": [self.folds], "branch_points": [self.branch_points],
+               "curve_out": [self.curve_out, self.curve_out2]}
+        for k, item in self.curve_items.items():
+            drawn = any(np.any(np.isfinite(np.asarray(s.data["x"], float))) for s in src[k])
+            if item.visible != drawn:
+                item.visible = drawn
+
     @property
     def below_built(self) -> bool:
         return self._below is not None
@@ -146,16 +176,29 @@ class Views:
 
         curve = _fig("Resonance curve (click to set the parameter)", "Ω₁ (rad/s)", "steady amplitude",
                  height=300)
+        # under the curves: a wide grey band marks where the expansion leaves its range (the
+        # stability styles stay readable through it)
+        r7 = curve.line("x", "y", source=self.curve_out, color=LOCK_COLOR, line_width=9, alpha=0.35)
+        r8 = curve.line("x", "y", source=self.curve_out2, color=LOCK_COLOR, line_width=9, alpha=0.35)
         r1 = curve.line("x", "y", source=self.curve_s, color=FULL_COLOR, line_width=2)
         r2 = curve.line("x", "y", source=self.curve_u, color=FULL_COLOR, line_width=2, line_dash="dashed")
         r3 = curve.line("x", "y", source=self.curve_s2, color=MST_COLOR, line_width=2)
         r4 = curve.line("x", "y", source=self.curve_u2, color=MST_COLOR, line_width=2, line_dash="dashed")
         r5 = curve.scatter("x", "y", source=self.folds, marker="diamond", size=11, color="black")
         r6 = curve.scatter("x", "y", source=self.operating, marker="star", size=16, color=ERR_COLOR)
+        r9 = curve.scatter("x", "y", source=self.branch_points, marker="triangle", size=12, color=BP_COLOR)
+        curve.add_layout(LabelSet(x="x", y="y", text="label", source=self.branch_points, x_offset=5, y_offset=4,
+                                  text_font_size="11px", text_font_style="bold", text_color=BP_COLOR))
         _legend(curve, [("φ amplitude, stable", [r1]), ("φ amplitude, unstable", [r2]),
                         ("u amplitude, stable", [r3]), ("u amplitude, unstable", [r4]),
-                        ("fold (jump)", [r5]), ("operating point (numerical)", [r6])])
-        curve.add_tools(HoverTool(renderers=[r1, r2, r3, r4], tooltips=[("x", "@x"), ("amp", "@y")]))
+                        ("fold (jump)", [r5]), ("operating point (numerical)", [r6]),
+                        ("BP: branch point (another branch starts)", [r9]),
+                        ("grey band: outside the expansion's range", [r7, r8])])
+        items = curve.legend[0].items
+        self.curve_items = {"folds": items[4], "branch_points": items[6], "curve_out": items[7]}
+        self.show_curve_items()
+        curve.add_tools(HoverTool(renderers=[r1, r2, r3, r4], tooltips=[("x", "@x"), ("amp", "@y"),
+                                                                         ("branch", "@branch")]))
 
         anim = figure(title="Mechanism at the green time line", tools="pan,wheel_zoom,reset",
                       height=320, width=320, match_aspect=True, x_axis_label="y, horizontal (m)",
