@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from pendabsorb import ParameterError
-from pendabsorb.perturbation import derive, modulation_equations, resonance_curve, solve
+from pendabsorb.perturbation import cases, derive, modulation_equations, resonance_curve, solve
 from pendabsorb.perturbation.cases import DEFAULT_ORDERING, get_case, module_name, normalize_ordering
 from pendabsorb.perturbation.derive import s_add
 from pendabsorb.presets import preset
@@ -46,6 +46,16 @@ def test_default_ordering_is_the_committed_case():
     assert module_name("centered", "primary", (2, 1, 3, 3, 3)) == "centered__primary__ord_c21"
 
 
+def test_committed_higher_order_cases_are_what_they_say():
+    from pendabsorb.perturbation.codegen import EXTRA_CASES
+
+    for model, res, ordering, order in EXTRA_CASES:
+        c = get_case(model, res, dict(zip(cases.ORDER_NAMES, ordering)), order)
+        assert c.source == "generated" and c.order == order and c.ordering == ordering
+        # D3 A_j of the default ordering vanishes (odd orders; c2 at eps gives one): the series reaches eps^(N-1)
+        assert c.ORDER == order and max(c.MOD_ORDER) <= order - 1 and max(c.SER_GRADE) == order - 1
+
+
 def test_unbalanced_drive_is_refused_with_the_reason():
     # torque at eps^2 with the damping at eps^2: D1 A1 = forcing alone, A1 grows like T1
     # (solvability conditions as derive builds them: {(n, slow m, monomial): coefficient})
@@ -65,6 +75,9 @@ def test_c2_at_eps_changes_the_equations_and_the_hatted_value():
     p = preset("primary", "centered", eps=0.05).with_values(c2_hat=20.0)
     case = get_case("centered", "primary", {"c2": 1})
     assert case.source in ("derived", "cached") and case.exponent("c2") == 1
+    cases._get_case.cache_clear()  # a new process: read from the (per-session) user cache
+    again = get_case("centered", "primary", {"c2": 1})
+    assert again.source == "cached" and again.MOD_AMP.tolist() == case.MOD_AMP.tolist()
     # the hatted value the module sees is c2/eps, not c2/eps^2
     assert case.inputs(p)[9] == pytest.approx(p.reduced.c2 / 0.05)
     assert get_case("centered", "primary").inputs(p)[9] == pytest.approx(p.reduced.c2 / 0.05**2)
