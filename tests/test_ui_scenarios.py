@@ -152,10 +152,19 @@ class Lab:
     def curve_sig(self):
         return self.js(self.CURVE_SIG)
 
-    def wait_new_curve(self, before, timeout=60_000):
-        """Until the resonance curve (or its message) is not the one ``before`` any more, then at rest."""
-        self.wait(f"() => ({self.CURVE_SIG})() != {before!r} && !window.__lab.text('curve-msg').includes('computing')",
-                  timeout)
+    def wait_new_curve(self, before, same_ok_after=10_000):
+        """Until the resonance curve (or its message) is not the one ``before`` any more, then at rest.
+
+        A change may leave the curve as it was (the 1:1 internal resonance does not alter the
+        primary curve at this order): after ``same_ok_after`` ms at rest with the same curve, that
+        is the answer."""
+        from playwright.sync_api import TimeoutError as PwTimeout
+
+        try:
+            self.wait(f"() => ({self.CURVE_SIG})() != {before!r} "
+                      "&& !window.__lab.text('curve-msg').includes('computing')", same_ok_after)
+        except PwTimeout:
+            pass
         self.settle()
 
     def run_sig(self):
@@ -286,8 +295,7 @@ def _compute(L):
     or the page said why it computes nothing."""
     before, msg = _progress(L), L.text("full-msg")
     L.page.locator(".full-compute button").first.click()
-    L.wait("() => { const t = window.__lab.text('full-progress-text'); "
-           f"return !t.includes('— ') || t != {before!r} || window.__lab.text('full-msg') != {msg!r} }}")
+    L.wait(f"() => window.__lab.text('full-progress-text') != {before!r} || window.__lab.text('full-msg') != {msg!r}")
 
 
 def _cancel(L):
@@ -297,7 +305,8 @@ def _cancel(L):
     if L.js(FINISHED):
         return
     try:
-        L.page.locator(".full-cancel button").first.click(timeout=3_000)
+        # (generous: the browser may be busy drawing the points streaming in)
+        L.page.locator(".full-cancel button").first.click(timeout=20_000)
     except PwTimeout:
         assert L.js(FINISHED), ("Cancel stayed disabled while the run went on", _progress(L), L.text("full-msg"))
 

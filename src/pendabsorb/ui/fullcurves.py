@@ -68,6 +68,7 @@ _POINT_KEYS = ("x", "phi", "u", "fill", "stable", "branch")
 # (30 s) on a 2-core machine shared with other sessions: 24 values per direction took 3-10 s per
 # preset (load ~3.5), 120 per direction had hit the budget at 208 of 240
 DEFAULT_POINTS = {"orbits": 120, "sweep": 24}
+FLUSH_EVERY_S = 0.2  # shortest interval between two streamed batches of points (s)
 SYMBOL = {"Omega1": "Ω₁", "Omega": "Ω", "F": "F*", "a": "a", "b": "b"}
 
 
@@ -323,6 +324,7 @@ class FullCurves:
         self._lock = threading.Lock()
         self._pending: list = []
         self._flush_posted = False
+        self._last_flush = 0.0
         self._t0 = 0.0
         self._n_target = 1
         self._method = "orbits"
@@ -627,8 +629,11 @@ class FullCurves:
         self.point_log.append((gen, float(lam), float(phi), float(u), bool(stable)))
         with self._lock:
             self._pending.append((float(lam), float(phi), float(u), bool(stable), branch))
-            post = not self._flush_posted
-            self._flush_posted = True
+            # at most ~5 flushes a second: each one re-renders the resonance figure in the browser,
+            # and a continuation finds tens of orbits a second (the page froze for seconds, Cancel
+            # unclickable); what waits goes with the next point, or with the run's finish
+            post = not self._flush_posted and (self.sync or time.monotonic() - self._last_flush >= FLUSH_EVERY_S)
+            self._flush_posted = self._flush_posted or post
         if post:
             self._post(self._flush, gen)
         count[0] += 1
@@ -656,6 +661,7 @@ class FullCurves:
         with self._lock:
             batch, self._pending = self._pending, []
             self._flush_posted = False
+            self._last_flush = time.monotonic()
         if gen != self._gen:
             self.counts["stale_dropped"] += len(batch)
             return
