@@ -1,8 +1,9 @@
 """Browser test: the resonance figure as a user sees it holds every branch, its stability, the BP
 and the out-of-range stretch; the full-equation overlay streams the switched branches too, and
-Cancel still keeps the points so far.  Read from the page's Bokeh document (named sources, the
-legend's items).  Same server, browser and page watch as tests/test_ui_browser.py (no console
-errors, no failed or outside requests, no traceback or ERROR in the server's log).
+Cancel still keeps the points so far (the overlay's oracle check: tests/test_ui_branches.py).
+Read from the page's Bokeh document (named sources, the legend's items).  Same server, browser
+and page watch as tests/test_ui_browser.py (no console errors, no failed or outside requests, no
+traceback or ERROR in the server's log).
 
 Known answers: ``tests/data/oracle_1to1.csv`` (settled sweeps of the full equations: the
 absorber-active state, u ≈ 0.157 m, for Ω1/ω1 in 0.99936 … 0.99957) and the documented range of
@@ -91,4 +92,5 @@ def test_one_to_one_branches_bp_and_the_full_equation_overlay(open_page, server)
     assert k >= 1
     time.sleep(1.0)
     assert page.evaluate(_N) == k  # nothing arrives after the cancel
-    assert "kept" in _text(page, ".full-msg")
+    msg = _text(page, ".full-msg")
+    assert "cancelled on branch" in msg and "kept" in msg
