@@ -131,6 +131,11 @@ def test_stress_case_peak_against_the_sweep_oracle():
     gap4 = _mst_peak(p, order=4, ordering={"c2": 1}) / full - 1
     print(f"order 4, c2 at eps: {100 * gap4:+.2f} %")
     assert abs(gap4) < 0.005
+    # with c2 at eps^2 the lag needs two orders more: order 4 keeps the gap, order 5 removes it
+    gap4d = _mst_peak(p, order=4) / full - 1
+    gap5 = _mst_peak(p, order=5) / full - 1
+    print(f"order 4, c2 at eps^2: {100 * gap4d:+.2f} %; order 5, c2 at eps^2: {100 * gap5:+.2f} %")
+    assert abs(gap4d - gap3) < 0.005 and abs(gap5) < 0.005
 
 
 @pytest.mark.parametrize("order", [4, 5])
