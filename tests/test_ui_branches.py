@@ -176,3 +176,37 @@ def test_full_equation_overlay_streams_every_branch_and_marks_the_bp(one_to_one)
     for r in [r for r in _oracle() if r["settled"] and r["u_amp"] > 0.1][2::5]:
         near = (st > 0) & (np.abs(x - r["Omega1"]) < 2e-4 * w1)
         assert np.any(np.abs(u[near] - r["u_amp"]) <= 0.01 * r["u_amp"]), r["ratio"]
+
+
+def test_overlay_says_where_a_branch_stopped_and_why(monkeypatch):
+    """A curve cut short (the API's status "incomplete") is said on the page in the page's
+    symbols: which branch, where, and the reason the API gives -- not "done"."""
+    from types import SimpleNamespace
+
+    from bokeh.plotting import figure
+
+    from pendabsorb.presets import preset
+    from pendabsorb.ui import fullcurves
+    from pendabsorb.ui.fullcurves import FullCurves, Target
+
+    lam = np.linspace(2.50, 2.569, 5)
+    br = SimpleNamespace(lam=lam, phi_amp=np.full(5, 0.05), u_amp=np.full(5, 0.001), stable=np.ones(5, bool),
+                         labels=[(2, "fold")], n_steps=5, n_integrations=20, success=False)
+    branch = type("Branch", (), {"__len__": lambda self: 5})()  # an OrbitBranch's shape
+    branch.__dict__.update(vars(br))
+    why = "the step cap max_steps = 10000 was reached before the end of the range"
+
+    def fake(params, *, on_point=None, **kw):
+        for x in lam:
+            on_point(0, x, {"phi_amp": 0.05, "u_amp": 0.001, "stable": True})
+        return SimpleNamespace(status="incomplete", branches=[branch], branch_points=[],
+                               message=f"1 branch, 0 branch points; branch 0 stopped at Omega1 = 2.569: {why}")
+
+    monkeypatch.setattr(fullcurves, "resonance_orbits", fake)
+    p = preset("primary", "centered")
+    fc = FullCurves(figure(), lambda: Target(p, "centered", "Omega1", 2.50, 2.65), sync=True)
+    fc.compute()
+    assert fc.last["status"] == "partial"
+    assert f"branch 0 stopped at Ω₁ = 2.569: {why}" in fc.message.object
+    assert "Omega1" not in fc.message.object and "branch ended early" in fc.progress_text.object
+    fc.shutdown()
