@@ -138,24 +138,26 @@ def test_stress_case_peak_against_the_sweep_oracle():
     assert abs(gap4d - gap3) < 0.005 and abs(gap5) < 0.005
 
 
-@pytest.mark.parametrize("order", [4, 5])
-def test_higher_order_time_solution_converges_like_eps_n(order):
-    """The third-order test's set-up (tests/test_mst_order.py) at order N: fitted order >= N - 0.5."""
+@pytest.mark.parametrize("name,order", [("primary", 4), ("primary", 5), ("internal-2to1", 4)])
+def test_higher_order_time_solution_converges_like_eps_n(name, order):
+    """The third-order test's set-up (tests/test_mst_order.py) at order N: fitted order >= N - 0.5
+    (2:1: its detuning and coupling act on T1, so every order has solvability terms)."""
     from test_mst_order import EPSILONS, fitted_order, scaled_at
 
     from pendabsorb import simulate
+    from pendabsorb.presets import PRESETS
 
     errs = []
     for eps in EPSILONS:
-        p = scaled_at("primary", "centered", eps)
+        p = scaled_at(name, "centered", eps)
         w1, _ = p.omega_linear("centered")
         tr = simulate(p, model="centered", t_end=10 * 2 * np.pi / w1, points=1501, rtol=1e-12, atol=1e-14)
-        sol = solve(p, model="centered", resonance="primary", t=tr.t, order=order)
+        sol = solve(p, model="centered", resonance=PRESETS[name].resonance, t=tr.t, order=order)
         xi = (tr.u - p.u_s("centered")) / eps
         errs.append((np.max(np.abs(tr.phi / eps - sol.gamma)), np.max(np.abs(xi - sol.xi))))
     e = np.array(errs)
     og, ox = fitted_order(e[:, 0]), fitted_order(e[:, 1])
-    print(f"order {order}: gamma errors {e[:, 0]}, order {og:.2f}; xi errors {e[:, 1]}, order {ox:.2f}")
+    print(f"{name} order {order}: gamma errors {e[:, 0]}, order {og:.2f}; xi errors {e[:, 1]}, order {ox:.2f}")
     assert og >= order - 0.5 and ox >= order - 0.5, (e, og, ox)
 
 
