@@ -21,7 +21,7 @@ pytestmark = pytest.mark.ui
 
 pytest.importorskip("playwright.sync_api")
 
-from browser_support import _col, _mst_available, _text  # noqa: E402  (the fixtures come from conftest.py)
+from browser_support import ARTIFACTS, _col, _mst_available, _text  # noqa: E402  (the fixtures come from conftest.py)
 
 W1 = 2.5573423705088847  # ω1 of the centered internal-1to1 preset (tests/data/oracle_1to1.json)
 _N = "() => Bokeh.documents[0].get_model_by_name('full_points').data.x.length"
@@ -77,6 +77,8 @@ def test_one_to_one_branches_bp_and_the_full_equation_overlay(open_page, server)
     assert "BP" in texts and "fold" in texts
     msg = _text(page, ".full-msg")
     assert "branches" in msg and "branch point" in msg
+    page.locator(".full-msg").first.scroll_into_view_if_needed()
+    page.screenshot(path=str(ARTIFACTS / "dashboard_branches.png"))
     assert all(v for k, v in page.evaluate(_LEGEND).items() if k.startswith("full eqs"))
 
     # Cancel a second, denser run once its points stream: the points so far stay
