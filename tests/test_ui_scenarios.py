@@ -25,6 +25,9 @@ Steps of a scenario (preset P):
    the range, and the plots keep the last good values;
 8. the address copied right after a change opens, in a fresh page, the same state: every
    control and the plots' data.
+
+66 items (6 presets x 11 steps); 13 min at load average ~7 on the 2-core machine shared with
+other work (page loads of 10-25 s dominate), about 3.5 min for two presets at load ~6.
 """
 
 from __future__ import annotations
@@ -346,11 +349,13 @@ def step_sweep(L, name):
     finished = FINISHED
     L.choose("full-method", "settled up/down sweep")
     L.wait("() => window.__lab.byClass('ctl-full-points').value == 24")
-    _compute(L)
-    if name == "free":
+    if name == "free":  # the page already says why it computes nothing; pressing again keeps saying it
+        L.page.locator(".full-compute button").first.click()
+        L.settle()
         msg = L.text("full-msg")
         assert "nothing drives this motion" in msg and L.js(n_pts) == 0 and not RAW.search(msg), msg
         return
+    _compute(L)
     L.wait(f"() => ({n_pts})() >= 2 || ({finished})()")
     _cancel(L)
     L.wait(finished, timeout=90_000)
@@ -450,12 +455,14 @@ def step_bad_values(L, name):
         assert k in shown or L.page.locator(f".ctl-{k} label").first.inner_text() in shown, (k, shown)
         assert re.search(r"\d", shown) and not RAW.search(shown), (k, shown)
         assert L.run_sig() == sig, k  # the plots keep the last good values
-        box.fill(good)
-        box.press("Enter")
-        L.wait("() => window.__lab.text('error-box').length == 0", timeout=30_000)
+        box.press("Escape")  # back to the value in use (a refused value was never applied)
+        if L.text("error-box"):  # the page took the value and refused the set: type the good one back
+            box.fill(good)
+            box.press("Enter")
+            L.wait("() => window.__lab.text('error-box').length == 0", timeout=30_000)
         L.settle()
         assert box.input_value() == good, k
-        sig = L.run_sig()  # (the box shows 6 digits: typing them back may move the value in its 7th)
+        sig = L.run_sig()
 
 
 def step_round_trip(L, open_lab, name):
