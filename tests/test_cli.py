@@ -244,3 +244,24 @@ def test_parameter_json_has_no_float_noise_but_columns_keep_full_precision(tmp_p
     csv = tmp_path / "run.csv"
     assert main(["simulate", "--preset", "internal-2to1", "--t-end", "3", "--points", "7", "--out", str(csv)]) == 0
     assert np.array_equal(np.loadtxt(csv, delimiter=",", skiprows=1)[:, 1], ref.phi)
+
+
+def test_simulate_order_reaches_the_engine(tmp_path):
+    """``simulate --order 4`` writes the fourth-order solution the Python API gives (its accuracy is
+    proved in test_mst_higher_order), not the default third-order one; a bad order exits 2."""
+    from pendabsorb import perturbation
+    from pendabsorb.presets import preset
+
+    out = {}
+    for order in (3, 4):
+        f = tmp_path / f"o{order}.csv"
+        assert main(["simulate", "--preset", "primary", "--solution", "both", "--resonance", "primary",
+                     "--order", str(order), "--t-end", "20", "--points", "401", "--out", str(f)]) == 0
+        out[order] = np.genfromtxt(f, delimiter=",", names=True)
+    p = preset("primary", "centered")
+    api = perturbation.solve(p, model="centered", resonance="primary", t=out[4]["t"], order=4)
+    np.testing.assert_allclose(out[4]["phi_mst"], np.asarray(api.columns()["phi_mst"]), rtol=1e-9, atol=1e-12)
+    assert np.max(np.abs(out[4]["phi_mst"] - out[3]["phi_mst"])) > 1e-9
+    r = subprocess.run([sys.executable, "-m", "pendabsorb.cli", "simulate", "--preset", "primary", "--solution",
+                        "mst", "--order", "7", "--out", "-"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--order" in r.stderr and "Traceback" not in r.stderr

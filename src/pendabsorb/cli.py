@@ -183,9 +183,11 @@ def _cmd_simulate(args) -> int:
     meta = {"trajectory": traj.summary()}
     solution = getattr(args, "solution", "numerical")
     if solution in ("mst", "both"):
+        from .cli_mst import _ordering
         from .perturbation import solve as mst_solve
 
-        mst = mst_solve(params, model=model, resonance=args.resonance, t=traj.t)
+        mst = mst_solve(params, model=model, resonance=args.resonance, t=traj.t, order=args.order,
+                        ordering=_ordering(args.ordering))
         mst_cols = mst.columns()
         if solution == "mst":
             columns = {"t": columns["t"], **mst_cols}
@@ -262,6 +264,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--atol", type=float, default=1e-11)
     sp.add_argument("--solution", choices=("numerical", "mst", "both"), default="numerical")
     sp.add_argument("--resonance", default="none", help="resonance set of the MST solution")
+    from .cli_mst import _order_options
+
+    _order_options(sp)  # --order N, --ordering NAME=EXP (the same flags as resonance and modulation)
     sp.add_argument("--out", default="-", help="output .csv, .json or - (CSV on stdout)")
     sp.set_defaults(func=_cmd_simulate)
 
