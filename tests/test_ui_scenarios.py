@@ -26,7 +26,7 @@ Steps of a scenario (preset P):
 8. the address copied right after a change opens, in a fresh page, the same state: every
    control and the plots' data.
 
-66 items (6 presets x 11 steps); 13 min at load average ~7 on the 2-core machine shared with
+66 items (6 presets x 11 steps); 8 min at load average ~4.5 (13 min at ~7) on the 2-core machine shared with
 other work (page loads of 10-25 s dominate), about 3.5 min for two presets at load ~6.
 """
 
