@@ -141,13 +141,16 @@ def test_url_round_trip_restores_state(open_page):
     page.locator(".ctl-model select").select_option("printed")
     page.wait_for_function("() => window.__deepText().includes('as printed')", timeout=30_000)
     _wait_new_run(page, before)
-    url = page.url
+    # the address a user copies (Playwright's page.url can trail a history.pushState by an event)
+    url = page.evaluate("() => window.location.href")
     assert "eps=0.105" in url and "model=printed" in url
     phi = _col(page, "phi")
     other = open_page(url)
     assert other.locator(".ctl-model select").input_value() == "printed"
     assert float(other.locator(".ctl-eps input").first.input_value()) == pytest.approx(0.105)
-    np.testing.assert_allclose(_col(other, "phi"), phi, rtol=0, atol=1e-14)
+    # the address holds every number to 12 significant digits (no float noise in a shared link),
+    # so the reopened run may differ from the original in the last digits of the float32 columns
+    np.testing.assert_allclose(_col(other, "phi"), phi, rtol=1e-6, atol=1e-9)
 
 
 def test_downloads_are_well_formed(open_page):
@@ -202,15 +205,18 @@ def test_invalid_value_shows_error_and_page_stays_usable(open_page):
     page = open_page()
     phi = _col(page, "phi")
     box = page.locator(".ctl-eps input").first
+    # outside the control's own range: refused in the control, by name and range, never sent
     box.fill("0.9")
     box.press("Enter")
-    page.wait_for_function("() => window.__deepText().includes('Not applied')", timeout=30_000)
-    err = _text(page, ".error-box")
-    assert "eps" in err and "0.5" in err
+    page.wait_for_function("() => window.__deepText().includes('outside the allowed range')", timeout=30_000)
+    note = next(line for line in page.evaluate("() => window.__deepText()").splitlines()
+                if "outside the allowed range" in line)
+    assert "ε" in note and "0.9" in note and "0.5" in note and "0.1" in note
+    assert float(box.input_value()) != 0.9 or "stays" in note
     np.testing.assert_array_equal(_col(page, "phi"), phi)  # the last good plots stay
     box.fill("0.08")
     box.press("Enter")
-    page.wait_for_function("() => !window.__deepText().includes('Not applied')", timeout=30_000)
+    page.wait_for_function("() => !window.__deepText().includes('outside the allowed range')", timeout=30_000)
     _wait_idle(page)
     assert _col(page, "phi")[0] == pytest.approx(0.08 * 0.5)  # gamma0 = 0.5 in the default preset
 
