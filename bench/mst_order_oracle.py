@@ -16,9 +16,7 @@ Run: ``python bench/mst_order_oracle.py`` (a few minutes on one core).
 
 from __future__ import annotations
 
-import csv
 import datetime
-import json
 import subprocess
 import sys
 import time
@@ -90,15 +88,10 @@ def build() -> dict:
 
 
 def main(argv):
-    out = build()
-    path = ROOT / "tests" / "data" / "mst_order_c2.csv"
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(out["rows"][0]))
-        w.writeheader()
-        for r in out["rows"]:
-            w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-    path.with_suffix(".json").write_text(json.dumps(out["meta"], indent=2) + "\n")
-    print("wrote", path, file=sys.stderr)
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from make_oracle import write_oracle  # the sweep oracles' one file format
+
+    write_oracle(ROOT / "tests" / "data" / "mst_order_c2.csv", build())
 
 
 if __name__ == "__main__":

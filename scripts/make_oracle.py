@@ -92,17 +92,20 @@ def build(case: str) -> dict:
     return {"rows": rows, "meta": meta}
 
 
+def write_oracle(path: Path, out: dict) -> None:
+    """``out["rows"]`` as CSV at ``path`` (floats in full, ``repr``) and ``out["meta"]`` beside it as .json."""
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(out["rows"][0]))
+        w.writeheader()
+        for r in out["rows"]:
+            w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+    path.with_suffix(".json").write_text(json.dumps(out["meta"], indent=2) + "\n")
+    print("wrote", path, file=sys.stderr)
+
+
 def main(argv):
     for case in argv or list(CASES):
-        out = build(case)
-        path = ROOT / "tests" / "data" / f"oracle_{case}.csv"
-        with open(path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(out["rows"][0]))
-            w.writeheader()
-            for r in out["rows"]:
-                w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-        path.with_suffix(".json").write_text(json.dumps(out["meta"], indent=2) + "\n")
-        print("wrote", path, file=sys.stderr)
+        write_oracle(ROOT / "tests" / "data" / f"oracle_{case}.csv", build(case))
 
 
 if __name__ == "__main__":
