@@ -198,11 +198,11 @@ def test_caps_are_enforced_with_a_message(monkeypatch):
     assert "the 30 points so far are kept" in fc.message.object and "not allowed" not in fc.message.object
     assert fc.last["comparison"] is not None or "no multiple-scales curve" in fc.discrepancy.object
     monkeypatch.delenv("PENDABSORB_MAX_CONTINUATION_POINTS")
-    monkeypatch.setenv("PENDABSORB_MAX_SWEEP_POINTS", "5")
+    monkeypatch.setenv("PENDABSORB_MAX_SWEEP_POINTS", "10")
     fc.opts.method = "settled up/down sweep"
-    fc.opts.points = 6
+    fc.opts.points = 11
     fc.compute()
-    assert len(fc.points.data["x"]) == 0 and "at most 5 values per sweep direction" in fc.message.object
+    assert len(fc.points.data["x"]) == 0 and "at most 10 values per sweep direction" in fc.message.object
     monkeypatch.delenv("PENDABSORB_MAX_SWEEP_POINTS")
     monkeypatch.setenv("PENDABSORB_COMPUTE_BUDGET_S", "0.01")
     fc.opts.points = 40
@@ -436,3 +436,18 @@ def test_amplitude_curve_from_zero_starts_just_inside_the_range():
     assert "not allowed" not in fc.message.object
     assert np.all((x > 0) & (x <= 3 * p.a * (1 + 1e-9)))
     assert fc.last["target"] == page  # the page's problem: a later control change is compared with it
+
+
+def test_points_box_has_the_range_the_page_address_accepts():
+    """The continuation's points box, its label and the page address share one range: a value the box
+    takes is one the shared link can carry (500 was taken by the box, then refused by the link)."""
+    from pendabsorb.ui.state import FULL_NUMBERS
+
+    fc = FullCurves(figure(), _primary_target, sync=True)
+    lo, hi = FULL_NUMBERS["full_points"][1]
+    assert fc.opts.param.points.bounds == (lo, hi)
+    assert (fc.w_points.start, fc.w_points.end) == (lo, hi)
+    assert f"{lo} to {hi}" in fc.w_points.name
+    with pytest.raises(ValueError, match="points"):
+        fc.opts.points = 500
+    assert fc.opts.points != 500

@@ -105,7 +105,8 @@ class FullOptions(param.Parameterized):
                                 "periodic orbits: shooting + continuation, stability from the Floquet "
                                 "multipliers (unstable branches too); sweep: settle the motion at each value "
                                 "going up then down (only attractors: jumps and hysteresis)"))
-    points = param.Integer(default=DEFAULT_POINTS["orbits"], bounds=(2, None), softbounds=(10, 400), label="points",
+    # one range for the box, its label and the page address (ui/state.py FULL_NUMBERS["full_points"])
+    points = param.Integer(default=DEFAULT_POINTS["orbits"], bounds=(10, 400), label="points (10 to 400)",
                            doc=("target number of orbits along the branch (continuation; folds add more), or "
                                 "values per sweep direction"))
     periods = param.Integer(default=500, bounds=(1, None), softbounds=(10, 2000), label="section periods", doc=(
