@@ -199,6 +199,16 @@ def test_text_that_is_no_number_is_flagged_in_its_control_and_never_sent(open_pa
     _wait_idle(page)
     assert _col(page, "phi")[0] == pytest.approx(0.12 * 0.5)  # gamma0 = 0.5 in the default preset
     assert box.input_value() == "0.12"
+    # Omega1 is held to 12 digits and shown to 6: Enter on the text the box shows keeps the value
+    held = ("() => [...Bokeh.documents[0].all_models].find((m) => (m.css_classes || []).includes('ctl-Omega1'))"
+            ".value")
+    omega1 = page.evaluate(held)
+    om = page.locator(".ctl-Omega1 input").first
+    assert float(om.input_value()) != omega1  # the preset's tuned value has more digits than the box shows
+    om.fill(om.input_value())
+    om.press("Enter")
+    time.sleep(0.5)
+    assert page.evaluate(held) == omega1
 
 
 def test_invalid_value_shows_error_and_page_stays_usable(open_page):

@@ -61,6 +61,9 @@ export function render({ model, el }) {
   }
   const typed = () => {
     const text = box.value.trim()
+    // the box shows 6 significant digits of a value held to 12: the text it shows, typed back or
+    // left as it is, means "keep the value", not "round it to what is shown"
+    if (text === fmt(model.value)) { show(); return }
     const v = Number(text.replace(/^([+-]?\d*),(\d+)$/, "$1.$2"))  // a decimal comma too: "0,12"
     const kind = model.integer ? "whole number" : "number"
     const refuse = (why) => {
