@@ -8,12 +8,13 @@
   ``docker/warm.py`` as the RUN lines call them and ``docker/start.sh`` as CMD does -- run in a
   fresh venv, and the started server answers /liveness, the health check and the page.
 
-The venv is created with ``--system-site-packages`` so pip resolves the lock against wheels
-already on this machine instead of downloading ~300 MB; the lock must then match the installed
-versions exactly (checked below) and ``pip check`` must pass, so the pins that are "already
-satisfied" are the pins the image installs.  The package itself is really built and installed
-into the venv, and the test checks that the venv's copy is the one imported.
-Set ``PENDABSORB_DOCKER_TEST_ISOLATED=1`` to use an isolated venv (downloads everything).
+The venv is isolated, as the image's interpreter is: pip installs the lock from the registry
+(~300 MB, about a minute and a half here) and ``pip check`` must pass.  A base interpreter's own
+site-packages would make that check about the machine, not the image (a Debian python3 carries
+python3-gi without pycairo, which failed it on a fresh machine).  ``PENDABSORB_DOCKER_TEST_ISOLATED=0``
+creates it with ``--system-site-packages`` instead, to resolve pins against wheels already installed;
+the lock must then match the installed versions exactly (checked below).  The package itself is
+really built and installed into the venv, and the test checks that the venv's copy is the one imported.
 """
 
 import os
@@ -147,7 +148,9 @@ def test_image_steps_in_a_fresh_venv(tmp_path):
     assert not (ctx / "tests").exists()
 
     venv = tmp_path / "venv"
-    isolated = os.environ.get("PENDABSORB_DOCKER_TEST_ISOLATED") == "1"
+    # isolated by default, as the image's interpreter is: a system Python's own site-packages (Debian's
+    # python3-gi without pycairo, say) would fail install.sh's `pip check` for reasons not the image's
+    isolated = os.environ.get("PENDABSORB_DOCKER_TEST_ISOLATED", "1") == "1"
     subprocess.run([sys.executable, "-m", "venv", *([] if isolated else ["--system-site-packages"]), str(venv)],
                    check=True, timeout=120)
     py = venv / "bin" / "python"
