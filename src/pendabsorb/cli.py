@@ -11,13 +11,21 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import math
 import os
 import sys
 from collections.abc import Sequence
 
 from .errors import ParameterError
-from .parameters import MODELS, PHYSICAL_NAMES, SCALED_NAMES, Parameters, apply_overrides, export_dict, load_parameters
+from .parameters import (
+    MODELS,
+    PHYSICAL_NAMES,
+    SCALED_NAMES,
+    Parameters,
+    apply_overrides,
+    export_dict,
+    load_parameters,
+    tidy,
+)
 
 EXTENSIONS = ("pendabsorb.cli_mst", "pendabsorb.cli_orbits", "pendabsorb.cli_serve")
 
@@ -79,22 +87,6 @@ def _positive_int(name: str, value: int, lo: int, hi: int) -> int:
     if not (lo <= value <= hi):
         raise ParameterError(name, value, f"an integer in [{lo}, {hi}]")
     return value
-
-
-def tidy(obj, digits: int = 12):
-    """``obj`` with every float rounded to ``digits`` significant digits (nested dicts and lists).
-
-    For the parameter values written beside results: a preset's ``C1`` computed as
-    ``0.015000000000000003`` is written ``0.015`` (JSON writes the shortest repr of the rounded
-    value).  Data columns are never passed through this: they keep full precision.
-    """
-    if isinstance(obj, float):
-        return float(f"{obj:.{digits}g}") if math.isfinite(obj) else obj
-    if isinstance(obj, dict):
-        return {k: tidy(v, digits) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [tidy(v, digits) for v in obj]
-    return obj
 
 
 OUT_KINDS = (".csv", ".json")

@@ -494,3 +494,19 @@ def load_parameters(source: str | Mapping) -> tuple[Parameters, str | None]:
     if model is not None:
         _check_model(model)
     return Parameters(**block), model
+
+
+def tidy(obj, digits: int = 12):
+    """``obj`` with every float rounded to ``digits`` significant digits (nested dicts and lists).
+
+    For the parameter values written beside results: a preset's ``C1`` computed as
+    ``0.015000000000000003`` is written ``0.015`` (JSON writes the shortest repr of the rounded
+    value).  Data columns are never passed through this: they keep full precision.
+    """
+    if isinstance(obj, float):
+        return float(f"{obj:.{digits}g}") if math.isfinite(obj) else obj
+    if isinstance(obj, dict):
+        return {k: tidy(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [tidy(v, digits) for v in obj]
+    return obj

@@ -48,7 +48,7 @@ from panel.io.state import set_curdoc
 
 from .. import service as svc
 from ..errors import ParameterError
-from ..parameters import MODEL_NOTES, MODELS, export_dict
+from ..parameters import MODEL_NOTES, MODELS, export_dict, tidy
 from ..presets import PRESETS
 from ..presets import preset as make_preset
 from ..serve import die_with_parent
@@ -1204,7 +1204,7 @@ class App(pn.viewable.Viewer):
         significant digits (``C1 = 0.015``, not the ``0.015000000000000003`` of ε² ĉ₁ I)."""
         if self.params is None:
             raise ParameterError("parameters", None, "a valid parameter set")
-        return json.dumps(_rounded(export_dict(self.params, self.state.model)), indent=2)
+        return json.dumps(tidy(export_dict(self.params, self.state.model)), indent=2)
 
     def _json(self):
         return io.StringIO(self.json_text())
@@ -1581,17 +1581,6 @@ def _in_words(exc) -> str:
         return _param_words(exc)
     _log.warning("computation failed: %s: %s", type(exc).__name__, str(exc)[:200])
     return "the computation failed for these values (a numerical failure, reported in the server's log)"
-
-
-def _rounded(obj):
-    """``obj`` (JSON-able) with every float to 12 significant digits (:func:`~.state.short`)."""
-    if isinstance(obj, dict):
-        return {k: _rounded(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_rounded(v) for v in obj]
-    if isinstance(obj, float) and math.isfinite(obj):
-        return float(short(obj))
-    return obj
 
 
 def _html_table(head, rows) -> str:
