@@ -21,9 +21,9 @@ import time
 import numpy as np
 from distributed import Client, LocalCluster
 
-from pendabsorb.distributed import run_map
-from pendabsorb.presets import preset
-from pendabsorb.sweeps import SweepOptions
+from pendabsorb.dynamics.sweeps import SweepOptions
+from pendabsorb.model.presets import preset
+from pendabsorb.service.distributed import run_map
 
 
 def main(rounds: int = 5, nx: int = 40, ny: int = 50, chunk: int = 10):

@@ -7,7 +7,7 @@ output grid) is integrated by
 
 * ours: :func:`pendabsorb.simulate` (numba DOP853, compiled RHS), and
 * the baseline: ``scipy.integrate.solve_ivp(method="DOP853")`` on the plain-Python RHS
-  :func:`pendabsorb.models.rhs_python`;
+  :func:`pendabsorb.model.equations.rhs_python`;
 
 and it prints both wall times (best of several repeats), their ratio, both max errors against
 an rtol = 1e-13 reference (scipy, so the reference owes nothing to our code), the RHS counts,
@@ -36,8 +36,9 @@ import numpy as np
 from numba import njit
 from scipy.integrate import solve_ivp
 
-from pendabsorb import Parameters, models, simulate
+from pendabsorb import Parameters, simulate
 from pendabsorb.integrate import MAX_STEPS_DEFAULT, PHI_MAX, Y_MAX, _dop853_impl, guard_numba_cache, samples
+from pendabsorb.model import equations as models
 
 
 @njit(cache=True)

@@ -30,7 +30,8 @@ import time
 import numpy as np
 from numba import njit
 
-from pendabsorb import Parameters, models, simulate
+from pendabsorb import Parameters, simulate
+from pendabsorb.model import equations as models
 from pendabsorb.perturbation import resonance_curve, solve
 
 BEST = {}
@@ -371,7 +372,7 @@ def validity(n_per_branch=12):
     """The measurement behind ``steady.AMPLITUDE_RANGE``: MST steady states against periodic orbits
     of the full equations (shooting from the MST state) at the same Omega, pivot-pendulum preset,
     eps = 0.05, along the stable branches, points within 0.3 eps^2 of a fold left out."""
-    from pendabsorb.orbits import periodic_orbit
+    from pendabsorb.dynamics.orbits import periodic_orbit
     from pendabsorb.perturbation.cases import get_case
     from pendabsorb.perturbation.solution import evaluate, series_at
 
@@ -407,8 +408,8 @@ def validity(n_per_branch=12):
 def orders(derive_cases=()):
     """Orders 3, 4, 5 in one run: 400-point resonance curve and 5000-point time solution (warm,
     committed modules of centered/primary), ratios against order 3; optionally cold derivations."""
+    from pendabsorb.model.presets import preset
     from pendabsorb.perturbation.cases import get_case
-    from pendabsorb.presets import preset
 
     p = preset("primary", "centered", eps=0.05)
     base = {}
@@ -472,7 +473,7 @@ def main(argv):
           f"(target <= 50 ms)")
     all_branches()
     try:
-        from pendabsorb.orbits import resonance_rows
+        from pendabsorb.dynamics.orbits import resonance_rows
 
         w1 = p.omega_linear("centered")[0]
         lo, hi = w1 - 4 * p.eps**2, w1 + 4 * p.eps**2

@@ -3,7 +3,7 @@
 The primary preset (centered model, resonance ``primary``) at eps = 0.05 with the absorber
 damping held at the practical c2 = 0.05 (so c2_hat = c2/eps^2 = 20, physics.md section 7,
 "ordering stress").  Up and down sweeps of the full equations over Omega1 around the peak, each
-point settled by :func:`pendabsorb.sweeps.settle` with long settling (settle_tol 2e-6, at least
+point settled by :func:`pendabsorb.dynamics.sweeps.settle` with long settling (settle_tol 2e-6, at least
 200 forcing periods), the state carried from one value to the next as an experiment does, and
 a small kick (phi += 1e-4 rad, u += 1e-4 m) before each point so that a weakly unstable
 symmetric orbit cannot "settle" on round-off (the same procedure as the 1:1 and 2:1 oracles).
@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pendabsorb import models
-from pendabsorb.orbits import params_with
-from pendabsorb.presets import preset
-from pendabsorb.sweeps import SweepOptions, settle
+from pendabsorb.dynamics.orbits import params_with
+from pendabsorb.dynamics.sweeps import SweepOptions, settle
+from pendabsorb.model import equations as models
+from pendabsorb.model.presets import preset
 
 ROOT = Path(__file__).resolve().parents[1]
 KICK = (1e-4, 1e-4)

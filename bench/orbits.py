@@ -8,7 +8,7 @@ Second part, against the single-branch tracker of ``BASELINE_REV`` (its orbits.p
 into this process as ``pendabsorb._orbits_baseline``):
 
 * the 1:1 tuned absorber above threshold (the oracle's case): a whole curve with branch
-  switching (:func:`pendabsorb.orbits.resonance_orbits`) over the time of the old single branch
+  switching (:func:`pendabsorb.dynamics.orbits.resonance_orbits`) over the time of the old single branch
   on the same range (target <= 3x; CPU seconds, least of four interleaved runs, and RHS
   evaluations);
 * the narrow linear peak of issue 16 case c at ``--points 200``: steps of the new step control
@@ -31,11 +31,11 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from pendabsorb import models
-from pendabsorb.orbits import OrbitOptions, follow_orbits, resonance_orbits
-from pendabsorb.presets import preset
+from pendabsorb.dynamics.orbits import OrbitOptions, follow_orbits, resonance_orbits
+from pendabsorb.model import equations as models
+from pendabsorb.model.presets import preset
 
-BASELINE_REV = "4bc6042"  # the last single-branch tracker (pendabsorb.continuation with a fixed step scale)
+BASELINE_REV = "4bc6042"  # the last single-branch tracker (pendabsorb.dynamics.continuation with a fixed step scale)
 
 
 def scipy_shoot(p, model, x, T, rtol, atol, tol=1e-10, max_iter=20):
@@ -102,6 +102,10 @@ def load_baseline():
         return None
     path = Path(tempfile.mkdtemp()) / "orbits_baseline.py"
     path.write_text(src)
+    # the baseline imports its siblings from the flat package of its day: alias them to today's homes
+    for flat, home in (("models", "model.equations"), ("choices", "dynamics.choices"),
+                       ("continuation", "dynamics.continuation"), ("parameters", "model.parameters")):
+        sys.modules.setdefault(f"pendabsorb.{flat}", importlib.import_module(f"pendabsorb.{home}"))
     spec = importlib.util.spec_from_file_location("pendabsorb._orbits_baseline", path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod

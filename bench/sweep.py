@@ -1,6 +1,6 @@
 """Benchmark: an up+down settled sweep, compiled engine vs a loop of scipy ``solve_ivp`` calls.
 
-Both engines run the same algorithm (``pendabsorb.sweeps``): the same chunks of forcing periods,
+Both engines run the same algorithm (``pendabsorb.dynamics.sweeps``): the same chunks of forcing periods,
 the same stroboscopic settle criterion, the same tolerances; ``engine="scipy"`` integrates each
 chunk with ``solve_ivp(method="DOP853")`` on the plain-Python ``models.rhs_python``.  The scipy
 sweep is far too slow to run in full (minutes per point at light damping), so it is measured on
@@ -18,8 +18,8 @@ import time
 
 import numpy as np
 
-from pendabsorb.presets import preset
-from pendabsorb.sweeps import SweepOptions, settle, sweep
+from pendabsorb.dynamics.sweeps import SweepOptions, settle, sweep
+from pendabsorb.model.presets import preset
 
 
 def main(n_values: int = 25, n_scipy: int = 2):

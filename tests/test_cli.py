@@ -19,7 +19,7 @@ def run_cli(*args, check_rc=None):
 
 
 def test_presets_lists_every_preset(capsys):
-    from pendabsorb.presets import PRESETS
+    from pendabsorb.model.presets import PRESETS
 
     assert main(["presets"]) == 0
     out = capsys.readouterr().out
@@ -117,7 +117,7 @@ from hypothesis import strategies as st  # noqa: E402
 
 from pendabsorb.cli import parse_set  # noqa: E402
 from pendabsorb.errors import ParameterError  # noqa: E402
-from pendabsorb.parameters import PHYSICAL_NAMES, SCALED_NAMES, apply_overrides  # noqa: E402
+from pendabsorb.model.parameters import PHYSICAL_NAMES, SCALED_NAMES, apply_overrides  # noqa: E402
 
 
 @given(items=st.lists(st.text(alphabet=st.characters(codec="ascii"), max_size=12), max_size=4))
@@ -250,7 +250,7 @@ def test_simulate_order_reaches_the_engine(tmp_path):
     """``simulate --order 4`` writes the fourth-order solution the Python API gives (its accuracy is
     proved in test_mst_higher_order), not the default third-order one; a bad order exits 2."""
     from pendabsorb import perturbation
-    from pendabsorb.presets import preset
+    from pendabsorb.model.presets import preset
 
     out = {}
     for order in (3, 4):

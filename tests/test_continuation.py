@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from pendabsorb.continuation import ContinuationOptions, continuation, newton
+from pendabsorb.dynamics.continuation import ContinuationOptions, continuation, newton
 from pendabsorb.errors import ParameterError
 
 
@@ -109,7 +109,7 @@ def pitchfork(x, lam):
 
 
 def test_pitchfork_branch_point_located_and_switched():
-    from pendabsorb.continuation import branch_switch
+    from pendabsorb.dynamics.continuation import branch_switch
 
     opts = ContinuationOptions(ds=0.05, detect_branch_points=True)
     br = continuation(pitchfork, [0.0], -1.0, 1.0, opts, name="mu")
@@ -127,7 +127,7 @@ def test_pitchfork_branch_point_located_and_switched():
 
 
 def test_transcritical_branch_point_and_folds_are_not_branch_points():
-    from pendabsorb.continuation import branch_switch
+    from pendabsorb.dynamics.continuation import branch_switch
 
     def trans(x, lam):  # x = 0 and x = lam cross at lam = 0
         return np.array([lam * x[0] - x[0] ** 2])

@@ -7,13 +7,13 @@ import threading
 import numpy as np
 import pytest
 
+from pendabsorb.dynamics.sweeps import SweepOptions, settle
 from pendabsorb.errors import ParameterError
-from pendabsorb.presets import preset
-from pendabsorb.sweeps import SweepOptions, settle
+from pendabsorb.model.presets import preset
 
 distributed = pytest.importorskip("distributed")
 
-from pendabsorb.distributed import read_map, run_map  # noqa: E402
+from pendabsorb.service.distributed import read_map, run_map  # noqa: E402
 
 # heavily damped so that each point settles in ~100 periods (a few ms): the tests are about
 # the distribution, not the dynamics

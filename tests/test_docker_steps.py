@@ -142,7 +142,7 @@ def test_image_steps_in_a_fresh_venv(tmp_path):
     ctx = tmp_path / "ctx"
     ctx.mkdir()
     _copy_context(ctx)
-    for needed in ("pyproject.toml", "requirements.lock", "src/pendabsorb/serve.py", "app/app.py",
+    for needed in ("pyproject.toml", "requirements.lock", "src/pendabsorb/serving/__init__.py", "app/app.py",
                    "docker/install.sh", "docker/start.sh", "docker/warm.py", "docker/healthcheck.py"):
         assert (ctx / needed).exists(), f"the image would lack {needed}"
     assert not (ctx / "tests").exists()

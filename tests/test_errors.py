@@ -6,7 +6,7 @@ from concurrent.futures import ProcessPoolExecutor
 import pytest
 
 from pendabsorb.errors import ParameterError, PendabsorbError
-from pendabsorb.limits import BudgetExceeded, Limits
+from pendabsorb.service.limits import BudgetExceeded, Limits
 
 CASES = [
     lambda: PendabsorbError("something went wrong"),
@@ -45,9 +45,9 @@ def test_errors_round_trip_through_pickle(k):
 
 
 def test_every_error_class_is_covered():
-    import pendabsorb.limits  # noqa: F401 - defines BudgetExceeded
+    import pendabsorb.service.limits  # noqa: F401 - defines BudgetExceeded
 
-    ours = {c for c in _every_error_class() if c.__module__ in ("pendabsorb.errors", "pendabsorb.limits")}
+    ours = {c for c in _every_error_class() if c.__module__ in ("pendabsorb.errors", "pendabsorb.service.limits")}
     assert {type(c()) for c in CASES} >= ours
 
 

@@ -23,9 +23,9 @@ from hypothesis import strategies as st
 
 from pendabsorb import cli
 from pendabsorb.errors import ParameterError
-from pendabsorb.limits import BudgetExceeded, Deadline, Limits
-from pendabsorb.parameters import PHYSICAL_NAMES, SCALED_NAMES, Parameters, apply_overrides, load_parameters
-from pendabsorb.serve import options_from_env
+from pendabsorb.model.parameters import PHYSICAL_NAMES, SCALED_NAMES, Parameters, apply_overrides, load_parameters
+from pendabsorb.service.limits import BudgetExceeded, Deadline, Limits
+from pendabsorb.serving import options_from_env
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -17,10 +17,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from pendabsorb import ParameterError, Parameters, SimulationOptions, Trajectory, models, simulate
+from pendabsorb import ParameterError, Parameters, SimulationOptions, Trajectory, simulate
 from pendabsorb.integrate import STATUS_NAMES, integrate_raw
-from pendabsorb.parameters import MODELS, PHI_MAX
-from pendabsorb.presets import PRESETS
+from pendabsorb.model import equations as models
+from pendabsorb.model.parameters import MODELS, PHI_MAX
+from pendabsorb.model.presets import PRESETS
 
 
 def _scipy(params, model, t_eval, rtol, atol, **kw):

@@ -6,8 +6,8 @@ import subprocess
 import sys
 
 SRC = pathlib.Path(__file__).resolve().parents[1] / "src" / "pendabsorb"
-CORE = ["errors", "numba_cache", "limits", "choices", "parameters", "presets", "models", "symbolic", "integrate",
-        "perturbation", "continuation", "orbits", "sweeps"]
+CORE = ["errors", "numba_cache", "model", "integrate",
+        "perturbation", "dynamics"]
 FORBIDDEN = ("panel", "bokeh", "param", "dask", "distributed", "tornado")
 
 
@@ -59,8 +59,8 @@ def test_the_command_line_starts_without_numerical_code():
     """Building the parser (every command's start, ``pendabsorb serve`` too) loads neither numba
     nor the integrator; ``pendabsorb.simulate`` still resolves, on first use."""
     code = ("import sys\nfrom pendabsorb.cli import build_parser\nbuild_parser()\n"
-            "print(sorted(m for m in ('numba', 'pendabsorb.integrate', 'pendabsorb.orbits', 'pendabsorb.sweeps', "
-            "'scipy') if m in sys.modules))\n"
+            "print(sorted(m for m in ('numba', 'pendabsorb.integrate', 'pendabsorb.dynamics.orbits', "
+            "'pendabsorb.dynamics.sweeps', 'scipy') if m in sys.modules))\n"
             "import pendabsorb\nprint(pendabsorb.simulate.__module__, 'simulate' in dir(pendabsorb))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
     assert out[0] == "[]", out

@@ -253,7 +253,7 @@ def test_cli_prints_every_branch_and_the_diagram(tmp_path, capsys):
 
 
 def test_shared_continuation_locates_the_same_branch_points(curve11):
-    """pendabsorb.continuation (detect_branch_points) on the same tables: same BPs, labelled, no switching."""
+    """pendabsorb.dynamics.continuation (detect_branch_points) on the same tables: same BPs, labelled, no switching."""
     p, c = curve11
     s = resonance_curve(p, model="centered", resonance=RES11, vary="sigma1", start=-1.5, stop=0.0, points=200,
                         engine="shared")

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pendabsorb import ParameterError, Parameters, simulate
+from pendabsorb.model.presets import PRESETS
 from pendabsorb.perturbation import (
     RESONANCES,
     codegen,
@@ -20,7 +21,6 @@ from pendabsorb.perturbation import (
     solve,
     steady_states,
 )
-from pendabsorb.presets import PRESETS
 
 HATTED = ("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat", "gamma0", "dgamma0", "xi0", "dxi0")
 
@@ -246,7 +246,7 @@ def test_cli_resonance_and_modulation(tmp_path, capsys):
 
 
 def test_compiled_continuation_matches_shared_continuation():
-    """The numba predictor-corrector and pendabsorb.continuation trace the same branch and folds."""
+    """The numba predictor-corrector and pendabsorb.dynamics.continuation trace the same branch and folds."""
     p = scaled_preset("primary", 0.05, f_hat=2.0)
     kw = dict(model="centered", resonance="primary", vary="sigma1", start=-5, stop=5, points=200)
     a = resonance_curve(p, engine="compiled", **kw)

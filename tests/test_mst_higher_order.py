@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from pendabsorb import ParameterError
+from pendabsorb.model.presets import preset
 from pendabsorb.perturbation import cases, derive, modulation_equations, resonance_curve, solve
 from pendabsorb.perturbation.cases import DEFAULT_ORDERING, get_case, module_name, normalize_ordering
 from pendabsorb.perturbation.derive import s_add
-from pendabsorb.presets import preset
 
 DATA = Path(__file__).parent / "data"
 
@@ -145,7 +145,7 @@ def test_higher_order_time_solution_converges_like_eps_n(name, order):
     from test_mst_order import EPSILONS, fitted_order, scaled_at
 
     from pendabsorb import simulate
-    from pendabsorb.presets import PRESETS
+    from pendabsorb.model.presets import PRESETS
 
     errs = []
     for eps in EPSILONS:

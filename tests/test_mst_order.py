@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from pendabsorb import Parameters, simulate
+from pendabsorb.model.presets import PRESETS
 from pendabsorb.perturbation import solve
-from pendabsorb.presets import PRESETS
 
 EPSILONS = (0.1, 0.05, 0.025)
 HATTED = ("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat", "gamma0", "dgamma0", "xi0", "dxi0")

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from pendabsorb import Parameters, simulate
+from pendabsorb.model.presets import PRESETS
 from pendabsorb.perturbation import steady_states
-from pendabsorb.presets import PRESETS
 
 HATTED = ("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat", "gamma0", "dgamma0", "xi0", "dxi0")
 SIGMAS = (-3.0, -1.0, 0.0, 0.29, 1.0, 3.0)  # 0.29: inside the primary preset's bistable window

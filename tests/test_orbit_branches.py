@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pendabsorb import orbits
-from pendabsorb.orbits import follow_orbits, params_with, periodic_orbit, resonance_orbits
-from pendabsorb.presets import preset
+from pendabsorb.dynamics import orbits
+from pendabsorb.dynamics.orbits import follow_orbits, params_with, periodic_orbit, resonance_orbits
+from pendabsorb.model.presets import preset
 
 DATA = Path(__file__).parent / "data"
 
@@ -189,8 +189,8 @@ def test_params_with_range():
 def test_branch_zero_keeps_the_half_period_symmetry_and_the_switched_branch_breaks_it(one_to_one):
     # (phi, u)(t) -> (-phi, u)(t + T/2): x(T/2) = S x(0), S = diag(-1, -1, 1, 1), on the
     # absorber-at-rest branch; not on the absorber-active one
-    from pendabsorb import models
     from pendabsorb.integrate import integrate_raw
+    from pendabsorb.model import equations as models
 
     p, w1, c = one_to_one
     S = np.array([-1.0, -1.0, 1.0, 1.0])

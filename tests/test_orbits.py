@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from pendabsorb import Parameters, models
-from pendabsorb import symbolic as S
+from pendabsorb import Parameters
+from pendabsorb.model import equations as models
+from pendabsorb.model import symbolic as S
 
 PARAMS = Parameters(C1=0.3, C2=0.2, F=0.5, Omega=2.3, Omega1=3.1, a=0.05, b=0.07, k2=3.0)
 
@@ -75,8 +76,7 @@ import math  # noqa: E402
 
 from scipy.integrate import solve_ivp  # noqa: E402
 
-from pendabsorb.errors import ParameterError  # noqa: E402
-from pendabsorb.orbits import (  # noqa: E402
+from pendabsorb.dynamics.orbits import (  # noqa: E402
     OrbitOptions,
     follow_orbits,
     follow_period_doubled,
@@ -86,7 +86,8 @@ from pendabsorb.orbits import (  # noqa: E402
     periodic_orbit,
     resonance_rows,
 )
-from pendabsorb.presets import preset  # noqa: E402
+from pendabsorb.errors import ParameterError  # noqa: E402
+from pendabsorb.model.presets import preset  # noqa: E402
 
 
 def _exact_linear_phi(p: Parameters, w: float):
@@ -247,7 +248,7 @@ def _mst_available():
 @pytest.mark.parametrize("name,resonance", [("primary", "primary"), ("internal-1to1", "primary,internal-1to1"),
                                             ("internal-2to1", "primary,internal-2to1")])
 def test_full_equations_agree_with_multiple_scales_at_eps_005(name, resonance):
-    from pendabsorb.orbits import compare_resonance
+    from pendabsorb.dynamics.orbits import compare_resonance
 
     p = preset(name, "centered", eps=0.05)
     w1 = p.Omega1
@@ -275,7 +276,7 @@ def test_full_equations_agree_with_multiple_scales_at_eps_005(name, resonance):
 def test_eps_branch_holds_the_hatted_values():
     # linear model at exact resonance: |phi| = f/(c1 w) = eps f_hat'/(c1_hat' w), so with the
     # hatted values held (scaled entry) the amplitude is exactly proportional to eps
-    from pendabsorb.orbits import params_with
+    from pendabsorb.dynamics.orbits import params_with
 
     p = preset("primary", "linear", eps=0.05)
     br = follow_orbits(p, model="linear", vary="eps", start=0.05, stop=0.15, points=20)

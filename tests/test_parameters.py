@@ -9,8 +9,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pendabsorb import ParameterError, Parameters
-from pendabsorb.parameters import PHYSICAL_NAMES, SCALED_NAMES, SCALED_TWIN, export_dict, load_parameters, static_sag
-from pendabsorb.presets import PRESETS
+from pendabsorb.model.parameters import (
+    PHYSICAL_NAMES,
+    SCALED_NAMES,
+    SCALED_TWIN,
+    export_dict,
+    load_parameters,
+    static_sag,
+)
+from pendabsorb.model.presets import PRESETS
 
 finite = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False)
 scaled_values = st.fixed_dictionaries({n: st.floats(min_value=0, max_value=5) for n in ("c1_hat", "c2_hat", "f_hat",

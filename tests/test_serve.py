@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
 import serving  # noqa: E402
 
 from pendabsorb.errors import ParameterError  # noqa: E402
-from pendabsorb.serve import ServeOptions, SessionGauge, options_from_env  # noqa: E402
+from pendabsorb.serving import ServeOptions, SessionGauge, options_from_env  # noqa: E402
 
 
 # ---- options and environment (no server) -----------------------------------------------------
@@ -221,7 +221,7 @@ def _run_gc_scenario(scenario):
 
     from tornado.ioloop import IOLoop
 
-    from pendabsorb import serve as S
+    from pendabsorb import serving as S
 
     try:
         IOLoop.current().run_sync(scenario, timeout=10)
@@ -238,7 +238,7 @@ def test_sessions_are_frozen_out_of_the_collector_and_closed_ones_collected():
     import gc
     import weakref
 
-    from pendabsorb import serve as S
+    from pendabsorb import serving as S
 
     class Node:  # a cycle the reference counts alone never free
         pass
@@ -267,7 +267,7 @@ def test_heap_is_trimmed_off_the_event_loop_while_sessions_are_open(monkeypatch)
     import asyncio
     import threading
 
-    from pendabsorb import serve as S
+    from pendabsorb import serving as S
 
     calls = []
     monkeypatch.setattr(S, "_malloc_trim", lambda: calls.append(threading.current_thread().name))

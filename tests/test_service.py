@@ -13,8 +13,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from pendabsorb import ParameterError, Parameters
-from pendabsorb import models as M
 from pendabsorb import service as svc
+from pendabsorb.model import equations as M
 
 
 def _locked_reference(p, model, t):

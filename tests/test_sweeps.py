@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from pendabsorb import Parameters
+from pendabsorb.dynamics.orbits import follow_orbits, periodic_orbit
+from pendabsorb.dynamics.sweeps import SweepOptions, poincare, settle, spectrum, sweep, trajectory_spectrum
 from pendabsorb.errors import ParameterError
-from pendabsorb.orbits import follow_orbits, periodic_orbit
-from pendabsorb.presets import preset
-from pendabsorb.sweeps import SweepOptions, poincare, settle, spectrum, sweep, trajectory_spectrum
+from pendabsorb.model.presets import preset
 
 
 @pytest.fixture(scope="module")
@@ -175,7 +175,7 @@ def test_cli_poincare_spectrum_and_1d_sweep(tmp_path, capsys):
 
 
 def test_resonance_rows_sweep_method():
-    from pendabsorb.orbits import resonance_rows
+    from pendabsorb.dynamics.orbits import resonance_rows
 
     p = preset("primary", "centered", eps=0.1).with_values(c1_hat=20.0, c2_hat=20.0)
     rows = resonance_rows(p, model="centered", vary="Omega1", start=0.98 * p.Omega1, stop=1.02 * p.Omega1, points=3,

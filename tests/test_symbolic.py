@@ -5,8 +5,8 @@ import pytest
 import sympy as sp
 
 from pendabsorb import Parameters
-from pendabsorb import models as mo
-from pendabsorb import symbolic as S
+from pendabsorb.model import equations as mo
+from pendabsorb.model import symbolic as S
 
 
 def _series_in_phi(expr, order=4):

@@ -185,7 +185,7 @@ def test_overlay_says_where_a_branch_stopped_and_why(monkeypatch):
 
     from bokeh.plotting import figure
 
-    from pendabsorb.presets import preset
+    from pendabsorb.model.presets import preset
     from pendabsorb.ui import fullcurves
     from pendabsorb.ui.fullcurves import FullCurves, Target
 

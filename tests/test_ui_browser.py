@@ -156,7 +156,7 @@ def test_url_round_trip_restores_state(open_page):
 def test_downloads_are_well_formed(open_page):
     from PIL import Image
 
-    from pendabsorb.parameters import load_parameters
+    from pendabsorb.model.parameters import load_parameters
 
     page = open_page()
 

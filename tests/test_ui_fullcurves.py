@@ -1,8 +1,8 @@
 """The dashboard's full-equation overlay and Poincaré/spectrum card, driven without a server.
 
-Known answers: the streamed points against :func:`pendabsorb.orbits.follow_orbits` called directly
+Known answers: the streamed points against :func:`pendabsorb.dynamics.orbits.follow_orbits` called directly
 on the same problem; the range against the MST curve on the page; a periodic orbit found by
-shooting (:func:`pendabsorb.orbits.periodic_orbit`) whose section must be one point and whose
+shooting (:func:`pendabsorb.dynamics.orbits.periodic_orbit`) whose section must be one point and whose
 spectrum must peak at the forcing frequency; synthetic sections of known kind.  Threaded runs
 use a stand-in document whose ``add_next_tick_callback`` queues callbacks for the test to run
 (the document thread), optionally holding the worker at its first post until released, so
@@ -21,8 +21,8 @@ import pytest
 from bokeh.plotting import figure
 
 from pendabsorb import Parameters
+from pendabsorb.dynamics.orbits import follow_orbits, periodic_orbit
 from pendabsorb.integrate import simulate
-from pendabsorb.orbits import follow_orbits, periodic_orbit
 from pendabsorb.ui import App
 from pendabsorb.ui.fullcurves import FullCurves, Target, classify_section
 

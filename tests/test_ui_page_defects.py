@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from bokeh.document import Document
 
-from pendabsorb.presets import PRESETS
+from pendabsorb.model.presets import PRESETS
 from pendabsorb.ui import App
 from pendabsorb.ui.state import LabState, parse_url
 
@@ -278,7 +278,7 @@ def test_preset_texts_say_what_the_computation_shows():
     """"primary" said the curve bends (softening) while the MST, the Floquet orbits and the CLI
     put its fold above omega1; "free" promised an energy the page does not show."""
     from pendabsorb import service as svc
-    from pendabsorb.presets import preset
+    from pendabsorb.model.presets import preset
 
     text = PRESETS["primary"].description
     if svc.perturbation_engine() is not None:

@@ -40,7 +40,7 @@ import numpy as np
 import pytest
 from browser_support import BELOW, READY, new_page
 
-from pendabsorb.presets import PRESETS
+from pendabsorb.model.presets import PRESETS
 
 pytestmark = pytest.mark.ui
 

@@ -17,8 +17,8 @@ from PIL import Image
 
 from pendabsorb import Parameters
 from pendabsorb import service as svc
-from pendabsorb.parameters import load_parameters
-from pendabsorb.presets import PRESETS
+from pendabsorb.model.parameters import load_parameters
+from pendabsorb.model.presets import PRESETS
 from pendabsorb.ui import App, LabState
 
 

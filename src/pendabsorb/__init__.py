@@ -14,7 +14,7 @@ from .numba_cache import ensure_writable_cache
 ensure_writable_cache()
 
 from .errors import ParameterError, PendabsorbError  # noqa: E402
-from .parameters import MODEL_NOTES, MODELS, Parameters, Reduced, Scaled  # noqa: E402
+from .model.parameters import MODEL_NOTES, MODELS, Parameters, Reduced, Scaled  # noqa: E402
 
 _LAZY = {"SimulationOptions": "integrate", "Trajectory": "integrate", "simulate": "integrate"}
 

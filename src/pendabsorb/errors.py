@@ -4,7 +4,7 @@ Every error a user can cause by bad input is a :class:`ParameterError`, a
 ``ValueError`` subclass whose message names the offending parameter and the
 allowed range, so the CLI and the dashboard can show it verbatim.
 
-Every class here (and every subclass, such as :class:`pendabsorb.limits.BudgetExceeded`)
+Every class here (and every subclass, such as :class:`pendabsorb.service.limits.BudgetExceeded`)
 survives ``pickle`` with its message and fields intact, so an error raised in a helper process
 (a ``ProcessPoolExecutor``, a Dask worker) reaches the caller as itself.  Python's default
 ``Exception`` pickling re-calls ``__init__`` with the message alone, which for a class with

@@ -17,7 +17,7 @@ from functools import cache
 import numpy as np
 
 from ..errors import ParameterError
-from ..parameters import Parameters
+from ..model.parameters import Parameters
 from . import sets
 
 MST_MODELS = ("printed", "centered", "exact")

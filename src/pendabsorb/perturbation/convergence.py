@@ -6,7 +6,7 @@ For one parameter set, each order N of :data:`cases.ORDERS` gives
   (``pendabsorb.simulate`` at tight tolerance, same model and initial state) over the window,
   in phi (rad) and u (m), and relative to the full response's size;
 * the **steady amplitude**: the settled half peak-to-peak of phi of the full equations
-  (:func:`pendabsorb.sweeps.settle` from the same initial state) against the nearest *stable*
+  (:func:`pendabsorb.dynamics.sweeps.settle` from the same initial state) against the nearest *stable*
   fixed point of the N-th order modulation equations.
 
 The full equations are integrated once and shared by every order.
@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ParameterError
-from ..parameters import Parameters
+from ..model.parameters import Parameters
 from .cases import check_order, get_case
 
 
@@ -123,7 +123,7 @@ def convergence(params: Parameters, model: str = "centered", resonance: str = "p
     u_max = float(np.max(np.abs(tr.u - us))) or 1.0
     full_amp, settled = math.nan, False
     if steady:
-        from ..sweeps import SweepOptions, settle
+        from ..dynamics.sweeps import SweepOptions, settle
 
         st = settle(params, model=model, options=SweepOptions(settle_tol=2e-6, min_periods=200, max_periods=100_000))
         full_amp, settled = float(st.get("phi_amp", math.nan)), bool(st["settled"])

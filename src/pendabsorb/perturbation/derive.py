@@ -32,7 +32,7 @@ from functools import cache
 
 import sympy as sp
 
-from .. import symbolic as S
+from ..model import symbolic as S
 from . import sets
 
 eps = sp.Symbol("epsilon", positive=True)

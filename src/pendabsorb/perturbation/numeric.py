@@ -870,7 +870,7 @@ def common_period(x, la, serc, mono, freq, w, qmax):
 
 
 MAX_DENOMINATOR = 12
-"""Largest denominator of a frequency ratio taken as rational (as :func:`pendabsorb.sweeps.strobe_period`)."""
+"""Largest denominator of a frequency ratio taken as rational (as :func:`pendabsorb.dynamics.sweeps.strobe_period`)."""
 LONG_WINDOW = 12
 """Periods of the slowest generator read when the drive frequencies are not commensurate."""
 

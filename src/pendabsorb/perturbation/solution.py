@@ -9,7 +9,7 @@ from functools import cache
 import numpy as np
 
 from ..errors import ParameterError
-from ..parameters import Parameters
+from ..model.parameters import Parameters
 from . import numeric as N
 from .cases import Case, get_case
 

@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import continuation as C
+from ..dynamics import continuation as C
 from ..errors import ParameterError
-from ..parameters import Parameters
+from ..model.parameters import Parameters
 from . import numeric as N
 from .cases import Case, get_case
 from .solution import SMALL_DIVISOR_TOL, Evaluated, evaluate, validity_warnings
@@ -446,7 +446,7 @@ def resonance_curve(params: Parameters, *, model: str = "centered", resonance: s
     ----------
     engine : {"compiled", "shared"}
         ``compiled`` (default): the same Keller predictor-corrector as
-        :mod:`pendabsorb.continuation`, compiled with numba over the tabulated coefficients
+        :mod:`pendabsorb.dynamics.continuation`, compiled with numba over the tabulated coefficients
         (a 400-point curve in milliseconds); ``shared``: the shared Python continuation itself
         (folds and branch points located by its secant iterations, no switching) -- slower,
         used to cross-check.

@@ -11,7 +11,7 @@ import time
 
 def warmup(verbose: bool = False) -> float:
     """Run a tiny time solution, steady-state search and resonance curve; returns seconds spent."""
-    from ..parameters import Parameters
+    from ..model.parameters import Parameters
     from . import resonance_curve, solve, steady_states
 
     t0 = time.perf_counter()

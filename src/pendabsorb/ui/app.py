@@ -48,10 +48,10 @@ from panel.io.state import set_curdoc
 
 from .. import service as svc
 from ..errors import ParameterError
-from ..parameters import MODEL_NOTES, MODELS, export_dict, tidy
-from ..presets import PRESETS
-from ..presets import preset as make_preset
-from ..serve import die_with_parent
+from ..model.parameters import MODEL_NOTES, MODELS, export_dict, tidy
+from ..model.presets import PRESETS
+from ..model.presets import preset as make_preset
+from ..serving import die_with_parent
 from . import bokeh_patches
 from . import widgets as undebounced
 from .fullcurves import FullCurves, Target

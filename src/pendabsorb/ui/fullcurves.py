@@ -7,8 +7,8 @@ Overlay (issue 5, item 7)
     On **Compute**, the full equations are solved over the same parameter and range as the
     multiple-scales (MST) curve currently shown: periodic orbits by shooting and pseudo-arclength
     continuation with Floquet stability, every branch switched onto at its branch points
-    (:func:`pendabsorb.orbits.resonance_orbits`, default; each point carries its branch number), or a
-    settled up/down sweep (:func:`pendabsorb.sweeps.sweep`, one value at a time so each point
+    (:func:`pendabsorb.dynamics.orbits.resonance_orbits`, default; each point carries its branch number), or a
+    settled up/down sweep (:func:`pendabsorb.dynamics.sweeps.sweep`, one value at a time so each point
     streams).  The work runs in the component's own worker thread; every accepted point is queued
     and streamed (``ColumnDataSource.stream``) onto the resonance figure on the document's next
     tick (``doc.add_next_tick_callback``, the one Document method safe from another thread).
@@ -17,15 +17,15 @@ Overlay (issue 5, item 7)
     callback checks (the continuation stops at the next point and keeps the branch so far).  A
     control change that changes the curve's parameters cancels the run and clears the overlay;
     a generation counter drops whatever a superseded run still delivers.  The operator's caps
-    (:mod:`pendabsorb.limits`: continuation steps, sweep values, compute budget) are enforced
-    with a message in the page.  When the run ends, :func:`pendabsorb.orbits.compare_with_mst`
+    (:mod:`pendabsorb.service.limits`: continuation steps, sweep values, compute budget) are enforced
+    with a message in the page.  When the run ends, :func:`pendabsorb.dynamics.orbits.compare_with_mst`
     measures the gap to the MST branches (one line under the plot).
 
 Poincaré / spectrum
     Whenever the trajectory is recomputed (and when the section's controls change): the
     stroboscopic section ``x(kT)`` (``T`` the forcing period) of the trajectory from the run's
-    initial state (:func:`pendabsorb.sweeps.poincare`, ``periods`` and ``skip`` controls), and the
-    Hann-windowed amplitude spectrum of the run's φ(t) and u(t) (:func:`pendabsorb.sweeps.spectrum`)
+    initial state (:func:`pendabsorb.dynamics.sweeps.poincare`, ``periods`` and ``skip`` controls), and the
+    Hann-windowed amplitude spectrum of the run's φ(t) and u(t) (:func:`pendabsorb.dynamics.sweeps.spectrum`)
     with the forcing and linear natural frequencies marked.  The section is classified in words
     (periodic with period qT, transient still decaying, or quasi-periodic).
 
@@ -49,10 +49,10 @@ from bokeh.document import Document
 from bokeh.models import ColumnDataSource, LabelSet, LegendItem, Range1d, Span
 from panel.io.state import set_curdoc
 
-from .. import limits
+from ..dynamics.orbits import compare_with_mst, resonance_orbits
+from ..dynamics.sweeps import SweepOptions, poincare, spectrum, strobe_period, sweep
 from ..errors import ParameterError
-from ..orbits import compare_with_mst, resonance_orbits
-from ..sweeps import SweepOptions, poincare, spectrum, strobe_period, sweep
+from ..service import limits
 from . import widgets as undebounced
 from .ticks import Once
 from .views import _fig, lean

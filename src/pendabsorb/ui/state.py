@@ -1,11 +1,11 @@
 """The dashboard's control state: param-declared, with units, soft ranges, steps and docs.
 
 :class:`LabState` holds every control of the page (nothing of Bokeh); :meth:`LabState.to_parameters`
-is the ONE place where the controls become a :class:`~pendabsorb.parameters.Parameters`, and
+is the ONE place where the controls become a :class:`~pendabsorb.model.parameters.Parameters`, and
 :meth:`LabState.values_from` the one place where a parameter set becomes control values.
 
 Numeric parameters carry only *soft* bounds (the slider's range): a typed value outside them is
-passed on, and :class:`~pendabsorb.parameters.Parameters` decides -- so a bad value produces the
+passed on, and :class:`~pendabsorb.model.parameters.Parameters` decides -- so a bad value produces the
 core's own :class:`~pendabsorb.errors.ParameterError` message in the page.
 """
 
@@ -18,8 +18,8 @@ from urllib.parse import parse_qsl, urlencode
 
 import param
 
-from ..parameters import DESCRIPTIONS, MODEL_NOTES, MODELS, UNITS, Parameters
-from ..presets import PRESETS
+from ..model.parameters import DESCRIPTIONS, MODEL_NOTES, MODELS, UNITS, Parameters
+from ..model.presets import PRESETS
 from ..service import RunRequest, resonance_names
 
 # physical values shared by both entry forms
@@ -81,7 +81,7 @@ def page_range(name: str) -> tuple[float, float]:
     """``(lo, hi)`` a control accepts; ``t_end`` and ``points`` within this server's caps too."""
     lo, hi = LIMITS[name]
     if name in ("t_end", "points"):
-        from .. import limits
+        from ..service import limits
 
         cap = limits.current().max_t_end if name == "t_end" else limits.current().max_points
         hi = type(hi)(min(hi, cap))

@@ -28,7 +28,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 MODELS = ("printed", "centered", "exact", "linear")
 """Equation sets: Eqs. (6)-(7) as printed; the paper's centred reading; Lagrange exact;

@@ -1,7 +1,7 @@
 """Generic pseudo-arclength continuation of the solutions of ``R(x, lam) = 0``.
 
 Shared by the multiple-scales steady states (``perturbation``) and the periodic orbits of the
-full equations (:mod:`pendabsorb.orbits`).  The algorithm is Keller's pseudo-arclength method:
+full equations (:mod:`pendabsorb.dynamics.orbits`).  The algorithm is Keller's pseudo-arclength method:
 
 * predictor: ``z_p = z_k + ds t_k`` along the unit tangent ``t_k`` of ``z = (x, lam)``;
 * corrector: Newton on ``[R(z); t_k . (z - z_k) - ds] = 0`` (the bordered system stays
@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 __all__ = ["ContinuationOptions", "Branch", "continuation", "newton", "branch_switch"]
 

@@ -1,6 +1,6 @@
 """``pendabsorb serve``: start the dashboard server (registered into :mod:`pendabsorb.cli`).
 
-Flags override the ``PENDABSORB_*`` environment (see :mod:`pendabsorb.serve`); a flag left
+Flags override the ``PENDABSORB_*`` environment (see :mod:`pendabsorb.serving`); a flag left
 unset keeps the variable's value or the classroom default.  Panel is imported only when the
 server actually starts, so ``pendabsorb --help`` stays fast.
 """
@@ -13,7 +13,7 @@ import sys
 
 
 def _cmd_serve(args) -> int:
-    from . import serve as srv
+    from .. import serving as srv
 
     opts = srv.options_from_env(
         app=args.app, address=args.address, port=args.port,

@@ -33,7 +33,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 ENV_PREFIX = "PENDABSORB_"
 

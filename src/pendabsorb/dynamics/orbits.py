@@ -48,12 +48,12 @@ from fractions import Fraction
 
 import numpy as np
 
-from . import models
+from ..errors import ParameterError
+from ..integrate import integrate_raw
+from ..model import equations as models
+from ..model.parameters import SCALED_TWIN, Parameters, _check_model
 from .choices import VARY
 from .continuation import Branch, ContinuationOptions, newton
-from .errors import ParameterError
-from .integrate import integrate_raw
-from .parameters import SCALED_TWIN, Parameters, _check_model
 
 __all__ = [
     "VARY", "params_with", "OrbitOptions", "PeriodicOrbit", "OrbitBranch", "forcing_period", "linear_response",
@@ -1339,7 +1339,7 @@ def follow_period_doubled(branch: OrbitBranch, index: int | None = None, *, stop
     sought at ``lam_pd +- offset * span`` by shooting on ``2T`` from the PD orbit perturbed
     along the eigenvector of the multiplier -1 (phi perturbations 0.01, 0.05, 0.2 rad, both
     signs), and failing that from the state where the perturbed orbit, or the motion from
-    rest with ``phi = 0.05``, settles (:func:`pendabsorb.sweeps.settle`; after a subcritical
+    rest with ``phi = 0.05``, settles (:func:`pendabsorb.dynamics.sweeps.settle`; after a subcritical
     PD the motion jumps to a distant period-2T orbit).  It is continued towards ``stop``
     (default: the end of ``branch`` on the side where it was found).
 
@@ -1434,7 +1434,7 @@ def resonance_rows(params: Parameters, *, model: str = "centered", vary: str = "
         (``fold``, ``BP``, ``period-doubling``, ``neimark-sacker``); rows thinned to about
         ``points`` per branch.  Use :func:`resonance_orbits` for the status and message.
         ``sweep``: an up sweep (``branch`` 0) and a down sweep (``branch`` 1) of ``points`` values
-        each, settled by the stroboscopic-map criterion of :mod:`pendabsorb.sweeps`; ``stable``
+        each, settled by the stroboscopic-map criterion of :mod:`pendabsorb.dynamics.sweeps`; ``stable``
         is True where the sweep settled, ``multipliers`` is empty.
 
     Returns
@@ -1561,10 +1561,10 @@ def compare_resonance(params: Parameters, *, model: str = "centered", resonance:
         "max_rel_gap": worst over branches}``.
     """
     try:
-        from .perturbation import resonance_curve
+        from ..perturbation import resonance_curve
     except ImportError:  # pragma: no cover - engine absent
         try:
-            from .perturbation.steady import resonance_curve
+            from ..perturbation.steady import resonance_curve
         except ImportError as exc:
             raise ParameterError("resonance", resonance, "an installed perturbation engine",
                                  "pendabsorb.perturbation.resonance_curve is not available") from exc

@@ -17,8 +17,8 @@ import sys
 
 import numpy as np
 
-from .cli import _open_out, _positive_int, add_parameter_options, check_out, resolve_parameters, write_table
-from .errors import ParameterError
+from ..errors import ParameterError
+from . import _open_out, _positive_int, add_parameter_options, check_out, resolve_parameters, write_table
 
 
 def _grid(name: str, lo: float, hi: float, n: int) -> np.ndarray:
@@ -29,7 +29,7 @@ def _grid(name: str, lo: float, hi: float, n: int) -> np.ndarray:
 
 
 def _sweep_options(args):
-    from .sweeps import SweepOptions
+    from ..dynamics.sweeps import SweepOptions
 
     return SweepOptions(settle_tol=args.settle_tol, max_periods=args.max_periods, min_periods=min(
         args.max_periods, SweepOptions.min_periods), rtol=args.rtol, atol=args.atol)
@@ -44,7 +44,7 @@ def _check_sweep_size(args, n_values: int, what: str) -> None:
     """The server's per-request caps (``PENDABSORB_MAX_SWEEP_POINTS``, see limits.py), unless ``--no-caps``."""
     if args.no_caps:
         return
-    from .limits import Limits
+    from ..service.limits import Limits
 
     cap = Limits.from_env().max_sweep_points
     if n_values > cap:
@@ -64,7 +64,7 @@ def _cmd_sweep(args) -> int:
         check_out(args.out)  # before the work, not after
         _check_sweep_size(args, len(xv), "--x-points")
         return _sweep_1d(args, params, model, opts, xv)
-    from .distributed import run_map
+    from ..service.distributed import run_map
 
     check_out(args.out, kinds=(".csv",), stdout=False)
     workers = 2 if args.workers is None else _positive_int("--workers", args.workers, 1, 1024)
@@ -86,7 +86,7 @@ def _cmd_sweep(args) -> int:
 def _sweep_1d(args, params, model, opts, xv) -> int:
     """Up/down sweep written as it goes: CSV rows are flushed point by point, so Ctrl-C (or a kill)
     keeps every finished point; JSON (one document) is written at the end or on Ctrl-C."""
-    from .sweeps import sweep
+    from ..dynamics.sweeps import sweep
 
     names = ["direction", args.x, *SWEEP_COLUMNS]
     rows: list = []
@@ -138,7 +138,7 @@ def _bar(done, total):
 
 
 def _cmd_poincare(args) -> int:
-    from .sweeps import poincare
+    from ..dynamics.sweeps import poincare
 
     check_out(args.out)
     params, model = resolve_parameters(args)
@@ -151,8 +151,8 @@ def _cmd_poincare(args) -> int:
 
 
 def _cmd_spectrum(args) -> int:
-    from .integrate import simulate
-    from .sweeps import trajectory_spectrum
+    from ..dynamics.sweeps import trajectory_spectrum
+    from ..integrate import simulate
 
     check_out(args.out)
     params, model = resolve_parameters(args)
@@ -174,7 +174,7 @@ def _cmd_spectrum(args) -> int:
 
 def register(sub) -> None:
     """Add ``sweep``, ``poincare`` and ``spectrum`` to the ``pendabsorb`` parser."""
-    from .choices import VARY, WINDOWS  # constants only: the parser imports no numerical code
+    from ..dynamics.choices import VARY, WINDOWS  # constants only: the parser imports no numerical code
 
     sp = sub.add_parser("sweep", help="up/down sweep (1-D) or a 2-D map on dask.distributed of settled responses")
     add_parameter_options(sp)

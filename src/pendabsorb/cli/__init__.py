@@ -15,8 +15,8 @@ import os
 import sys
 from collections.abc import Sequence
 
-from .errors import ParameterError
-from .parameters import (
+from ..errors import ParameterError
+from ..model.parameters import (
     MODELS,
     PHYSICAL_NAMES,
     SCALED_NAMES,
@@ -27,7 +27,7 @@ from .parameters import (
     tidy,
 )
 
-EXTENSIONS = ("pendabsorb.cli_mst", "pendabsorb.cli_orbits", "pendabsorb.cli_serve")
+EXTENSIONS = ("pendabsorb.cli.mst", "pendabsorb.cli.orbits", "pendabsorb.cli.serve")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -163,7 +163,7 @@ def write_table(path: str, columns: dict, meta: dict | None = None) -> None:
 
 
 def _cmd_simulate(args) -> int:
-    from . import simulate
+    from .. import simulate
 
     check_out(args.out)
     params, model = resolve_parameters(args)
@@ -175,8 +175,8 @@ def _cmd_simulate(args) -> int:
     meta = {"trajectory": traj.summary()}
     solution = getattr(args, "solution", "numerical")
     if solution in ("mst", "both"):
-        from .cli_mst import _ordering
-        from .perturbation import solve as mst_solve
+        from ..perturbation import solve as mst_solve
+        from .mst import _ordering
 
         mst = mst_solve(params, model=model, resonance=args.resonance, t=traj.t, order=args.order,
                         ordering=_ordering(args.ordering))
@@ -214,7 +214,7 @@ def _cmd_info(args) -> int:
         json.dump(tidy(doc), sys.stdout, indent=2)
         sys.stdout.write("\n")
         return 0
-    from .parameters import DESCRIPTIONS, MODEL_NOTES, UNITS
+    from ..model.parameters import DESCRIPTIONS, MODEL_NOTES, UNITS
 
     print(f"model: {model} -- {MODEL_NOTES[model]}")
     print("physical parameters:")
@@ -236,7 +236,7 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_presets(args) -> int:
-    from .presets import PRESETS
+    from ..model.presets import PRESETS
 
     for p in PRESETS.values():
         print(f"{p.name:14s} [{p.resonance}] {p.description}")
@@ -256,7 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--atol", type=float, default=1e-11)
     sp.add_argument("--solution", choices=("numerical", "mst", "both"), default="numerical")
     sp.add_argument("--resonance", default="none", help="resonance set of the MST solution")
-    from .cli_mst import _order_options
+    from .mst import _order_options
 
     _order_options(sp)  # --order N, --ordering NAME=EXP (the same flags as resonance and modulation)
     sp.add_argument("--out", default="-", help="output .csv, .json or - (CSV on stdout)")
@@ -294,7 +294,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C: what was written stays written (sweeps stream their rows)
         print("pendabsorb: interrupted", file=sys.stderr)
         return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from .errors import ParameterError
+from ..errors import ParameterError
 from .parameters import Parameters, _check_model, apply_overrides
 
 

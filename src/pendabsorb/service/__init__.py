@@ -17,7 +17,7 @@ Design (why it looks like this):
   and its chunks are never applied (the UI checks :meth:`SimulationService.is_current` before
   applying a chunk, too).  No threads are needed: the UI pulls one chunk per event-loop tick, so
   a new control change is processed between two chunks and supersedes the run in flight.
-* **Cache per parameter set** -- :class:`~pendabsorb.parameters.Parameters` is frozen and
+* **Cache per parameter set** -- :class:`~pendabsorb.model.parameters.Parameters` is frozen and
   hashable; a completed run is stored under its request in a small LRU, so returning to an earlier
   value replays it without computing.
 * **One service per browser session** -- the service holds mutable state (generation, cache) and
@@ -38,9 +38,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from . import limits, models
-from .errors import ParameterError
-from .parameters import MODELS, Parameters
+from ..errors import ParameterError
+from ..model import equations as models
+from ..model.parameters import MODELS, Parameters
+from . import limits
 
 # ------------------------------------------------------------------------------------------
 # optional engines (written by other engineers; guarded so the page says what is missing)
@@ -164,7 +165,7 @@ def locked_response(params: Parameters, model: str, t: np.ndarray, y0: np.ndarra
     ----------
     params : Parameters
     model : str
-        One of :data:`pendabsorb.parameters.MODELS`.
+        One of :data:`pendabsorb.model.parameters.MODELS`.
     t : ndarray
         Increasing sample times (s), ``t[0]`` the start.
     y0 : ndarray, optional

@@ -12,7 +12,7 @@ Layers (problem / algorithm / options / result kept apart):
 
 * :func:`integrate_raw` -- low level, for other engineers (shooting, sweeps): model id,
   state, packed parameters and output times in; arrays and integer counts out.  The state
-  dimension is ``len(y0)``; the right-hand side is always :func:`pendabsorb.models.rhs`
+  dimension is ``len(y0)``; the right-hand side is always :func:`pendabsorb.model.equations.rhs`
   dispatched on the integer model id, so variational systems added there (any ``n``) work
   unchanged.
 * :class:`SimulationOptions` -- validated, frozen options of a run.
@@ -39,9 +39,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from numba import njit
 
-from . import models
-from .errors import ParameterError
-from .parameters import PHI_MAX, Parameters, _check_model
+from ..errors import ParameterError
+from ..model import equations as models
+from ..model.parameters import PHI_MAX, Parameters, _check_model
 
 
 # ---- scipy's DOP853 coefficients ---------------------------------------------------------
@@ -398,12 +398,12 @@ def integrate_raw(model_id: int, y0, p, t_eval, rtol: float, atol: float,
     Parameters
     ----------
     model_id : int
-        Model id understood by :func:`pendabsorb.models.rhs` (``models.MODEL_ID[name]``, or
+        Model id understood by :func:`pendabsorb.model.equations.rhs` (``models.MODEL_ID[name]``, or
         the ids of variational systems added there).
     y0 : array_like, shape (n,)
         Initial state at ``t_eval[0]``; ``n = len(y0)`` is the state dimension.
     p : ndarray, shape (models.N_PACK,)
-        Packed parameters, :func:`pendabsorb.models.pack`.
+        Packed parameters, :func:`pendabsorb.model.equations.pack`.
     t_eval : array_like, shape (k,)
         Non-decreasing output times (s), ``k >= 2``, ``t_eval[-1] > t_eval[0]``; the run
         goes from the first to the last.
@@ -557,7 +557,7 @@ class Trajectory:
         Absorber coordinate (m; the model's own: spring stretch, or offset from equilibrium
         for ``centered``) and its velocity (m/s).
     energy : ndarray or None
-        ``T + V`` (J) of the exact model (:func:`pendabsorb.models.energy_exact`, fixed pivot);
+        ``T + V`` (J) of the exact model (:func:`pendabsorb.model.equations.energy_exact`, fixed pivot);
         None for the other models.
     positions : dict
         Cartesian positions (m) of pivot, bob and absorber: ``pivot_x, pivot_y, bob_x, bob_y,
@@ -637,12 +637,12 @@ def samples(params: Parameters, model: str, t_eval, y0=None, *, rtol: float = 1e
     ----------
     params : Parameters
     model : str
-        One of :data:`pendabsorb.parameters.MODELS`.
+        One of :data:`pendabsorb.model.parameters.MODELS`.
     t_eval : array_like
         Non-decreasing output times (s), at least 2, ``t_eval[-1] > t_eval[0]``; the run starts
         at ``t_eval[0]``.
     y0 : array_like of 4 floats, optional
-        State at ``t_eval[0]``; default :func:`pendabsorb.models.initial_state`.
+        State at ``t_eval[0]``; default :func:`pendabsorb.model.equations.initial_state`.
     rtol, atol, max_steps
         As for :func:`simulate`.
 
@@ -681,7 +681,7 @@ def simulate(params: Parameters, *, model: str = "centered", t_end: float = 100.
         See :class:`SimulationOptions`.
     y0 : array_like of 4 floats, optional
         State ``[phi, dphi, u, du]`` at ``t_start`` in the model's own coordinates; default
-        :func:`pendabsorb.models.initial_state` (``u = u_s + u0``).  Pass ``traj.state`` and
+        :func:`pendabsorb.model.equations.initial_state` (``u = u_s + u0``).  Pass ``traj.state`` and
         ``t_start=traj.t[-1]`` to continue a run in chunks.
 
     Returns

@@ -2,7 +2,7 @@
 
 Each point of an ``x_values x y_values`` grid of two parameters (e.g. ``Omega1 x F``,
 ``eps x Omega1``, ``a x Omega``) is settled independently from the parameters' initial state
-(:func:`pendabsorb.sweeps.settle`: until the stroboscopic map converges), so points are
+(:func:`pendabsorb.dynamics.sweeps.settle`: until the stroboscopic map converges), so points are
 embarrassingly parallel.  Points are batched into tasks of ``chunk`` points (a task of a few
 hundred milliseconds keeps the scheduler's per-task overhead, ~1 ms, negligible).
 
@@ -29,10 +29,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .errors import ParameterError
-from .orbits import VARY, params_with
-from .parameters import Parameters, _check_model, export_dict, load_parameters
-from .sweeps import SweepOptions, settle
+from ..dynamics.orbits import VARY, params_with
+from ..dynamics.sweeps import SweepOptions, settle
+from ..errors import ParameterError
+from ..model.parameters import Parameters, _check_model, export_dict, load_parameters
 
 __all__ = ["MAP_COLUMNS", "MapResult", "run_map", "read_map", "sidecar_path"]
 
@@ -141,7 +141,7 @@ def run_map(params: Parameters, *, model: str = "centered", x: str, x_values, y:
     Parameters
     ----------
     params : Parameters
-        Base parameters; ``x`` and ``y`` (names of :data:`pendabsorb.orbits.VARY`) are replaced
+        Base parameters; ``x`` and ``y`` (names of :data:`pendabsorb.dynamics.orbits.VARY`) are replaced
         at each point.
     out : str
         CSV path (``.csv``); the sidecar is ``out + ".json"``.  If both exist and the sidecar

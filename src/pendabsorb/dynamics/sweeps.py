@@ -14,7 +14,7 @@ through a fold region settle on different branches: the jumps and the hysteresis
 
 Two engines run the same algorithm with the same settle criterion: ``"compiled"`` (the numba
 DOP853 of :mod:`pendabsorb.integrate`) and ``"scipy"`` (``solve_ivp(method="DOP853")`` on
-:func:`pendabsorb.models.rhs_python`), the baseline of ``bench/sweep.py``.
+:func:`pendabsorb.model.equations.rhs_python`), the baseline of ``bench/sweep.py``.
 
 This module imports numpy and scipy only.
 """
@@ -27,12 +27,12 @@ from fractions import Fraction
 
 import numpy as np
 
-from . import models
+from ..errors import ParameterError
+from ..integrate import integrate_raw
+from ..model import equations as models
+from ..model.parameters import Parameters, _check_model
 from .choices import WINDOWS
-from .errors import ParameterError
-from .integrate import integrate_raw
 from .orbits import VARY, _check_vary, linear_response, orbit_stats, params_with
-from .parameters import Parameters, _check_model
 
 __all__ = ["SweepOptions", "SweepBranch", "SweepResult", "sweep", "settle", "strobe_period", "poincare",
            "PoincareSection", "spectrum", "Spectrum", "trajectory_spectrum", "WINDOWS"]
@@ -365,7 +365,7 @@ def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", 
     params : Parameters
     model : str
     vary : str
-        One of :data:`pendabsorb.orbits.VARY`.
+        One of :data:`pendabsorb.dynamics.orbits.VARY`.
     values : array_like
         The values (any order; the up sweep takes them ascending, the down sweep descending).
     direction : {"both", "up", "down"}

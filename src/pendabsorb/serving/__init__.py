@@ -47,9 +47,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
-log = logging.getLogger("pendabsorb.serve")
+log = logging.getLogger("pendabsorb.serving")
 
 FULL_PATH = "/full"
 _ORIGIN_RE = re.compile(r"^(\*|[A-Za-z0-9.\-\[\]:*]+)$")
@@ -285,7 +285,7 @@ def find_app(explicit: str | None = None) -> str:
     if explicit:
         return explicit
     here = Path(__file__).resolve()
-    for cand in (Path.cwd() / "app" / "app.py", here.parents[2] / "app" / "app.py"):
+    for cand in (Path.cwd() / "app" / "app.py", here.parents[3] / "app" / "app.py"):
         if cand.is_file():
             return str(cand)
     raise ParameterError("--app", None, "a Panel app file: none given and no app/app.py found",
@@ -743,7 +743,7 @@ class ReadinessProbe:
 
     @staticmethod
     def _kernels() -> None:
-        from . import Parameters, simulate
+        from .. import Parameters, simulate
 
         traj = simulate(Parameters(), t_end=0.05, points=3)
         if len(traj.t) != 3:
@@ -943,7 +943,7 @@ def _server_fault(exc: BaseException) -> bool:
     the app's code in the traceback -- rather than a message Bokeh refused (validation,
     deserialization, an unknown event or reference, however Bokeh words it)."""
     tb = exc.__traceback__
-    here = str(Path(__file__).resolve().parent)
+    here = str(Path(__file__).resolve().parents[1])  # the package
     me = str(Path(__file__).resolve())
     while tb is not None:
         fn = tb.tb_frame.f_code.co_filename

@@ -1,7 +1,7 @@
 """``pendabsorb resonance``, ``modulation`` and ``convergence`` (registered into :mod:`pendabsorb.cli`).
 
 ``resonance --method mst`` continues the steady states of the modulation equations;
-``--method orbits|sweep`` asks :func:`pendabsorb.orbits.resonance_rows` for the full equations'
+``--method orbits|sweep`` asks :func:`pendabsorb.dynamics.orbits.resonance_rows` for the full equations'
 answer in the same columns (``PARAM,branch,phi_amp,u_amp,a1,a2,stable,label``) plus
 ``multipliers`` (Floquet multipliers ``re+imj;...``).
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import sys
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 LABEL_CODES = {"": 0, "fold": 1, "BP": 2, "PD": 3, "NS": 4}
 """Numeric codes of the point labels in JSON output (fixed, so files from different runs compare)."""
@@ -41,7 +41,7 @@ def _rows_to_columns(rows, vary):
 
 def _write_rows(path, rows, vary, meta):
     """CSV keeps the label as text; JSON carries the rows plus the metadata (equations, status)."""
-    from .cli import write_table
+    from . import write_table
 
     names = [vary, "branch", "phi_amp", "u_amp", "a1", "a2", "stable", "label"]
     if rows and "multipliers" in rows[0]:  # full-equation methods add the Floquet multipliers
@@ -97,7 +97,7 @@ def _ordering(values):
 
 
 def _cmd_resonance(args) -> int:
-    from .cli import _positive_int, resolve_parameters
+    from . import _positive_int, resolve_parameters
 
     params, model = resolve_parameters(args)
     _positive_int("--points", args.points, 10, 100_000)
@@ -109,7 +109,7 @@ def _cmd_resonance(args) -> int:
             "method": args.method}
     summary = ""
     if args.method == "mst":
-        from . import perturbation as P
+        from .. import perturbation as P
 
         depth = args.depth if args.depth is not None else (3 if args.diagram else 2)
         _positive_int("--depth", depth, 0, 5)
@@ -128,9 +128,9 @@ def _cmd_resonance(args) -> int:
         summary = f": {len(curve.branches)} branch(es), {len(curve.branch_points)} branch point(s) (label BP)"
     else:
         try:
-            from .orbits import resonance_orbits, resonance_rows
+            from ..dynamics.orbits import resonance_orbits, resonance_rows
         except ImportError as exc:
-            print(f"pendabsorb: error: --method {args.method} needs pendabsorb.orbits.resonance_rows ({exc})",
+            print(f"pendabsorb: error: --method {args.method} needs pendabsorb.dynamics.orbits.resonance_rows ({exc})",
                   file=sys.stderr)
             return 2
         if args.method == "orbits":
@@ -154,7 +154,7 @@ def _cmd_resonance(args) -> int:
 
 
 def _cmd_modulation(args) -> int:
-    from . import perturbation as P
+    from .. import perturbation as P
 
     model = args.model or "centered"
     eq = P.modulation_equations(model, args.resonance, _ordering(args.ordering), args.order)
@@ -169,8 +169,8 @@ def _cmd_modulation(args) -> int:
 
 
 def _cmd_convergence(args) -> int:
-    from . import perturbation as P
-    from .cli import _positive_int, resolve_parameters
+    from .. import perturbation as P
+    from . import _positive_int, resolve_parameters
 
     params, model = resolve_parameters(args)
     _positive_int("--points", args.points, 2, 1_000_000)
@@ -197,7 +197,7 @@ def _order_options(sp) -> None:
 
 
 def register(sub) -> None:
-    from .cli import add_parameter_options
+    from . import add_parameter_options
 
     sp = sub.add_parser("resonance", help="resonance curves: MST steady states (or full-equation orbits/sweeps)")
     add_parameter_options(sp)
