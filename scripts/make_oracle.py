@@ -1,7 +1,7 @@
 """Regenerate the sweep oracles ``tests/data/oracle_<case>.csv`` (+ ``.json``: how they were made).
 
 Up and down sweeps of the full equations (centered model, eps = 0.05) on a fine grid of Omega1,
-each point settled by :func:`pendabsorb.sweeps.settle` with long settling, the state carried from
+each point settled by :func:`pendabsorb.dynamics.sweeps.settle` with long settling, the state carried from
 one value to the next as an experiment does.  Before settling, every point gets a small kick
 (``KICK``: phi += 1e-4 rad, u += 1e-4 m): with torque forcing only, the equations are invariant
 under (phi, u)(t) -> (-phi, u)(t + T/2), and a sweep that starts on a symmetric orbit keeps the
@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pendabsorb import models
-from pendabsorb.orbits import params_with
-from pendabsorb.presets import preset
-from pendabsorb.sweeps import SweepOptions, settle
+from pendabsorb.dynamics.orbits import params_with
+from pendabsorb.dynamics.sweeps import SweepOptions, settle
+from pendabsorb.model import equations as models
+from pendabsorb.model.presets import preset
 
 ROOT = Path(__file__).resolve().parents[1]
 KICK = (1e-4, 1e-4)  # (phi rad, u m)
