@@ -235,6 +235,7 @@ def _old_initial_amplitudes(ev, target):
 def old_solve(params, model, resonance, t):
     """``solve()`` as it was: evaluate, Newton, RK4, series, then the numpy polar pass."""
     from pendabsorb.perturbation import solution as S
+    from pendabsorb.perturbation import validity as V
     from pendabsorb.perturbation.cases import get_case
     from pendabsorb.perturbation.numeric import mod_jac
 
@@ -255,7 +256,7 @@ def old_solve(params, model, resonance, t):
     a1, a2 = 2 * np.abs(A1), 2 * np.abs(A2)
     th1, th2 = np.unwrap(np.angle(A1)), np.unwrap(np.angle(A2))
     finite = bool(np.all(np.isfinite(ser)))
-    warn = S.validity_warnings(params, ev, (float(np.max(a1)), float(np.max(a2))) if finite else None)
+    warn = V.words(V.of_case(params, ev, (float(np.max(a1)), float(np.max(a2))) if finite else None))
     us = float(ev.inputs[7])
     return {"phi": e * ser[0], "dphi": e * ser[1], "u": us + e * ser[2], "du": e * ser[3], "a1": a1, "a2": a2,
             "theta1": th1, "theta2": th2, "validity": warn}

@@ -14,7 +14,6 @@ from .solution import Modulation, MSTSolution, modulate, solve
 
 __all__ = ["RESONANCES", "MSTSolution", "Modulation", "modulate", "solve"]
 from .steady import (  # noqa: E402
-    AMPLITUDE_RANGE,
     ResonanceBranch,
     ResonanceCurve,
     SteadyState,
@@ -25,6 +24,9 @@ from .steady import (  # noqa: E402
 
 __all__ += ["AMPLITUDE_RANGE", "ResonanceBranch", "ResonanceCurve", "SteadyState", "bifurcation_diagram",
             "resonance_curve", "steady_states"]
+from .validity import AMPLITUDE_RANGE, Finding  # noqa: E402
+
+__all__ += ["Finding"]
 from .equations import ModulationEquations, modulation_equations  # noqa: E402
 
 __all__ += ["ModulationEquations", "modulation_equations"]

@@ -11,10 +11,9 @@ import numpy as np
 from ..errors import ParameterError
 from ..model.parameters import Parameters
 from . import numeric as N
+from . import validity as V
 from .cases import Case, get_case
-
-SMALL_DIVISOR_TOL = 0.05
-"""A non-resonant frequency within 5 % of omega_j is a small divisor: reported, never divided by."""
+from .validity import SMALL_DIVISOR_TOL
 
 
 @dataclass(frozen=True)
@@ -94,6 +93,7 @@ def _series_tables(case: Case):
 
 
 _NO_POLAR = np.empty((0, 0))
+_ORDINAL = {3: "third", 4: "fourth", 5: "fifth"}
 
 
 def _series(ev: Evaluated, half: np.ndarray, t: np.ndarray, xB: np.ndarray, polar=_NO_POLAR) -> np.ndarray:
@@ -166,7 +166,9 @@ class MSTSolution:
     status, message : str
         ``"ok"``, ``"warning"`` (see ``validity``) or ``"failed"``.
     validity : list of str
-        Plain-words warnings about the expansion's validity.
+        Plain-words warnings about the expansion's validity (the ``words`` of ``findings``).
+    findings : tuple of validity.Finding
+        The same, structured: rule, parameter, value, threshold (docs/physics.md §6).
     """
 
     t: np.ndarray
@@ -187,6 +189,7 @@ class MSTSolution:
     model: str
     resonance: str
     counts: dict = field(default_factory=dict)
+    findings: tuple = ()
 
     def columns(self) -> dict:
         return {"phi_mst": self.phi, "dphi_mst": self.dphi, "u_mst": self.u, "du_mst": self.du,
@@ -197,51 +200,6 @@ class MSTSolution:
                 "validity": list(self.validity), "eps": self.params.eps, "samples": int(len(self.t)),
                 "a1_initial": float(self.a1[0]) if len(self.t) else None,
                 "a2_initial": float(self.a2[0]) if len(self.t) else None, "counts": dict(self.counts)}
-
-
-def validity_warnings(params: Parameters, ev: Evaluated, amps=None) -> list:
-    """Plain-words warnings: hatted values far from O(1), large amplitude, large detuning, small divisors."""
-    out = []
-    e = params.eps
-    inp = ev.inputs if ev.inputs is not None else ev.case.inputs(params)
-    hatted = dict(zip(("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat"), inp[8:13]))
-    hatted.update(gamma0=params.phi0 / e, dgamma0=params.dphi0 / e, xi0=params.u0 / e, dxi0=params.du0 / e)
-    orders = dict(zip(("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat"), getattr(ev.case, "ordering", ())))
-    lowest = {"c1_hat": 1, "c2_hat": 1, "f_hat": 2, "a_hat": 2, "b_hat": 2}
-    for name, v in hatted.items():
-        if abs(v) > 5:
-            line = (f"{name} = {v:.3g} is far from O(1): that effect is stronger than the expansion assumes at "
-                    f"eps = {params.eps:g}; expect the perturbation solution to drift from the numerics.")
-            o = orders.get(name)
-            if o is not None and o > lowest[name]:
-                # one order lower makes the hatted value eps times smaller, i.e. closer to O(1)
-                sym = name[:-4]
-                line += (f" Order {sym} at eps^{o - 1} instead (ordering={{'{sym}': {o - 1}}}, "
-                         f"{name} = {v * params.eps:.3g}).")
-            out.append(line)
-    if amps is not None:
-        a1, a2 = amps
-        if params.eps * a1 > 0.5:
-            out.append(f"the pendulum amplitude eps*a1 = {params.eps * a1:.3g} rad is large: the cubic "
-                       "Taylor expansion of the equations is no longer accurate.")
-        if a1 > 5 or a2 > 5:
-            out.append(f"amplitudes a1 = {a1:.3g}, a2 = {a2:.3g} are far from O(1) at eps = {params.eps:g}.")
-    names = ev.case.DETUNING_ORDER
-    for d, o in names.items():
-        vec = ev.case.DELTAS[d]
-        delta = float(np.dot(vec, ev.omega))
-        sig = delta / params.eps**o
-        if abs(sig) > 5:
-            out.append(f"detuning {d} = {sig:.3g} is large: the resonance relation it measures "
-                       f"(gap {delta:.3g} rad/s) is not close, so the resonant terms lose their meaning.")
-    for i, flag in enumerate(ev.small):
-        if flag:
-            j, n = ev.case.DIVISORS[i]
-            nu = float(np.dot(n, ev.omega))
-            out.append(f"small divisor: a non-resonant frequency {nu:.4g} rad/s lies within "
-                       f"{100 * ev.divv[i]:.1f} % of omega{j + 1} = {ev.omega[j]:.4g}; that term was dropped, "
-                       "not divided by -- add the matching resonance to the set.")
-    return out
 
 
 def solve(params: Parameters, *, model: str = "centered", resonance: str = "primary", t=None, t_end: float = 100.0,
@@ -367,25 +325,31 @@ class Modulation:
             out["arg1"], out["arg2"] = pol[2], pol[3]
         return out
 
-    def assess(self, cols: dict) -> tuple[str, str, list]:
-        """``(status, message, validity)`` from the whole grid's columns ``cols`` (:meth:`columns`).
-
-        Finite ``phi, dphi, u, du`` is finite series (``eps <= 0.5``, ``u_s`` finite).
-        """
+    def findings(self, cols: dict) -> list:
+        """The :mod:`validity` findings of the whole grid's columns ``cols`` (:meth:`columns`)."""
         finite = all(bool(np.all(np.isfinite(cols[k]))) for k in ("phi", "dphi", "u", "du"))
         amps = (float(np.max(cols["a1"])), float(np.max(cols["a2"]))) if finite else None
-        warn = validity_warnings(self.params, self.ev, amps)
-        if not self.converged:
-            warn.insert(0, "the initial amplitudes could not be solved to meet the initial state exactly")
+        return V.unique(V.initial_state(self.converged) + V.of_case(self.params, self.ev, amps))
+
+    def assess(self, cols: dict, found: list | None = None) -> tuple[str, str, list]:
+        """``(status, message, validity)`` from the whole grid's columns ``cols`` (:meth:`columns`).
+
+        Finite ``phi, dphi, u, du`` is finite series (``eps <= 0.5``, ``u_s`` finite);
+        ``found``: :meth:`findings` of ``cols`` when already computed.
+        """
+        finite = all(bool(np.all(np.isfinite(cols[k]))) for k in ("phi", "dphi", "u", "du"))
+        warn = V.words(self.findings(cols) if found is None else found)
         status = "failed" if not finite else ("warning" if warn else "ok")
-        msg = {"ok": "third-order solution within its assumptions", "warning": f"{len(warn)} validity warning(s)",
+        msg = {"ok": f"{_ORDINAL[self.case.order]}-order solution within its assumptions",
+               "warning": f"{len(warn)} validity warning(s)",
                "failed": "the modulation equations blew up (amplitudes not finite)"}[status]
         return status, msg, warn
 
     def solution(self) -> MSTSolution:
         """The :class:`MSTSolution` on the whole grid."""
         c = self.columns(phases=True)
-        status, msg, warn = self.assess(c)
+        found = self.findings(c)
+        status, msg, warn = self.assess(c, found)
         th = np.stack([c["arg1"], c["arg2"]])
         N.unwrap_rows(th, 0, 2)
         case, ev = self.case, self.ev
@@ -394,7 +358,8 @@ class Modulation:
                            message=msg, validity=warn, params=self.params, model=case.model,
                            resonance=case.resonance,
                            counts={"newton_iterations": self.newton_iterations, "rk4_steps": self.rk4_steps,
-                                   "terms_modulation": int(len(ev.modc)), "terms_series": int(len(ev.serc))})
+                                   "terms_modulation": int(len(ev.modc)), "terms_series": int(len(ev.serc))},
+                           findings=tuple(found))
 
 
 def _modulate_impl(case: Case, params: Parameters, t: np.ndarray) -> Modulation:

@@ -20,8 +20,9 @@ from ..dynamics import continuation as C
 from ..errors import ParameterError
 from ..model.parameters import Parameters
 from . import numeric as N
+from . import validity as V
 from .cases import Case, get_case
-from .solution import SMALL_DIVISOR_TOL, Evaluated, evaluate, validity_warnings
+from .solution import SMALL_DIVISOR_TOL, Evaluated, evaluate
 
 VARY = ("Omega1", "Omega", "F", "a", "b", "eps", "sigma1", "sigma2", "sigma3")
 _AMP_TOL = 1e-7
@@ -184,19 +185,6 @@ def steady_states(params: Parameters, *, model: str = "centered", resonance: str
 
 # ------------------------------------------------------------------------------------------
 # resonance curves
-AMPLITUDE_RANGE = {"a1": 2.5, "a2": 5.0}
-"""Scaled amplitudes up to which a steady state counts as inside the expansion's range.
-
-From a measurement (``python bench/mst.py --validity``): MST steady states against periodic
-orbits of the full equations (shooting from the MST state), pivot-pendulum preset, centered
-model, eps = 0.05, b_hat = 4, at the same Omega along the stable upper branch: the phi
-amplitude is off by 0.2 % at a1 = 2.0, 0.6 % at 2.5, 1.1 % at 2.9, 1.7 % at 3.3, 3.4 % at 4.3 and
-4.0 % at 4.6 (the error grows like a1^4 to a1^5).  a1 <= 2.5 keeps it below about 0.6 %.  The
-absorber amplitude is less critical: on the 1:1 absorber-active branch (a2 = 3.1 .. 3.9) the MST
-is within 0.35 % of the full equations' settled sweeps (tests/data/oracle_1to1.csv); a2 is
-flagged beyond 5, the ordering's plain O(1) bound, not measured further."""
-
-
 @dataclass(frozen=True)
 class ResonanceBranch:
     """One continued branch: arrays along it (``values`` = the varied parameter).
@@ -269,7 +257,10 @@ class ResonanceCurve:
         (its point on that branch), ``on`` (every (branch, index) that passes through it) and
         ``children`` (branches switched onto there).
     validity : list of str
-        Plain-words warnings for the whole curve (parameters, and amplitude beyond the range).
+        Plain-words warnings for the whole curve (parameters, and amplitude beyond the range):
+        the ``words`` of ``findings``.
+    findings : tuple of validity.Finding
+        The same, structured (docs/physics.md §6).
     counts : dict
         ``branches``, ``points``, ``steps``, ``branch_points``.
     """
@@ -287,6 +278,7 @@ class ResonanceCurve:
     counts: dict = field(default_factory=dict)
     branch_points: list = field(default_factory=list)
     depth: int = 0
+    findings: tuple = ()
 
     def rows(self) -> list:
         out = []
@@ -524,39 +516,6 @@ def _on_traced(traced, x, lam, window) -> bool:
     return False
 
 
-def _amplitude_notes(a1, a2):
-    """Per point: inside the expansion's range; and each stretch outside it with the reason in words."""
-    r1, r2 = AMPLITUDE_RANGE["a1"], AMPLITUDE_RANGE["a2"]
-    valid = (a1 <= r1) & (a2 <= r2)
-    notes = []
-    if valid.all():
-        return valid, notes
-    bad = np.flatnonzero(~valid)
-    cuts = np.flatnonzero(np.diff(bad) > 1)
-    for i0, i1 in zip(np.r_[bad[0], bad[cuts + 1]], np.r_[bad[cuts], bad[-1]]):
-        m1, m2 = float(np.max(a1[i0:i1 + 1])), float(np.max(a2[i0:i1 + 1]))
-        name, val, lim = ("a1", m1, r1) if m1 / r1 >= m2 / r2 else ("a2", m2, r2)
-        notes.append({"from": int(i0), "to": int(i1),
-                      "reason": f"{name} = {val:.2g}: amplitude beyond the expansion's range ({name} \u2272 {lim:g})"})
-    return valid, notes
-
-
-def _range_warning(vary, branches) -> list:
-    """One plain-words line for the stretches of curve outside the expansion's range."""
-    bad = [(b, ~b.valid) for b in branches if b.valid is not None and not b.valid.all()]
-    if not bad:
-        return []
-    r1, r2 = AMPLITUDE_RANGE["a1"], AMPLITUDE_RANGE["a2"]
-    m1 = max(float(np.max(b.a1[m])) for b, m in bad)
-    m2 = max(float(np.max(b.a2[m])) for b, m in bad)
-    name, val, lim = ("a1", m1, r1) if m1 / r1 >= m2 / r2 else ("a2", m2, r2)
-    vals = np.concatenate([b.values[m] for b, m in bad])
-    which = ", ".join(str(b.index) for b, _ in bad)
-    return [f"{name} = {val:.2g}: amplitude beyond the expansion's range ({name} \u2272 {lim:g}) on branch "
-            f"{which} for {vary} in [{vals.min():.6g}, {vals.max():.6g}]; the third-order solution is not reliable "
-            "there."]
-
-
 def _search_values(start, stop, n):
     """Parameter values of the global search, ends first (the seeds of the first branches)."""
     inner = list(np.linspace(start, stop, 5)[1:-1])
@@ -620,7 +579,7 @@ def _curve_compiled(case, params, vary, start, stop, points, depth=2, samples=SE
         st_rh[bpm] = False
         a1 = 2 * np.hypot(xsb[:, 0], xsb[:, 1])
         a2 = 2 * np.hypot(xsb[:, 2], xsb[:, 3])
-        valid, notes = _amplitude_notes(a1, a2)
+        valid, notes = V.curve_points(a1, a2)
         labels = ["BP" if q else ("fold" if f else "") for q, f in zip(is_bp, folds)]
         branches.append(ResonanceBranch(values=lamv, phi_amp=pa, u_amp=ua, a1=a1, a2=a2, stable=st, stable_rh=st_rh,
                                         labels=labels, kind=_kinds(a1, a2),
@@ -643,7 +602,7 @@ def _curve_compiled(case, params, vary, start, stop, points, depth=2, samples=SE
                     "branch": int(p["branch"]), "index": int(k0), "on": sorted(set(on)),
                     "children": list(p["children"])})
     ev0 = evaluate(case, params)
-    warn = validity_warnings(params, ev0) + _range_warning(vary, branches)
+    found = V.unique(V.of_case(params, ev0) + V.curve_range(vary, branches))
     ok = all(b.status == "done" for b in branches)
     counts = {"branches": len(branches), "points": int(sum(len(b.values) for b in branches)),
               "steps": int(tr.n_steps), "branch_points": len(bps)}
@@ -651,7 +610,8 @@ def _curve_compiled(case, params, vary, start, stop, points, depth=2, samples=SE
     return ResonanceCurve(vary=vary, start=start, stop=stop, branches=branches,
                           status="ok" if ok and branches else ("warning" if branches else "failed"),
                           message=msg + ("" if ok else "; some branches stopped early"),
-                          params=params, model=case.model, resonance=case.resonance, validity=warn, counts=counts,
+                          params=params, model=case.model, resonance=case.resonance, validity=V.words(found),
+                          findings=tuple(found), counts=counts,
                           branch_points=bps, depth=depth)
 
 
@@ -723,14 +683,15 @@ def _curve_impl(case, params, vary, start, stop, points):
             br = branches[-1]
             traced.append((br.values, br.a1, br.a2))
     ev0 = evaluate(case, params)
-    warn = validity_warnings(params, ev0) + _range_warning(vary, branches)
+    found = V.unique(V.of_case(params, ev0) + V.curve_range(vary, branches))
     ok = all(b.status == "done" for b in branches)
     counts.update({"branches": len(branches), "points": int(sum(len(b.values) for b in branches)),
                    "branch_points": sum(lab == "BP" for b in branches for lab in b.labels)})
     return ResonanceCurve(vary=vary, start=start, stop=stop, branches=branches,
                           status="ok" if ok and branches else ("warning" if branches else "failed"),
                           message=f"{len(branches)} branch(es)" + ("" if ok else "; some branches stopped early"),
-                          params=params, model=case.model, resonance=case.resonance, validity=warn, counts=counts)
+                          params=params, model=case.model, resonance=case.resonance, validity=V.words(found),
+                          findings=tuple(found), counts=counts)
 
 
 def _branch_arrays(case, tab, lamv, xs, folds, status, msg, bps=(), index=0):
@@ -756,7 +717,7 @@ def _branch_arrays(case, tab, lamv, xs, folds, status, msg, bps=(), index=0):
         if 0 <= i < n:
             labels[i] = "BP"
             st[i] = st_rh[i] = False  # a zero eigenvalue: not asymptotically stable
-    valid, notes = _amplitude_notes(a1, a2)
+    valid, notes = V.curve_points(a1, a2)
     return ResonanceBranch(values=np.asarray(lamv, float), phi_amp=phi_amp, u_amp=u_amp, a1=a1, a2=a2, stable=st,
                            stable_rh=st_rh, labels=labels, kind=kinds, status=status, message=msg, index=index,
                            valid=valid, notes=notes, x=np.asarray(xs, float))
