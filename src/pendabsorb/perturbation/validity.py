@@ -29,8 +29,8 @@ their own (5, 10 and 20 for the same quantities):
     and the numerical swing the page measures -- the solution had its own a1 > 5, the page
     max|phi|/eps > 5: the same quantity, so the measured bound is the rule.
 ``ANGLE_MAX = 0.5`` rad
-    The physical pendulum amplitude eps a1: the cubic Taylor expansion of sin and cos phi loses
-    accuracy beyond (sin 0.5 differs from its cubic by 0.015 %, sin 1 by 0.8 %).
+    The physical pendulum amplitude eps a1: the third-order equations keep sin phi to phi^3 and
+    cos phi to phi^2, which are 0.05 % and 0.3 % off at 0.5 rad but 1 % and 7 % at 1 rad.
 ``SMALL_DIVISOR_TOL = 0.05``
     A non-resonant frequency within 5 % of omega_j: its term is reported and dropped, never
     divided by (docs/physics.md §6).
