@@ -23,6 +23,7 @@ from bokeh.plotting import figure
 from pendabsorb import Parameters
 from pendabsorb.dynamics.orbits import follow_orbits, periodic_orbit
 from pendabsorb.integrate import simulate
+from pendabsorb.service.fullcurves import section
 from pendabsorb.ui import App
 from pendabsorb.ui.fullcurves import FullCurves, Target, classify_section
 
@@ -169,9 +170,10 @@ def test_parameter_change_mid_run_discards_the_stale_run():
         _wait_posted(doc)
         p2 = holder["t"].params.with_values(eps=0.11)
         holder["t"] = Target(p2, "centered", "Omega1", holder["t"].start, holder["t"].stop)
+        job = fc._job
         fc.target_changed()  # what App._recompute calls
         doc.release()
-        fc._executor.shutdown(wait=True)  # the worker saw the new generation and unwound
+        assert job.wait(60)  # the worker saw the job superseded and unwound
         doc.pump(lambda: doc.q.empty(), timeout=5)
         assert len(fc.points.data["x"]) == 0 and fc.last is None and not fc.running
         assert fc.counts["stale_dropped"] >= 1  # its queued points and its finish were dropped
@@ -217,22 +219,20 @@ def test_caps_are_enforced_with_a_message(monkeypatch):
 
 
 def test_cancelled_sweep_marks_no_jump_and_its_summary_counts_what_is_shown(app, monkeypatch):
-    from pendabsorb.ui import fullcurves
+    from pendabsorb.service import limits
 
     fc = app.full
     fc.opts.method = "settled up/down sweep"
     n = fc.opts.points  # the sweep's own default, not the continuation's
-    assert n < 120 and 2 * n <= fullcurves.limits.current().max_sweep_points
-    calls = []
-    real = fullcurves.sweep
+    assert n < 120 and 2 * n <= limits.current().max_sweep_points
+    real = fc._on_point
 
-    def counting(*args, **kw):
-        calls.append(1)
-        if len(calls) == n + 3:  # the student presses Cancel during the down pass, past the up pass's jump
+    def counting(gen, value, record):
+        real(gen, value, record)
+        if len(fc.point_log) == n + 3:  # the student presses Cancel during the down pass, past the up pass's jump
             fc.cancel()
-        return real(*args, **kw)
 
-    monkeypatch.setattr(fullcurves, "sweep", counting)
+    monkeypatch.setattr(fc, "_on_point", counting)
     fc.compute()
     shown = len(fc.points.data["x"])
     assert fc.last["status"] == "cancelled" and shown == n + 3
@@ -306,6 +306,7 @@ def test_section_of_a_periodic_orbit_is_one_point_and_spectrum_peaks_at_forcing(
     fc.trajectory_changed(po, "centered", {"t": tr.t, "phi": tr.phi, "u": tr.u})
     # the card starts collapsed and empty: nothing is integrated until it is opened
     assert fc.section_panel.objects == [] and fc.counts["sections"] == 0 and len(fc.section.data["phi"]) == 0
+    card = fc.card
     fc.section_panel.collapsed = False
     assert len(fc.section_panel.objects) == 3 and fc.counts["sections"] == 1
     d = fc.section.data
@@ -314,12 +315,12 @@ def test_section_of_a_periodic_orbit_is_one_point_and_spectrum_peaks_at_forcing(
            "dv": orb.stats["u_amp"] * p.Omega1}
     for k, a in amp.items():
         assert np.ptp(d[k]) < 1e-6 * a, k
-    assert "periodic" in fc.section_kind.object and "quasi" not in fc.section_kind.object
+    assert "periodic" in card.kind.object and "quasi" not in card.kind.object
     om, A = np.asarray(fc.spec.data["omega"]), np.asarray(fc.spec.data["phi"])
     dw = om[1] - om[0]
     assert abs(om[1 + np.argmax(A[1:])] - p.Omega1) <= dw
-    assert fc.marks["Omega1"].location == p.Omega1 and fc.marks["Omega1"].visible
-    assert fc.marks["omega1"].location == pytest.approx(p.omega_linear("centered")[0])
+    assert card.marks["Omega1"].location == p.Omega1 and card.marks["Omega1"].visible
+    assert card.marks["omega1"].location == pytest.approx(p.omega_linear("centered")[0])
     # updated in place: the same sources, new numbers
     fc.trajectory_changed(p, "centered", {"t": tr.t, "phi": tr.phi, "u": tr.u})
     assert fc.section is src and fc.spec is spec and np.ptp(fc.section.data["phi"]) > 1e-4
@@ -389,8 +390,7 @@ def test_settling_verdict_agrees_with_what_the_section_shows_after_the_periods_i
 ])
 def test_section_verdict_of_a_real_run(preset, skip, want):
     p = Parameters.preset(preset, "centered")
-    out = FullCurves._section_impl(p, "centered", {"t": np.zeros(2), "phi": np.zeros(2), "u": np.zeros(2)},
-                                   500, skip)
+    out = section(p, "centered", {"t": np.zeros(2), "phi": np.zeros(2), "u": np.zeros(2)}, 500, skip)
     assert want in out["kind"], out["kind"]
     assert "quasi-periodic" not in out["kind"] and "irregular" not in out["kind"]
 
@@ -419,8 +419,8 @@ def test_unforced_motion_is_explained_in_words_not_refused():
     tr = simulate(p, model="centered", t_end=100.0, points=2001)
     fc.trajectory_changed(p, "centered", {"t": tr.t, "phi": tr.phi, "u": tr.u})
     fc.section_panel.collapsed = False
-    assert "no section: nothing drives this motion periodically" in fc.section_kind.object
-    assert "not allowed" not in fc.section_kind.object and len(fc.section.data["phi"]) == 0
+    assert "no section: nothing drives this motion periodically" in fc.card.kind.object
+    assert "not allowed" not in fc.card.kind.object and len(fc.section.data["phi"]) == 0
     assert len(fc.spec.data["omega"]) == 1001  # the run's own frequencies are still shown
 
 
