@@ -340,3 +340,64 @@ def test_guard_numba_cache_recompiles_after_dependency_change(tmp_path):
     assert run(1.0, guard=True) == 1.0
     assert run(2.0, guard=False) == 1.0  # numba's documented limitation: stale inlined code
     assert run(3.0, guard=True) == 3.0   # the guard notices the new source and recompiles
+
+
+# ---- the resumable stepper (the service's chunked runs) ----------------------------------
+from pendabsorb.integrate import METHODS, stepper  # noqa: E402
+
+_CHUNKS = ((0, 1), (1, 500), (499, 3000), (3000, 3000), (3000, 3001), (3001, 5000))  # one overlap, one empty
+
+
+def _chunked(st, t):
+    rows = []
+    for a, b in _CHUNKS:
+        if a == b:
+            continue
+        r = st.step(t[a:b])
+        rows.append(r.y[1:] if a == 499 else r.y)  # sample 499 served twice: from the kept interpolant
+    return np.concatenate(rows), r
+
+
+@pytest.mark.parametrize("model", ["centered", "exact"])
+def test_stepper_chunks_equal_one_simulate_over_the_whole_span(model):
+    """The chunks take the steps of one run over [0, t_end] (the step size and the last step's
+    interpolant are kept), so they equal it exactly -- not to the tolerance, as a run restarted
+    per chunk does (a fresh initial step at every chunk)."""
+    p = Parameters.preset("primary", model)
+    t = np.linspace(0.0, 200.0, 5000)
+    tr = simulate(p, model=model, t_end=200.0, points=5000)
+    Y, last = _chunked(stepper(p, model, 0.0, 200.0), t)
+    np.testing.assert_allclose(Y, np.column_stack([tr.phi, tr.dphi, tr.u, tr.du]), rtol=1e-12, atol=1e-14)
+    assert last.status == tr.status == "success" and last.message == tr.message
+    assert (last.counts["n_accepted"], last.counts["n_rejected"], last.counts["n_rhs"]) == (
+        tr.n_accepted, tr.n_rejected, tr.n_rhs)
+
+
+def test_scipy_method_agrees_with_compiled():
+    """scipy's own DOP853, stepped by hand on the same right-hand side, takes the same steps."""
+    assert set(METHODS) == {"compiled", "scipy"}
+    p = Parameters.preset("internal-2to1", "centered")
+    t = np.linspace(0.0, 200.0, 5000)
+    a, ra = _chunked(stepper(p, "centered", 0.0, 200.0, method="compiled", rtol=1e-11, atol=1e-13), t)
+    b, rb = _chunked(stepper(p, "centered", 0.0, 200.0, method="scipy", rtol=1e-11, atol=1e-13), t)
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert ra.counts == rb.counts and ra.status == rb.status == "success"
+
+
+@pytest.mark.parametrize("method", ["compiled", "scipy"])
+def test_stepper_stops_with_the_simulate_status_and_refuses_going_back(method):
+    p = Parameters(phi0=0.3, F=50.0, Omega1=1.0)  # a torque that whirls the pendulum past PHI_MAX
+    tr = simulate(p, model="printed", t_end=200.0, points=2001)
+    t = np.linspace(0.0, 200.0, 2001)
+    st = stepper(p, "printed", 0.0, 200.0, method=method)
+    first = st.step(t[:1000])
+    rest = st.step(t[1000:]) if first.success else first
+    assert rest.status == tr.status == "diverged" and "phi" in rest.message
+    assert len(first.t) + (len(rest.t) if rest is not first else 0) == len(tr.t)
+    assert len(st.step(t[-2:]).t) == 0  # a stopped run stays stopped
+    ok = stepper(p, "printed", 0.0, 200.0, method=method)
+    ok.step(t[:10])
+    with pytest.raises(ParameterError, match="t_eval"):
+        ok.step(t[:5])  # before the last chunk
+    with pytest.raises(ParameterError, match="method"):
+        stepper(p, "printed", 0.0, 1.0, method="rk4")
