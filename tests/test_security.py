@@ -350,7 +350,7 @@ def test_page_works_in_a_browser_and_only_allowed_sites_frame_it(tmp_path):
 
 # ---- pieces, without a server ----------------------------------------------------------------------
 def test_login_throttle_locks_an_address_out_exponentially_and_forgets_on_success():
-    from pendabsorb.serving import LoginThrottle
+    from pendabsorb.serving.web import LoginThrottle
 
     t = [0.0]
     th = LoginThrottle(free=5, max_s=300.0, clock=lambda: t[0])
@@ -375,7 +375,8 @@ def test_login_throttle_locks_an_address_out_exponentially_and_forgets_on_succes
 
 def test_framers_replace_x_frame_options_and_must_be_origins():
     from pendabsorb.errors import ParameterError
-    from pendabsorb.serving import ServeOptions, security_headers
+    from pendabsorb.serving import ServeOptions
+    from pendabsorb.serving.web import security_headers
 
     h = security_headers(ServeOptions())
     assert h["Content-Security-Policy"] == "frame-ancestors 'self'" and h["X-Frame-Options"] == "SAMEORIGIN"

@@ -114,6 +114,21 @@ def test_cli_dry_run_reports_effective_configuration(tmp_path):
     assert doc["app"] == str(serving.FIXTURE_APP.resolve())
 
 
+def test_the_dashboard_is_the_packages_entry_point_not_a_file_found_near_the_working_directory(tmp_path):
+    """Without --app the server serves the module pendabsorb.serving.app of the imported package,
+    whatever app/app.py the working directory or a source tree holds."""
+    import pendabsorb.serving
+
+    (tmp_path / "app").mkdir()
+    (tmp_path / "app" / "app.py").write_text("raise SystemExit('not the dashboard')\n")
+    env = {k: v for k, v in os.environ.items() if k != "PENDABSORB_APP"}
+    r = subprocess.run([sys.executable, "-m", "pendabsorb.cli", "serve", "--dry-run"], capture_output=True,
+                       text=True, timeout=60, env=env, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    served = Path(json.loads(r.stdout)["app"])
+    assert served == Path(pendabsorb.serving.__file__).resolve().with_name("app.py") and served.is_file()
+
+
 @pytest.mark.parametrize("args", [
     ["--port", "abc"], ["--port", "-1"], ["--num-procs", "100"], ["--max-sessions", "0"],
     ["--app", "/nonexistent/app.py"], ["--address", "a b"], ["--allow-websocket-origin", "http://x/y"],
@@ -215,21 +230,16 @@ def test_oauth_needs_a_cookie_secret_and_then_guards_the_page():
         assert serving.get(s.url + "liveness")[0] == 200  # the health check needs no login
 
 
-def _run_gc_scenario(scenario):
-    """Run ``scenario()`` on a Tornado loop, then reset serve's per-process GC state."""
+def _run_gc_scenario(scenario, policy):
+    """Run ``scenario()`` on a Tornado loop, then stop the policy's timer and unfreeze the collector."""
     import gc
 
     from tornado.ioloop import IOLoop
 
-    from pendabsorb import serving as S
-
     try:
         IOLoop.current().run_sync(scenario, timeout=10)
     finally:
-        timer = S._gc_state["timer"]
-        if timer is not None:
-            timer.stop()
-        S._gc_state.update(timer=None, dirty=False, trim=None, open=0, trimming=False, trimmed_rss=0)
+        policy.stop()
         gc.unfreeze()
 
 
@@ -238,10 +248,12 @@ def test_sessions_are_frozen_out_of_the_collector_and_closed_ones_collected():
     import gc
     import weakref
 
-    from pendabsorb import serving as S
+    from pendabsorb.serving.memory import MemoryPolicy
 
     class Node:  # a cycle the reference counts alone never free
         pass
+
+    policy = MemoryPolicy(interval_s=0.05, trim_delay_s=0.05)
 
     async def scenario():
         gc.collect()
@@ -249,47 +261,47 @@ def test_sessions_are_frozen_out_of_the_collector_and_closed_ones_collected():
         a = Node()
         a.me = a
         dead = weakref.ref(a)
-        S._sessions_grew(interval_s=0.05)  # a session was built: its objects get frozen
+        policy.session_created()  # a session was built: its objects get frozen
         await asyncio.sleep(0.2)
         assert gc.get_freeze_count() > 0 and dead() is not None
         del a
         gc.collect()  # frozen: an ordinary full collection leaves the dead cycle alone
         assert dead() is not None
-        S._trim_soon(delay_s=0.05)  # a session closed: unfreeze, collect, freeze again
+        policy.session_destroyed()  # a session closed: unfreeze, collect, freeze again
         await asyncio.sleep(0.3)
         assert dead() is None and gc.get_freeze_count() > 0
 
-    _run_gc_scenario(scenario)
+    _run_gc_scenario(scenario, policy)
 
 
-def test_heap_is_trimmed_off_the_event_loop_while_sessions_are_open(monkeypatch):
+def test_heap_is_trimmed_off_the_event_loop_while_sessions_are_open():
     """Each freeze tick with sessions open trims the heap in a helper thread; none once all closed."""
     import asyncio
     import threading
 
-    from pendabsorb import serving as S
+    from pendabsorb.serving.memory import TRIM_GROWTH, MemoryPolicy
 
     calls = []
-    monkeypatch.setattr(S, "_malloc_trim", lambda: calls.append(threading.current_thread().name))
     rss = {"now": 500 << 20}
-    monkeypatch.setattr(S, "_rss_bytes", lambda: rss["now"])
+    policy = MemoryPolicy(interval_s=0.05, trim_delay_s=0.01, rss=lambda: rss["now"],
+                          trim=lambda: calls.append(threading.current_thread().name))
 
     async def scenario():
-        S._sessions_grew(interval_s=0.05)  # a session opened
+        policy.session_created()  # a session opened
         await asyncio.sleep(0.3)
         assert calls and set(calls) == {"pendabsorb-malloc-trim"}  # never the event loop's thread
         n = len(calls)
         assert n == 1  # RSS has not grown since: no second trim
-        rss["now"] += S._TRIM_GROWTH
+        rss["now"] += TRIM_GROWTH
         await asyncio.sleep(0.3)
         assert len(calls) == n + 1  # grew by the threshold: trimmed again
-        S._trim_soon(delay_s=0.01)  # it closed: one trim after the collection, then no more
+        policy.session_destroyed()  # it closed: one trim after the collection, then no more
         await asyncio.sleep(0.1)
         n = len(calls)
         await asyncio.sleep(0.3)
-        assert len(calls) == n and S._gc_state["open"] == 0
+        assert len(calls) == n and policy.open == 0
 
-    _run_gc_scenario(scenario)
+    _run_gc_scenario(scenario, policy)
 
 
 # ---- two worker processes: a class arriving together, a worker killed -------------------------

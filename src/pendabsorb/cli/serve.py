@@ -41,7 +41,8 @@ def register(subparsers) -> None:
         description="Serve the pendabsorb dashboard. Every flag has a PENDABSORB_* environment twin "
                     "(e.g. PENDABSORB_PORT); the flag wins.")
     sp.add_argument("--app", default=None, metavar="APP.py",
-                    help="Panel app file (default: app/app.py; env PENDABSORB_APP)")
+                    help="a Panel app file to serve instead of the dashboard (pendabsorb.serving.app; "
+                         "env PENDABSORB_APP)")
     sp.add_argument("--address", default=None, help="interface to listen on (default 127.0.0.1; 0.0.0.0 for all)")
     sp.add_argument("--port", type=int, default=None, help="TCP port (default 5006)")
     sp.add_argument("--allow-websocket-origin", action="append", default=[], metavar="HOST[:PORT]",
