@@ -294,8 +294,8 @@ def test_points_stream_and_cancel():
 
     def on_point(lam, d):
         seen.append((lam, d["phi_amp"], d["stable"]))
-        return len(seen) < 5  # cancel after the fifth orbit
+        return len(seen) < 5  # stop after the fifth orbit
 
     br = follow_orbits(p, model="linear", vary="Omega1", start=0.9 * w1, stop=1.1 * w1, points=60, on_point=on_point)
-    assert br.status == "cancelled" and len(br) == 5 == len(seen)
+    assert br.status == "stopped" and len(br) == 5 == len(seen)
     np.testing.assert_allclose([s[1] for s in seen], br.phi_amp, rtol=1e-14)

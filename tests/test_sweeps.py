@@ -200,7 +200,7 @@ def test_sweep_progress_and_cancel():
 
     r = sweep(p, model="centered", vary="Omega1", values=p.Omega1 * np.linspace(0.98, 1.02, 4), progress=progress,
               options=SweepOptions(settle_tol=1e-4))
-    assert r.status == "cancelled" and r.n_points == 3 and calls[-1] == (3, 8)
+    assert r.status == "stopped" and r.n_points == 3 and calls[-1] == (3, 8)
     assert len(r.up) == 3 and r.down is None
 
 

@@ -29,85 +29,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ParameterError
+from .arclength import (
+    ContinuationOptions,
+    _bp_test,
+    _correct,
+    _Counted,
+    _locate_bp,
+    _locate_fold,
+    _newton_fixed,
+    _tangent,
+)
+from .callback import STOPPED, OnPoint, Stop, report
 
 __all__ = ["ContinuationOptions", "Branch", "continuation", "newton", "branch_switch"]
-
-
-@dataclass(frozen=True)
-class ContinuationOptions:
-    """Options of :func:`continuation` (all lengths in the scaled variables, see ``x_scale``).
-
-    Parameters
-    ----------
-    ds, ds_min, ds_max : float
-        Initial, smallest and largest pseudo-arclength step, ``0 < ds_min <= ds <= ds_max``.
-    max_steps : int
-        Cap on accepted steps (>= 1).
-    newton_tol : float
-        Convergence tolerance on ``max|R|`` and on the scaled Newton update.
-    newton_max_iter : int
-        Newton iterations per corrector before the step is halved.
-    direction : {+1, -1}
-        +1 starts towards ``lam_end``, -1 away from it.
-    fd_step : float
-        Relative step of the forward differences used when no ``jacobian`` is given.
-    lam_scale : float
-        ``lam`` is continued as ``lam / lam_scale`` so that it weighs like the scaled ``x``.
-    x_scale : tuple of float or None
-        Per-component scale of ``x`` (same role as ``lam_scale``); None means 1.
-    locate_folds : bool
-        Locate each fold by a secant iteration and insert it in the branch.
-    fold_tol : float
-        Tolerance on the lam-component of the unit tangent at a located fold.
-    max_turn : float
-        Largest angle (rad) between consecutive tangents before a step is retried smaller.
-    corrector : {"newton", "chord"}
-        ``chord`` keeps the previous point's Jacobian through the corrector and evaluates one
-        Jacobian per accepted point (worth it when a Jacobian costs several residuals).
-    detect_branch_points : bool
-        Locate simple branch points (sign change of ``det [J_x J_lam; t^T]``) and insert them
-        with the label ``"BP"``; their tangents are kept in :attr:`Branch.bp_tangents`.
-    bp_tol : float
-        Bracket width (scaled arclength) to which a branch point is located.
-    """
-
-    ds: float = 0.02
-    ds_min: float = 1e-7
-    ds_max: float = 0.2
-    max_steps: int = 2000
-    newton_tol: float = 1e-10
-    newton_max_iter: int = 10
-    direction: int = +1
-    fd_step: float = 1e-7
-    lam_scale: float = 1.0
-    x_scale: tuple | None = None
-    locate_folds: bool = True
-    fold_tol: float = 1e-9
-    max_turn: float = 0.5
-    corrector: str = "newton"
-    detect_branch_points: bool = False
-    bp_tol: float = 1e-10
-
-    def __post_init__(self):
-        for name in ("ds", "ds_min", "ds_max", "newton_tol", "fd_step", "lam_scale", "fold_tol", "max_turn", "bp_tol"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ParameterError(name, v, f"a finite {name} > 0")
-        if not (self.ds_min <= self.ds <= self.ds_max):
-            raise ParameterError("ds", self.ds, f"ds_min <= ds <= ds_max ({self.ds_min:g} .. {self.ds_max:g})")
-        if not (isinstance(self.max_steps, int) and 1 <= self.max_steps <= 10_000_000):
-            raise ParameterError("max_steps", self.max_steps, "an integer in [1, 10000000]")
-        if not (isinstance(self.newton_max_iter, int) and 1 <= self.newton_max_iter <= 1000):
-            raise ParameterError("newton_max_iter", self.newton_max_iter, "an integer in [1, 1000]")
-        if self.corrector not in ("newton", "chord"):
-            raise ParameterError("corrector", self.corrector, "newton or chord")
-        if self.direction not in (1, -1):
-            raise ParameterError("direction", self.direction, "+1 or -1")
-        if self.x_scale is not None:
-            xs = np.asarray(self.x_scale, dtype=float)
-            if xs.ndim != 1 or not np.all(np.isfinite(xs)) or not np.all(xs > 0):
-                raise ParameterError("x_scale", self.x_scale, "a sequence of finite positive scales")
-            object.__setattr__(self, "x_scale", tuple(float(v) for v in xs))
 
 
 @dataclass(frozen=True)
@@ -128,7 +62,7 @@ class Branch:
         Monitor output per point (empty dicts without a monitor).
     status : str
         ``"done"`` (reached ``lam_end`` or a bound), ``"max_steps"``, ``"step_too_small"``,
-        ``"cancelled"`` (the monitor said stop) or ``"start_failed"``.
+        ``"stopped"`` (``on_point`` said stop) or ``"start_failed"``.
     message : str
         Human-readable status.
     n_steps, n_rejected, n_newton, n_residual, n_jacobian : int
@@ -175,150 +109,6 @@ class Branch:
         return len(self.lam)
 
 
-class _Counted:
-    """The scaled problem with evaluation counts (the public function reports them)."""
-
-    def __init__(self, residual, jacobian, n, opts: ContinuationOptions):
-        self.residual, self.jacobian, self.n, self.opts = residual, jacobian, n, opts
-        self.xs = np.ones(n) if opts.x_scale is None else np.asarray(opts.x_scale)
-        if len(self.xs) != n:
-            raise ParameterError("x_scale", opts.x_scale, f"{n} scales, one per component of x0")
-        self.ls = opts.lam_scale
-        self.n_res = 0
-        self.n_jac = 0
-
-    def unscale(self, z):
-        return z[:-1] * self.xs, z[-1] * self.ls
-
-    def R(self, z) -> np.ndarray:
-        x, lam = self.unscale(z)
-        self.n_res += 1
-        r = np.asarray(self.residual(x, lam), dtype=float)
-        if r.shape != (self.n,):
-            raise ParameterError("residual", r.shape, f"residual(x, lam) of shape ({self.n},)")
-        return r
-
-    def J(self, z, r0=None) -> np.ndarray:
-        """``[dR/dX, dR/dL]`` (n, n+1) in the scaled variables."""
-        x, lam = self.unscale(z)
-        self.n_jac += 1
-        if self.jacobian is not None:
-            jx, jl = self.jacobian(x, lam)
-            jx = np.asarray(jx, dtype=float)
-            jl = np.asarray(jl, dtype=float).reshape(self.n)
-            return np.column_stack([jx * self.xs[None, :], jl * self.ls])
-        if r0 is None:
-            r0 = self.R(z)
-        out = np.empty((self.n, self.n + 1))
-        h0 = self.opts.fd_step
-        for j in range(self.n + 1):
-            h = h0 * max(1.0, abs(z[j]))
-            zp = z.copy()
-            zp[j] += h
-            out[:, j] = (self.R(zp) - r0) / h
-        return out
-
-
-def _tangent(J: np.ndarray, t_prev: np.ndarray) -> np.ndarray:
-    """Unit null vector of ``J`` (n, n+1), oriented along ``t_prev``."""
-    A = np.vstack([J, t_prev[None, :]])
-    rhs = np.zeros(J.shape[1])
-    rhs[-1] = 1.0
-    try:
-        t = np.linalg.solve(A, rhs)
-    except np.linalg.LinAlgError:
-        # the bordered matrix is singular only at branch points: fall back to the SVD null vector
-        t = np.linalg.svd(J)[2][-1]
-    t /= np.linalg.norm(t)
-    return t if t @ t_prev >= 0 else -t
-
-
-def _correct(P: _Counted, z_pred, t, z_ref, s, opts, J_ref=None):
-    """Newton on [R(z); t.(z - z_ref) - s] from ``z_pred``; returns (z, iterations, ok, J).
-
-    With ``opts.corrector == "chord"`` and ``J_ref`` (the Jacobian at ``z_ref``) the iteration
-    keeps ``J_ref`` and evaluates only residuals, then one Jacobian at the converged point (for
-    the tangent): for shooting, residuals are much cheaper than Jacobians.
-    """
-    if opts.corrector == "chord" and J_ref is not None:
-        return _correct_chord(P, z_pred, t, z_ref, s, opts, J_ref)
-    z = z_pred.copy()
-    J = None
-    for it in range(1, opts.newton_max_iter + 1):
-        r = P.R(z)
-        if not np.all(np.isfinite(r)):
-            return z, it, False, None
-        J = P.J(z, r)
-        A = np.vstack([J, t[None, :]])
-        g = np.append(r, t @ (z - z_ref) - s)
-        try:
-            dz = np.linalg.solve(A, -g)
-        except np.linalg.LinAlgError:
-            return z, it, False, None
-        z = z + dz
-        if np.max(np.abs(dz)) <= opts.newton_tol * max(1.0, np.max(np.abs(z))):
-            # quadratic convergence: the residual after this update is O(|dz|^2), and the
-            # Jacobian of this iteration gives the tangent to O(|dz|) -- no extra evaluations
-            # (each one is a shooting integration for periodic orbits)
-            return z, it, True, J
-    r = P.R(z)
-    ok = bool(np.all(np.isfinite(r)) and np.max(np.abs(r)) <= opts.newton_tol)
-    return z, opts.newton_max_iter, ok, (P.J(z, r) if ok else None)
-
-
-def _correct_chord(P: _Counted, z_pred, t, z_ref, s, opts, J_ref):
-    z = z_pred.copy()
-    A = np.vstack([J_ref, t[None, :]])
-    try:
-        lu = np.linalg.inv(A)  # (n+1)^2, tiny: reused for every iteration
-    except np.linalg.LinAlgError:
-        return z, 1, False, None
-    prev = math.inf
-    for it in range(1, 3 * opts.newton_max_iter + 1):
-        r = P.R(z)
-        if not np.all(np.isfinite(r)):
-            return z, it, False, None
-        g = np.append(r, t @ (z - z_ref) - s)
-        dz = -(lu @ g)
-        z = z + dz
-        if not np.all(np.isfinite(z)):
-            return z, it, False, None
-        nd = float(np.max(np.abs(dz)))
-        # linear convergence at rate rho leaves an error of rho/(1-rho) |dz|: judge that, not |dz|
-        rho = nd / prev if prev < math.inf else 0.5
-        if rho >= 0.95 and it > 2:
-            return z, it, False, None  # not contracting: a smaller step will
-        prev = nd
-        tol = opts.newton_tol * max(1.0, np.max(np.abs(z)))
-        if nd <= tol and nd * rho / (1.0 - min(rho, 0.95)) <= tol:
-            J = P.J(z)
-            if not np.all(np.isfinite(J)):
-                return z, it, False, None
-            # report chord iterations as their Newton equivalent for the step control
-            return z, max(1, (it + 1) // 3), True, J
-    return z, 3 * opts.newton_max_iter, False, None
-
-
-def _newton_fixed(P: _Counted, X, L, opts):
-    """Newton in x at fixed (scaled) lam; returns (X, iterations, ok)."""
-    n = P.n
-    for it in range(1, opts.newton_max_iter + 1):
-        z = np.append(X, L)
-        r = P.R(z)
-        if not np.all(np.isfinite(r)):
-            return X, it, False
-        if np.max(np.abs(r)) <= opts.newton_tol and it > 1:
-            return X, it, True
-        Jx = P.J(z, r)[:, :n]
-        dx = np.linalg.lstsq(Jx, -r, rcond=None)[0]
-        X = X + dx
-        if np.max(np.abs(dx)) <= opts.newton_tol * max(1.0, np.max(np.abs(X))):
-            r = P.R(np.append(X, L))
-            return X, it, bool(np.all(np.isfinite(r)) and np.max(np.abs(r)) <= max(opts.newton_tol, 1e-12))
-    r = P.R(np.append(X, L))
-    return X, opts.newton_max_iter, bool(np.all(np.isfinite(r)) and np.max(np.abs(r)) <= opts.newton_tol)
-
-
 def newton(residual: Callable, x0, lam: float, options: ContinuationOptions | None = None, jacobian=None):
     """Solve ``residual(x, lam) = 0`` in x at fixed lam by Newton's method.
 
@@ -335,7 +125,7 @@ def newton(residual: Callable, x0, lam: float, options: ContinuationOptions | No
 
 def continuation(residual: Callable, x0, lam0: float, lam_end: float, options: ContinuationOptions | None = None,
                  jacobian: Callable | None = None, monitor: Callable | None = None, *, name: str = "lam",
-                 tangent0=None, bounds: tuple | None = None) -> Branch:
+                 tangent0=None, bounds: tuple | None = None, on_point: OnPoint | None = None) -> Branch:
     """Follow the solution branch of ``residual(x, lam) = 0`` from ``lam0`` towards ``lam_end``.
 
     Parameters
@@ -353,8 +143,7 @@ def continuation(residual: Callable, x0, lam0: float, lam_end: float, options: C
         ``jacobian(x, lam) -> (J_x (n, n), J_lam (n,))``; forward differences otherwise.
     monitor : callable, optional
         ``monitor(x, lam) -> dict`` called at every accepted point; a ``"stable"`` key fills
-        :attr:`Branch.stable`, a ``"label"`` key (str or None) adds a label, a true ``"stop"``
-        key ends the branch there (status ``"cancelled"``: progress/cancel for a UI).
+        :attr:`Branch.stable`, a ``"label"`` key (str or None) adds a label.
     name : str
         What the parameter is called in the messages ("reached the end of the range at
         Omega1 = 2.6").
@@ -365,6 +154,11 @@ def continuation(residual: Callable, x0, lam0: float, lam_end: float, options: C
     bounds : (float, float), optional
         With ``tangent0``: the range of lam the branch may cover (e.g. the range of the branch
         it bifurcates from); default ``(lam0, lam_end)``.
+    on_point : callable, optional
+        ``on_point(lam, record) -> bool | None`` after each kept point (:mod:`.callback`):
+        ``record`` is the monitor's dict plus ``x`` (the solution), ``index`` (in the branch) and
+        ``label`` (``"fold"``, ``"BP"``, the monitor's label or ``""``).  Returning ``False``
+        stops: the branch so far, this point included, comes back with status ``"stopped"``.
 
     Returns
     -------
@@ -393,11 +187,11 @@ def continuation(residual: Callable, x0, lam0: float, lam_end: float, options: C
         if not (all(math.isfinite(v) for v in bounds) and bounds[0] <= lam0 <= bounds[1]):
             raise ParameterError("bounds", bounds, f"two finite numbers around lam0 = {lam0!r}")
     return _continuation_impl(residual, x0, float(lam0), float(lam_end), opts, jacobian, monitor, str(name), tangent0,
-                              bounds)
+                              bounds, on_point)
 
 
 def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor, name="lam", tangent0=None,
-                       bounds=None) -> Branch:
+                       bounds=None, on_point=None) -> Branch:
     n = len(x0)
     P = _Counted(residual, jacobian, n, opts)
     L0, Lend = lam0 / P.ls, lam_end / P.ls
@@ -416,8 +210,6 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor, nam
     labels: list[tuple[int, str]] = []
     bp_t: dict = {}
 
-    stop_flag: list = []  # set when the monitor asks to stop (a cancelled request)
-
     def accept(z, label=None):
         pts.append(z.copy())
         x, lam = P.unscale(z)
@@ -427,8 +219,9 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor, nam
             labels.append((len(pts) - 1, label))
         if d.get("label"):
             labels.append((len(pts) - 1, str(d["label"])))
-        if d.get("stop"):
-            stop_flag.append(True)
+        if on_point is not None:
+            tag = ",".join(lab for i, lab in labels if i == len(pts) - 1)
+            report(on_point, lam, {**d, "x": x, "index": len(pts) - 1, "label": tag})
 
     def finish(status, message):
         Z = np.array(pts)
@@ -448,178 +241,86 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor, nam
                       n_steps=0,
                       n_rejected=0, n_newton=n_newton, n_residual=P.n_res, n_jacobian=P.n_jac, lam0=lam0,
                       lam_end=lam_end, options=opts)
-    z = np.append(X, L0)
-    accept(z)
-    J = P.J(z)
-    if tangent0 is None:
-        e = np.zeros(n + 1)
-        e[-1] = sgn
-        t = _tangent(J, e)
-        if t[-1] * sgn < 0:
-            t = -t
-    else:
-        t = _tangent(J, tangent0 / np.linalg.norm(tangent0))
-    ds = opts.ds
-    lo, hi = min(L0, Lend), max(L0, Lend)
-    if tangent0 is not None and bounds is not None:
-        lo, hi = bounds[0] / P.ls, bounds[1] / P.ls
-    tau = _bp_test(J, t) if opts.detect_branch_points else 0.0
-    cos_turn = math.cos(opts.max_turn)
-
-    Jz = J  # Jacobian at the current point z (the chord corrector's matrix)
-    for _step in range(opts.max_steps):
-        while True:
-            zc, it, ok, Jc = _correct(P, z + ds * t, t, z, ds, opts, Jz)
-            n_newton += it
-            if ok:
-                t_new = _tangent(Jc, t)
-                if t_new @ t >= cos_turn or ds <= opts.ds_min * 1.000001:
-                    break
-            n_rej += 1
-            ds *= 0.5
-            if ds < opts.ds_min:
-                x, lam = P.unscale(z)
-                return finish("step_too_small", f"stopped at {name} = {lam:.10g}: the step fell below ds_min = "
-                                                f"{opts.ds_min:g} (a branch point, a sharp turn or a failing residual)")
-        # fold: the lam-component of the oriented tangent changes sign
-        if opts.locate_folds and t[-1] * t_new[-1] < 0:
-            zf, nn = _locate_fold(P, z, t, ds, opts, Jz)
-            n_newton += nn
-            if zf is not None and lo <= zf[-1] <= hi:
-                accept(zf, "fold")
-            elif zf is None:
-                labels.append((len(pts), "fold"))  # bracketed but not located: label the next point
-        if opts.detect_branch_points:
-            tau_c = _bp_test(Jc, t_new)
-            if tau * tau_c < 0:
-                zb, tb, nn = _locate_bp(P, z, t, ds, tau, opts, Jz)
-                n_newton += nn
-                if zb is not None and lo <= zb[-1] <= hi:
-                    accept(zb, "BP")
-                    bp_t[len(pts) - 1] = tb
-            tau = tau_c
-        Lc = zc[-1]
-        # end: first crossing of lam_end, or of lam0 after folding back (or, started along
-        # tangent0, of either end of the range)
-        crossed = None
-        if (Lc - Lend) * (z[-1] - Lend) <= 0 and Lc != z[-1] and z[-1] != Lend:
-            crossed = Lend
-        elif (opts.direction == 1 or tangent0 is not None) and not (lo <= Lc <= hi):
-            crossed = lo if Lc < lo else hi
-        if crossed is not None:
-            w = (crossed - z[-1]) / (Lc - z[-1])
-            Xg = z[:-1] + w * (zc[:-1] - z[:-1])
-            Xe, it, ok_e = _newton_fixed(P, Xg, crossed, opts)
-            n_newton += it
-            accept(np.append(Xe, crossed) if ok_e else zc)
-            x, lam = P.unscale(pts[-1])
-            return finish("done", f"reached the end of the range at {name} = {lam:.10g} after {len(pts) - 1} steps")
-        z, t, Jz = zc, t_new, Jc
+    try:  # on_point may say stop at any kept point (a Stop out of accept)
+        z = np.append(X, L0)
         accept(z)
-        if stop_flag:
-            x, lam = P.unscale(z)
-            return finish("cancelled", f"stopped on request at {name} = {lam:.10g} after {len(pts) - 1} steps")
-        if it <= 3:
-            ds = min(ds * 1.6, opts.ds_max)
-        elif it >= 6:
-            ds = max(ds * 0.6, opts.ds_min)
-    x, lam = P.unscale(z)
-    return finish("max_steps", f"stopped at {name} = {lam:.10g}: the step cap max_steps = {opts.max_steps} was reached "
-                               "before the end of the range")
-
-
-def _locate_fold(P: _Counted, z, t, ds, opts, Jz=None):
-    """Point of zero lam-tangent on the arc from ``z`` (arclength 0) to ``ds`` (Illinois secant)."""
-    n_newton = 0
-
-    def g(s):
-        nonlocal n_newton
-        zc, it, ok, Jc = _correct(P, z + s * t, t, z, s, opts, Jz)
-        n_newton += it
-        if not ok:
-            return None, None
-        return _tangent(Jc, t)[-1], zc
-
-    a, fa = 0.0, t[-1]
-    b = ds
-    fb, zb = g(b)
-    if fb is None or fa * fb > 0:
-        return None, n_newton
-    zbest = zb
-    for _ in range(60):
-        c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
-        if not (min(a, b) < c < max(a, b)):
-            c = 0.5 * (a + b)
-        fc, zc = g(c)
-        if fc is None:
-            return None, n_newton
-        zbest = zc
-        if abs(fc) <= opts.fold_tol or abs(b - a) <= 1e-14 * ds:
-            break
-        if fc * fb < 0:
-            a, fa = b, fb
+        J = P.J(z)
+        if tangent0 is None:
+            e = np.zeros(n + 1)
+            e[-1] = sgn
+            t = _tangent(J, e)
+            if t[-1] * sgn < 0:
+                t = -t
         else:
-            fa *= 0.5  # Illinois: halve the stale end's value so the bracket shrinks from both sides
-        b, fb = c, fc
-    return zbest, n_newton
+            t = _tangent(J, tangent0 / np.linalg.norm(tangent0))
+        ds = opts.ds
+        lo, hi = min(L0, Lend), max(L0, Lend)
+        if tangent0 is not None and bounds is not None:
+            lo, hi = bounds[0] / P.ls, bounds[1] / P.ls
+        tau = _bp_test(J, t) if opts.detect_branch_points else 0.0
+        cos_turn = math.cos(opts.max_turn)
 
-
-def _bp_test(J: np.ndarray, t: np.ndarray) -> float:
-    """det [J_x J_lam; t^T]: changes sign at a simple branch point, keeps it at a fold."""
-    return float(np.linalg.det(np.vstack([J, t[None, :]])))
-
-
-def _locate_bp(P: _Counted, z, t, ds, tau0, opts, Jz=None):
-    """Zero of the branch-point test function on the arc from ``z`` (arclength 0) to ``ds``.
-
-    Illinois secant on ``tau(s)``; next to the branch point the corrector's bordered matrix is
-    nearly singular (the hyperplane cuts both branches), so a failed corrector there ends the
-    iteration with the best bracket end.  Returns (z, tangent, newton iterations).
-    """
-    n_newton = 0
-
-    def g(s):
-        nonlocal n_newton
-        zc, it, ok, Jc = _correct(P, z + s * t, t, z, s, opts)
-        n_newton += it
-        if not ok:
-            return None, None, None
-        tc = _tangent(Jc, t)
-        return _bp_test(Jc, tc), zc, tc
-
-    a, fa, ea = 0.0, tau0, (z, t)
-    b = ds
-    fb, zb, tb = g(b)
-    if fb is None or fa * fb > 0:
-        return None, None, n_newton
-    eb = (zb, tb)
-    for _ in range(80):
-        if abs(b - a) <= opts.bp_tol:
-            break
-        c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
-        if not (min(a, b) < c < max(a, b)):
-            c = 0.5 * (a + b)
-        fc, zc, tc = g(c)
-        if fc is None:
-            c = 0.5 * (a + b)
-            fc, zc, tc = g(c)
-        if fc is None:
-            if abs(b - a) > 1e-6:
-                return None, None, n_newton
-            # the bracket is tiny: the zero on the chord between its ends is as good as a corrected point
-            w = fa / (fa - fb) if fa != fb else 0.5
-            zi = ea[0] + w * (eb[0] - ea[0])
-            ti = ea[1] + w * (eb[1] - ea[1])
-            return zi, ti / np.linalg.norm(ti), n_newton
-        if fc == 0.0:
-            return zc, tc, n_newton
-        if fc * fb < 0:
-            a, fa, ea = b, fb, eb
-        else:
-            fa *= 0.5
-        b, fb, eb = c, fc, (zc, tc)
-    zbest, tbest = eb if abs(fb) <= abs(fa) else ea
-    return zbest, tbest, n_newton
+        Jz = J  # Jacobian at the current point z (the chord corrector's matrix)
+        for _step in range(opts.max_steps):
+            while True:
+                zc, it, ok, Jc = _correct(P, z + ds * t, t, z, ds, opts, Jz)
+                n_newton += it
+                if ok:
+                    t_new = _tangent(Jc, t)
+                    if t_new @ t >= cos_turn or ds <= opts.ds_min * 1.000001:
+                        break
+                n_rej += 1
+                ds *= 0.5
+                if ds < opts.ds_min:
+                    x, lam = P.unscale(z)
+                    return finish("step_too_small", f"stopped at {name} = {lam:.10g}: the step fell below "
+                                                    f"ds_min = {opts.ds_min:g} (a branch point, a sharp turn or a "
+                                                    "failing residual)")
+            # fold: the lam-component of the oriented tangent changes sign
+            if opts.locate_folds and t[-1] * t_new[-1] < 0:
+                zf, nn = _locate_fold(P, z, t, ds, opts, Jz)
+                n_newton += nn
+                if zf is not None and lo <= zf[-1] <= hi:
+                    accept(zf, "fold")
+                elif zf is None:
+                    labels.append((len(pts), "fold"))  # bracketed but not located: label the next point
+            if opts.detect_branch_points:
+                tau_c = _bp_test(Jc, t_new)
+                if tau * tau_c < 0:
+                    zb, tb, nn = _locate_bp(P, z, t, ds, tau, opts, Jz)
+                    n_newton += nn
+                    if zb is not None and lo <= zb[-1] <= hi:
+                        accept(zb, "BP")
+                        bp_t[len(pts) - 1] = tb
+                tau = tau_c
+            Lc = zc[-1]
+            # end: first crossing of lam_end, or of lam0 after folding back (or, started along
+            # tangent0, of either end of the range)
+            crossed = None
+            if (Lc - Lend) * (z[-1] - Lend) <= 0 and Lc != z[-1] and z[-1] != Lend:
+                crossed = Lend
+            elif (opts.direction == 1 or tangent0 is not None) and not (lo <= Lc <= hi):
+                crossed = lo if Lc < lo else hi
+            if crossed is not None:
+                w = (crossed - z[-1]) / (Lc - z[-1])
+                Xg = z[:-1] + w * (zc[:-1] - z[:-1])
+                Xe, it, ok_e = _newton_fixed(P, Xg, crossed, opts)
+                n_newton += it
+                accept(np.append(Xe, crossed) if ok_e else zc)
+                x, lam = P.unscale(pts[-1])
+                return finish("done", f"reached the end of the range at {name} = {lam:.10g} after {len(pts) - 1} steps")
+            z, t, Jz = zc, t_new, Jc
+            accept(z)
+            if it <= 3:
+                ds = min(ds * 1.6, opts.ds_max)
+            elif it >= 6:
+                ds = max(ds * 0.6, opts.ds_min)
+        x, lam = P.unscale(z)
+        return finish("max_steps", f"stopped at {name} = {lam:.10g}: the step cap max_steps = {opts.max_steps} "
+                                   "was reached before the end of the range")
+    except Stop:
+        x, lam = P.unscale(pts[-1])
+        return finish(STOPPED, f"stopped by the caller at {name} = {lam:.10g} after {len(pts)} points")
 
 
 def branch_switch(residual: Callable, branch: Branch, index: int, h: float | None = None, jacobian=None,

@@ -16,14 +16,14 @@ Two engines run the same algorithm with the same settle criterion: ``"compiled"`
 DOP853 of :mod:`pendabsorb.integrate`) and ``"scipy"`` (``solve_ivp(method="DOP853")`` on
 :func:`pendabsorb.model.equations.rhs_python`), the baseline of ``bench/sweep.py``.
 
-This module imports numpy and scipy only.
+Poincare sections and spectra are in :mod:`.sections` (re-exported here).  This module imports
+numpy and scipy only.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from fractions import Fraction
 
 import numpy as np
 
@@ -31,11 +31,12 @@ from ..errors import ParameterError
 from ..integrate import integrate_raw
 from ..model import equations as models
 from ..model.parameters import Parameters, _check_model
-from .choices import WINDOWS
-from .orbits import VARY, _check_vary, linear_response, orbit_stats, params_with
+from .callback import STOPPED, OnPoint, Stop, positional_names, report
+from .forcing import VARY, check_vary, linear_response, orbit_stats, params_with, strobe_period
+from .sections import WINDOWS, PoincareSection, Spectrum, poincare, spectrum, trajectory_spectrum
 
 __all__ = ["SweepOptions", "SweepBranch", "SweepResult", "sweep", "settle", "strobe_period", "poincare",
-           "PoincareSection", "spectrum", "Spectrum", "trajectory_spectrum", "WINDOWS"]
+           "PoincareSection", "spectrum", "Spectrum", "trajectory_spectrum", "WINDOWS", "OnPoint"]
 
 
 @dataclass(frozen=True)
@@ -97,34 +98,6 @@ class SweepOptions:
         if len(fl) != 2 or not all(math.isfinite(v) and v > 0 for v in fl):
             raise ParameterError("amp_floor", self.amp_floor, "two finite positive sizes (phi rad, u m)")
         object.__setattr__(self, "amp_floor", fl)
-
-
-# ---- periods and parameter patches --------------------------------------------------------------
-def strobe_period(params: Parameters, max_denominator: int = 12, rational_tol: float = 1e-9) -> tuple[float, bool]:
-    """Stroboscopic period (s) and whether it is a true period of the forcing.
-
-    The common period when the forcing is periodic; with incommensurate torque and pivot
-    frequencies (quasi-periodic forcing) the torque's period, flagged False.
-    """
-    torque = params.Omega1 > 0 and params.F > 0
-    pivot = params.Omega > 0 and (params.a > 0 or params.b > 0)
-    if torque and pivot:
-        r = params.Omega / params.Omega1
-        fr = Fraction(r).limit_denominator(max_denominator)
-        if fr.numerator > 0 and abs(fr.numerator / fr.denominator - r) <= rational_tol * r:
-            return 2 * math.pi * fr.denominator / params.Omega1, True
-        return 2 * math.pi / params.Omega1, False
-    if torque:
-        return 2 * math.pi / params.Omega1, True
-    if pivot:
-        return 2 * math.pi / params.Omega, True
-    if params.Omega1 > 0:
-        return 2 * math.pi / params.Omega1, True
-    if params.Omega > 0:
-        return 2 * math.pi / params.Omega, True
-    raise ParameterError("Omega1", params.Omega1, "Omega1 > 0 or Omega > 0 rad/s",
-                         "a sweep settles onto the response to periodic forcing; without a forcing frequency "
-                         "there is no stroboscopic map")
 
 
 # ---- one point -------------------------------------------------------------------------------
@@ -357,7 +330,8 @@ class SweepResult:
 
 
 def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", values, direction: str = "both",
-          y0=None, options: SweepOptions | None = None, progress=None, on_point=None) -> SweepResult:
+          y0=None, options: SweepOptions | None = None, on_point: OnPoint | None = None,
+          progress=None) -> SweepResult:
     """Sweep ``vary`` up and/or down through ``values``, continuing the state point to point.
 
     Parameters
@@ -373,13 +347,20 @@ def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", 
     y0 : array_like (4,), optional
         Start state (default: the parameters' initial state at the first value).
     options : SweepOptions
-    progress : callable, optional
-        ``progress(done, total)`` after each point; returning ``False`` cancels (status
-        ``"cancelled"``, the points so far are kept).
     on_point : callable, optional
-        ``on_point(direction, row)`` after each point, ``row`` the point's entries of
-        :meth:`SweepBranch.columns` (``vary`` and the statistics), so a caller can write rows as
-        they come (the CLI streams them to its output).
+        ``on_point(value, record) -> bool | None`` after each settled (or capped) value
+        (:mod:`.callback`), so a caller can stream every point as it comes.  ``record`` holds
+        ``<vary>`` (= ``value``), ``direction`` (``"up"`` or ``"down"``), the statistics
+        ``phi_amp, u_amp, phi_rms, u_rms, phi_mean, u_mean, a1, a2`` (NaN where the point
+        diverged), ``settled`` (bool), ``response_periods`` (1, 2, or 0 when not settled),
+        ``periods`` (forcing periods integrated), ``diverged`` (bool), ``x`` (the state at the
+        end, where the next value starts), ``done`` and ``total`` (points swept so far and in
+        all).  Returning ``False`` stops: the points so far, this one included, are kept and the
+        status is ``"stopped"``.  (The older ``on_point(direction, row)``, recognised by its first
+        parameter's name, still works until its callers move.)
+    progress : callable, optional
+        The older ``progress(done, total)``; returning ``False`` stops as ``on_point`` does.
+        Kept until its callers move to ``on_point``.
 
     Returns
     -------
@@ -399,17 +380,37 @@ def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", 
     if vals.size < 1 or not np.all(np.isfinite(vals)):
         raise ParameterError("values", values, "one or more finite values")
     if vals.size > 1:
-        _check_vary(params, vary, float(vals.min()), float(vals.max()))
+        check_vary(vary, float(vals.min()), float(vals.max()))
     if direction not in ("both", "up", "down"):
         raise ParameterError("direction", direction, "both, up or down")
     if y0 is not None:
         y0 = np.asarray(y0, dtype=float).ravel()
         if y0.shape != (4,) or not np.all(np.isfinite(y0)):
             raise ParameterError("y0", y0, "4 finite numbers [phi, dphi, u, du]")
-    return _sweep_impl(params, model, vary, np.sort(vals), direction, y0, opts, progress, on_point)
+    return _sweep_impl(params, model, vary, np.sort(vals), direction, y0, opts, _one_callback(on_point, progress, vary))
 
 
-def _sweep_impl(params, model, vary, vals, direction, y0, opts, progress, on_point=None) -> SweepResult:
+_STATS = ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2")
+
+
+def _one_callback(on_point, progress, vary: str) -> OnPoint | None:
+    """``on_point`` with the older protocols (``on_point(direction, row)``, ``progress(done, total)``)
+    turned into it, until their callers move."""
+    if on_point is not None and (positional_names(on_point) or ("",))[0] == "direction":
+        rows = on_point
+
+        def on_point(value, r):
+            rows(r["direction"], {vary: value, **{k: r[k] for k in _STATS}, "settled": float(r["settled"]),
+                                  "response_periods": float(r["response_periods"]), "periods": float(r["periods"])})
+    if progress is None:
+        return on_point
+    if on_point is None:
+        return lambda value, r: progress(r["done"], r["total"])
+    both = on_point
+    return lambda value, r: False if both(value, r) is False else progress(r["done"], r["total"])
+
+
+def _sweep_impl(params, model, vary, vals, direction, y0, opts, on_point: OnPoint | None = None) -> SweepResult:
     dirs = ["up", "down"] if direction == "both" else [direction]
     total = len(vals) * len(dirs)
     done = 0
@@ -418,10 +419,10 @@ def _sweep_impl(params, model, vary, vals, direction, y0, opts, progress, on_poi
     stats_prev = None
     out = {}
     any_div = False
-    cancelled = False
+    stopped = None
     for d in dirs:
         order = vals if d == "up" else vals[::-1]
-        cols = {k: [] for k in ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2")}
+        cols = {k: [] for k in _STATS}
         settled, resp, periods, states = [], [], [], []
         for lam in order:
             P = params_with(params, vary, float(lam))
@@ -445,196 +446,25 @@ def _sweep_impl(params, model, vary, vals, direction, y0, opts, progress, on_poi
                 x, stats_prev = pt.x_end, pt.stats
             done += 1
             if on_point is not None:
-                row = {vary: float(lam), **{k: float(v[-1]) for k, v in cols.items()},
-                       "settled": float(pt.settled), "response_periods": float(pt.response_periods),
-                       "periods": float(pt.periods)}
-                on_point(d, row)
-            if progress is not None and progress(done, total) is False:
-                cancelled = True
-                break
+                record = {vary: float(lam), "direction": d, **{k: float(v[-1]) for k, v in cols.items()},
+                          "settled": bool(pt.settled), "response_periods": int(pt.response_periods),
+                          "periods": int(pt.periods), "diverged": bool(pt.diverged), "x": pt.x_end.copy(),
+                          "done": done, "total": total}
+                try:
+                    report(on_point, lam, record)
+                except Stop:
+                    stopped = float(lam)
+                    break
         out[d] = SweepBranch(direction=d, values=np.array(order[:len(settled)]), settled=np.array(settled, dtype=bool),
                              response_periods=np.array(resp, dtype=int), periods=np.array(periods, dtype=int),
                              states=np.array(states).reshape(-1, 4),
                              **{k: np.array(v, dtype=float) for k, v in cols.items()})
-        if cancelled:
+        if stopped is not None:
             break
     n_unsettled = sum(int(np.sum(~b.settled)) for b in out.values())
-    status = "cancelled" if cancelled else ("diverged" if any_div else "done")
+    status = STOPPED if stopped is not None else ("diverged" if any_div else "done")
     msg = (f"{done} of {total} points swept ({', '.join(out)}); {done - n_unsettled} settled, {n_unsettled} hit "
            f"max_periods = {opts.max_periods}" + ("; some points diverged (NaN)" if any_div else "")
-           + ("; cancelled by the caller" if cancelled else ""))
+           + (f"; stopped by the caller at {vary} = {stopped:.10g}" if stopped is not None else ""))
     return SweepResult(vary=vary, up=out.get("up"), down=out.get("down"), status=status, message=msg,
                        n_points=done, n_rhs=n_rhs, n_calls=n_calls, params=params, model=model, options=opts)
-
-
-# ---- Poincare sections ------------------------------------------------------------------------
-@dataclass(frozen=True)
-class PoincareSection:
-    """Stroboscopic samples ``x(t_k)``, ``t_k = (skip + k + phase) T``."""
-
-    k: np.ndarray
-    t: np.ndarray
-    phi: np.ndarray
-    dphi: np.ndarray
-    u: np.ndarray
-    du: np.ndarray
-    period: float
-    periodic_forcing: bool
-    status: str
-    message: str
-    n_rhs: int
-    params: Parameters
-    model: str
-
-    def columns(self) -> dict:
-        return {"k": self.k, "t": self.t, "phi": self.phi, "dphi": self.dphi, "u": self.u, "du": self.du}
-
-
-def poincare(params: Parameters, *, model: str = "centered", periods: int = 500, skip_periods: int = 0,
-             phase: float = 0.0, y0=None, frequency: float | None = None, rtol: float = 1e-9,
-             atol: float = 1e-11) -> PoincareSection:
-    """Stroboscopic (Poincare) section of the trajectory from ``y0`` (default the initial state).
-
-    Parameters
-    ----------
-    periods : int
-        Number of section points (1 .. 10^6).
-    skip_periods : int
-        Periods skipped first (transient).
-    phase : float
-        Section phase as a fraction of the period, in [0, 1).
-    frequency : float, optional
-        Strobe at ``2 pi/frequency`` (rad/s) instead of the forcing period (which is the common
-        period, or the torque's for quasi-periodic forcing).
-    """
-    if not isinstance(params, Parameters):
-        raise ParameterError("params", type(params).__name__, "a pendabsorb.Parameters instance")
-    _check_model(model)
-    for name, v, lo, hi in (("periods", periods, 1, 10**6), ("skip_periods", skip_periods, 0, 10**7)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
-            raise ParameterError(name, v, f"an integer in [{lo}, {hi}]")
-    if not (isinstance(phase, (int, float)) and 0.0 <= phase < 1.0):
-        raise ParameterError("phase", phase, "0 <= phase < 1 (fraction of the period)")
-    if frequency is not None:
-        if not (isinstance(frequency, (int, float)) and math.isfinite(frequency) and frequency > 0):
-            raise ParameterError("frequency", frequency, "a strobe frequency > 0 rad/s")
-        T, periodic = 2 * math.pi / frequency, True
-    else:
-        T, periodic = strobe_period(params)
-    x = models.initial_state(params, model) if y0 is None else np.asarray(y0, dtype=float).ravel()
-    if x.shape != (4,) or not np.all(np.isfinite(x)):
-        raise ParameterError("y0", y0, "4 finite numbers [phi, dphi, u, du]")
-    k = np.arange(periods)
-    t = (skip_periods + k + phase) * T
-    te = np.concatenate([[0.0], t]) if t[0] > 0 else t
-    if len(te) < 2:
-        te = np.array([0.0, T * 1e-12]) if t[0] == 0 else te
-    Y, n_out, status, _s, _a, _r, n_rhs = integrate_raw(models.model_id(model), x, models.pack(params, model), te,
-                                                        rtol, atol)
-    Y = Y[len(te) - len(t):]
-    n_ok = max(0, n_out - (len(te) - len(t)))
-    msg = f"{n_ok} section points, period {T:.10g} s" + ("" if periodic else
-                                                          " (torque period: the forcing is quasi-periodic)")
-    if status != 0:
-        msg = f"integration stopped after {n_ok} section points (status {status}): the motion diverged"
-    return PoincareSection(k=k[:n_ok], t=t[:n_ok], phi=Y[:n_ok, 0], dphi=Y[:n_ok, 1], u=Y[:n_ok, 2],
-                           du=Y[:n_ok, 3], period=T, periodic_forcing=periodic,
-                           status="success" if status == 0 else "diverged", message=msg, n_rhs=n_rhs,
-                           params=params, model=model)
-
-
-# ---- spectra ----------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Spectrum:
-    """One-sided amplitude spectrum: a sinusoid ``A cos(w t)`` on a bin shows ``amplitude = A``.
-
-    Attributes
-    ----------
-    omega : ndarray
-        Angular frequencies (rad/s); ``freq = omega/(2 pi)`` (Hz).
-    amplitude : ndarray
-        ``2 |sum w_j x_j e^{-i omega t_j}| / sum w_j`` (DC: without the 2), corrected for the
-        window's coherent gain.
-    window : str
-    n : int
-    dt : float
-    """
-
-    omega: np.ndarray
-    amplitude: np.ndarray
-    window: str
-    n: int
-    dt: float
-
-    @property
-    def freq(self) -> np.ndarray:
-        return self.omega / (2 * math.pi)
-
-    def peak(self) -> tuple[float, float]:
-        """(omega, amplitude) of the largest non-DC line."""
-        j = 1 + int(np.argmax(self.amplitude[1:])) if len(self.amplitude) > 1 else 0
-        return float(self.omega[j]), float(self.amplitude[j])
-
-
-def _window(name: str, n: int) -> np.ndarray:
-    if name == "hann":
-        return np.hanning(n + 1)[:-1] if n > 1 else np.ones(n)  # periodic form: exact coherent gain 1/2
-    if name == "hamming":
-        return np.hamming(n + 1)[:-1] if n > 1 else np.ones(n)
-    if name == "blackman":
-        return np.blackman(n + 1)[:-1] if n > 1 else np.ones(n)
-    return np.ones(n)
-
-
-def spectrum(x, dt: float, *, window: str = "hann", detrend: bool = True) -> Spectrum:
-    """Windowed FFT amplitude spectrum of uniformly sampled ``x`` (sample step ``dt`` s).
-
-    Parameters
-    ----------
-    x : array_like (n,), n >= 4
-    dt : float
-        Sample step (s), > 0.
-    window : {"hann", "hamming", "blackman", "rect"}
-    detrend : bool
-        Remove the mean first (the DC line is then the removed mean).
-    """
-    y = np.asarray(x, dtype=float).ravel()
-    if y.size < 4 or not np.all(np.isfinite(y)):
-        raise ParameterError("x", f"{y.size} samples", "at least 4 finite samples")
-    if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
-        raise ParameterError("dt", dt, "a sample step > 0 s")
-    if window not in WINDOWS:
-        raise ParameterError("window", window, "one of " + ", ".join(WINDOWS))
-    mean = float(np.mean(y)) if detrend else 0.0
-    w = _window(window, y.size)
-    X = np.fft.rfft((y - mean) * w)
-    amp = 2.0 * np.abs(X) / np.sum(w)
-    amp[0] = abs(mean) if detrend else amp[0] / 2.0
-    if y.size % 2 == 0:
-        amp[-1] /= 2.0
-    omega = 2 * math.pi * np.fft.rfftfreq(y.size, dt)
-    return Spectrum(omega=omega, amplitude=amp, window=window, n=int(y.size), dt=float(dt))
-
-
-def trajectory_spectrum(traj, *, t_from: float | None = None, window: str = "hann") -> dict:
-    """Spectra of ``phi`` and ``u`` of a :class:`~pendabsorb.integrate.Trajectory` from ``t_from``.
-
-    Returns
-    -------
-    dict
-        ``{"omega": ..., "phi": amplitudes, "u": amplitudes, "window": window}``.
-    """
-    t = np.asarray(traj.t)
-    if len(t) < 4:
-        raise ParameterError("trajectory", len(t), "at least 4 samples")
-    dts = np.diff(t)
-    dt = float(dts.mean())
-    if np.max(np.abs(dts - dt)) > 1e-9 * max(dt, 1.0):
-        raise ParameterError("trajectory", "non-uniform", "uniformly sampled times")
-    i0 = 0 if t_from is None else int(np.searchsorted(t, t_from))
-    if len(t) - i0 < 4:
-        raise ParameterError("t_from", t_from, f"a time leaving >= 4 samples (t_end = {t[-1]:g} s)")
-    sp = spectrum(np.asarray(traj.phi)[i0:], dt, window=window)
-    su = spectrum(np.asarray(traj.u)[i0:], dt, window=window)
-    return {"omega": sp.omega, "phi": sp.amplitude, "u": su.amplitude, "window": window}
-

@@ -1,0 +1,45 @@
+"""The one progress-and-stop callback of every long computation in :mod:`pendabsorb.dynamics`.
+
+``on_point(value, record) -> bool | None`` is called after each point a computation keeps:
+``value`` is the continued (or swept) parameter's value at that point, ``record`` a dict of the
+point's data (which keys, per computation, is said by its docstring).  Returning ``False``
+(exactly ``False``, not a falsy value) stops the computation at once: it returns what was done,
+the point just reported included, with ``status == "stopped"`` and a message saying where.
+Any other return value lets it go on.  :func:`continuation`, :func:`follow_orbits`,
+:func:`resonance_orbits` and :func:`sweep` take it as their ``on_point`` keyword.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable
+
+OnPoint = Callable[[float, dict], "bool | None"]
+
+STOPPED = "stopped"  # the status of a result cut short by on_point returning False
+
+
+class Stop(Exception):
+    """Raised where a point was kept and ``on_point`` said stop; caught by the computation's loop."""
+
+
+def report(on_point: OnPoint | None, value: float, record: dict) -> None:
+    """Call ``on_point(value, record)``; raise :class:`Stop` when it returns ``False``."""
+    if on_point is not None and on_point(float(value), record) is False:
+        raise Stop
+
+
+def positional_names(fn) -> tuple[str, ...] | None:
+    """Names of the required positional parameters of ``fn`` (None for ``*args`` or when unknown).
+
+    Tells a callback of an older protocol from this one while its callers move:
+    ``on_point(branch, lam, description)`` of the orbit curves has three, and
+    ``on_point(direction, row)`` of the sweeps names its first ``direction``.
+    """
+    try:
+        ps = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):
+        return None
+    if any(p.kind is p.VAR_POSITIONAL for p in ps):
+        return None
+    return tuple(p.name for p in ps if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty)
