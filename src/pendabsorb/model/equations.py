@@ -8,7 +8,7 @@ below name its slots.  :func:`rhs` dispatches on an integer model id so a single
 integrator (with numba's on-disk cache) serves every model: a jitted function passed in as
 an argument would defeat the cache (numba issue 9237), a module-level global does not.
 
-Models (physics.md section 2):
+Models (docs/physics.md section 2):
 
 ``printed`` (0)
     Eqs. (6)-(7) as printed: inertia ``1 + beta L^2``, ``sin``/``cos`` truncated, constant

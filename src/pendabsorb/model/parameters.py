@@ -5,7 +5,7 @@ Three views of one physical system live here, computed in exactly one place:
 * :class:`Parameters` -- the physical inputs, named as in the paper (SI units).
 * :class:`Reduced` -- the reduced parameters of Eq. (5) (``beta, ellc, W1, c1, c2, f,
   omega2, alpha``) plus the static sag and linear frequencies of each model.
-* :class:`Scaled` -- the multiple-scales view of physics.md section 4:
+* :class:`Scaled` -- the multiple-scales view of docs/physics.md section 4:
   ``phi = eps*gamma``, ``u = u_s + eps*xi``, ``c_j = eps**2 * c_j_hat``,
   ``f = eps**3 * f_hat``, ``a = eps**3 * a_hat``, ``b = eps**3 * b_hat``.
 
@@ -29,10 +29,8 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 from ..errors import ParameterError
-
-MODELS = ("printed", "centered", "exact", "linear")
-"""Equation sets: Eqs. (6)-(7) as printed; the paper's centred reading; Lagrange exact;
-the exact model linearised about its static equilibrium."""
+from .preset_data import PRESETS
+from .reduced import MODELS, Reduced, Scaled, reduced_of, static_sag
 
 MODEL_NOTES = {
     "printed": "Eqs. (6)-(7) as printed: sin/cos truncated, constant -g kept, so the absorber sags by u_s.",
@@ -79,7 +77,6 @@ _POSITIVE = ("M", "m", "ell", "g", "k1")
 _NONNEGATIVE = ("ell0", "C1", "C2", "F", "Omega", "Omega1", "a", "b")
 _BOUND = 1e6  # |value| cap for every input: beyond it nothing is physical here
 PHI_MAX = 20.0  # |phi| (rad) beyond which a run is declared divergent
-SAG_MAX = 1e3  # m: a static sag beyond this means a spring too soft to hold the absorber
 
 
 def _check_finite(name: str, value: Any) -> float:
@@ -95,115 +92,6 @@ def _check_finite(name: str, value: Any) -> float:
     if abs(v) > _BOUND:
         raise ParameterError(name, value, f"|{name}| <= {_BOUND:g}")
     return v
-
-
-def static_sag(k1: float, k2: float, m: float, g: float) -> float:
-    """Static absorber stretch u_s (m) solving ``k1 u + k2 u**3 = m g`` on the stable branch.
-
-    Raises
-    ------
-    ParameterError
-        When the softening cubic (``k2 < 0``) is too strong for any stable equilibrium.
-    """
-    w2, al = k1 / m, k2 / m
-    if m * g / k1 > SAG_MAX and (k2 <= 0 or (m * g / k2) ** (1 / 3) > SAG_MAX):
-        raise ParameterError("k1", k1, f"k1 >= {m * g / SAG_MAX:.6g} N/m for these m, g, k2",
-                             f"the spring is too soft: the static sag would exceed {SAG_MAX:g} m")
-    if al == 0.0:
-        return g / w2
-    if al < 0:
-        # k1 u + k2 u^3 peaks at u* = sqrt(k1/(3|k2|)); the stable root lies below it.
-        ustar = math.sqrt(w2 / (3 * -al))
-        peak = 2.0 / 3.0 * w2 * ustar  # = w2 u* + al u*^3, without overflowing u*^3
-        if peak <= g * (1 + 1e-9):
-            kmin = -(4 * k1**3) / (27 * (m * g) ** 2)
-            raise ParameterError(
-                "k2", k2, f"k2 > {kmin:.6g} N/m^3 for these k1, m, g",
-                "no static equilibrium of the absorber exists: the softening spring cannot carry m g")
-        # on [0, u*] the force is >= 2/3 of the linear one, so the root is below 1.5 g/w2
-        lo, hi = g / w2, min(ustar, 1.5 * g / w2)
-    else:  # the root lies below both the linear and the pure-cubic sag
-        lo, hi = 0.0, min(g / w2, (g / al) ** (1.0 / 3.0))
-    # Newton from the linear guess, safeguarded by bisection on [lo, hi].
-    u = min(g / w2, hi)
-    for _ in range(200):
-        r = w2 * u + al * u**3 - g
-        if r > 0:
-            hi = u
-        else:
-            lo = u
-        d = w2 + 3 * al * u * u
-        un = u - r / d if d > 0 else 0.5 * (lo + hi)
-        if not (lo < un < hi):
-            un = 0.5 * (lo + hi)
-        if abs(un - u) <= 1e-15 * max(1.0, abs(u)):
-            u = un
-            break
-        u = un
-    return u
-
-
-@dataclass(frozen=True)
-class Reduced:
-    """Reduced parameters of Eq. (5) and linear data of every model (read-only).
-
-    Attributes
-    ----------
-    beta : float
-        ``m/(ell^2 (m+M))`` (1/m^2).
-    ellc : float
-        Equivalent length ``ell^2 (m+M)/(ell (m+M) + m ell0)`` (m).
-    W1 : float
-        ``sqrt(g/ellc)`` (rad/s).
-    c1, c2 : float
-        ``C1/(ell^2 (m+M))`` and ``C2/m`` (1/s).
-    f : float
-        ``F*/(ell^2 (m+M))`` (1/s^2).
-    omega1_eq5, omega2 : float
-        Eq. (5)'s ``W1/sqrt(1+beta (ell+ell0)^2)`` and ``sqrt(k1/m)`` (rad/s).
-    alpha : float
-        ``k2/m`` (1/(m^2 s^2)).
-    u_s : dict
-        Static sag (m) per model.
-    omega1_lin, omega2_lin : dict
-        Linear frequencies (rad/s) about the static equilibrium, per model (physics.md section 3).
-    """
-
-    beta: float
-    ellc: float
-    W1: float
-    c1: float
-    c2: float
-    f: float
-    omega1_eq5: float
-    omega2: float
-    alpha: float
-    u_s: dict
-    omega1_lin: dict
-    omega2_lin: dict
-    inertia0: dict
-
-    def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-
-@dataclass(frozen=True)
-class Scaled:
-    """The multiple-scales view (physics.md section 4): O(1) quantities at given ``eps``."""
-
-    eps: float
-    c1_hat: float
-    c2_hat: float
-    f_hat: float
-    a_hat: float
-    b_hat: float
-    gamma0: float
-    dgamma0: float
-    xi0: float
-    dxi0: float
-
-    def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
 
 
 def _f(default: float, doc: str = ""):
@@ -291,7 +179,7 @@ class Parameters:
     @functools.cached_property
     def reduced(self) -> Reduced:
         # computed once per (immutable) instance: every kernel pack and MST evaluation reads it
-        return _reduced(self)
+        return reduced_of(self)
 
     @property
     def scaled(self) -> Scaled:
@@ -325,9 +213,7 @@ class Parameters:
     @classmethod
     def preset(cls, name: str, model: str = "centered") -> Parameters:
         """A named preset, with its frequencies tuned to ``model``'s linear frequencies."""
-        from .presets import preset
-
-        return preset(name, model)
+        return build_preset(name, model)
 
     def as_dict(self) -> dict:
         return {f_.name: getattr(self, f_.name) for f_ in fields(self)}
@@ -339,31 +225,6 @@ class Parameters:
 def _check_model(model: str) -> None:
     if model not in MODELS:
         raise ParameterError("model", model, "one of " + ", ".join(MODELS))
-
-
-def _reduced(p: Parameters) -> Reduced:
-    mt = p.m + p.M
-    beta = p.m / (p.ell**2 * mt)
-    ellc = p.ell**2 * mt / (p.ell * mt + p.m * p.ell0)
-    W1sq = p.g / ellc
-    L0 = p.ell + p.ell0
-    us_sag = static_sag(p.k1, p.k2, p.m, p.g)
-    w2sq, al = p.k1 / p.m, p.k2 / p.m
-    u_s, om1, om2, inert = {}, {}, {}, {}
-    for model in MODELS:
-        us = 0.0 if model == "centered" else us_sag
-        L = L0 + us
-        # inertia of the phi equation divided by ell^2 (m+M): exact counts the bob as M/(m+M)
-        I0 = (p.M / mt if model in ("exact", "linear") else 1.0) + beta * L * L
-        # restoring torque coefficient g (1/ellc + beta u_s) (physics.md section 3)
-        om1[model] = math.sqrt((W1sq + beta * p.g * us) / I0)
-        om2[model] = math.sqrt(w2sq + 3 * al * us * us) if model != "centered" else math.sqrt(w2sq)
-        u_s[model] = us
-        inert[model] = I0
-    return Reduced(
-        beta=beta, ellc=ellc, W1=math.sqrt(W1sq), c1=p.C1 / (p.ell**2 * mt), c2=p.C2 / p.m,
-        f=p.F / (p.ell**2 * mt), omega1_eq5=math.sqrt(W1sq / (1 + beta * L0 * L0)),
-        omega2=math.sqrt(w2sq), alpha=al, u_s=u_s, omega1_lin=om1, omega2_lin=om2, inertia0=inert)
 
 
 def _physical_from_scaled(base: Parameters, name: str, value: float, eps: float) -> tuple[str, float]:
@@ -407,6 +268,42 @@ def apply_overrides(base: Parameters, values: Mapping[str, Any]) -> Parameters:
         conv = dict(_physical_from_scaled(p, k, v, p.eps) for k, v in scal.items())
         p = dataclasses.replace(p, **conv)
     return p
+
+def _tune_k1(base: Parameters, model: str, ratio: float) -> Parameters:
+    """k1 such that omega2_lin = ratio * omega1_lin for ``model`` (both move with k1 via u_s)."""
+
+    def gap(k1):
+        p = dataclasses.replace(base, k1=k1)
+        w1, w2 = p.omega_linear(model)
+        return w2 - ratio * w1
+
+    from scipy.optimize import brentq  # lazy: keeps scipy.optimize off the CLI's start-up path
+
+    lo, hi = 0.05, 1e4
+    return dataclasses.replace(base, k1=brentq(gap, lo, hi, xtol=1e-14, rtol=1e-14))
+
+
+def build_preset(name: str, model: str = "centered", eps: float | None = None) -> Parameters:
+    """The preset ``name`` of :data:`pendabsorb.model.preset_data.PRESETS`, tuned to ``model``;
+    ``eps`` (default 0.1) is set before its scaled values are applied (docs/physics.md section 4)."""
+    _check_model(model)
+    if name not in PRESETS:
+        raise ParameterError("preset", name, "one of " + ", ".join(PRESETS))
+    pr = PRESETS[name]
+    base = Parameters(eps=0.1 if eps is None else eps, **pr.physical)
+    tune = pr.tune
+    if "internal-1to1" in tune:
+        base = _tune_k1(base, model, 1.0)
+    elif "internal-2to1" in tune:
+        base = _tune_k1(base, model, 2.0)
+    w1, w2 = base.omega_linear(model)
+    if tune in ("primary", "internal-1to1", "internal-2to1"):
+        base = dataclasses.replace(base, Omega1=w1)
+    if tune == "pivot-pendulum":
+        base = dataclasses.replace(base, Omega=w1)
+    if tune.startswith("pivot-absorber"):
+        base = dataclasses.replace(base, Omega=w2)
+    return apply_overrides(base, pr.scaled)
 
 
 def export_dict(p: Parameters, model: str | None = None) -> dict:
