@@ -34,7 +34,7 @@ def _linear_peaks(p):
 
 # ---- step control ------------------------------------------------------------------------------
 def test_low_points_still_resolves_the_narrow_peak():
-    # the case c: --points 60 stepped over a peak 0.078 high (largest row 0.0032)
+    # a narrow linear peak: the old step control at --points 60 stepped over it (0.078 high, largest row 0.0032)
     p = preset("primary", "linear", eps=0.05).with_values(c1_hat=0.5, c2_hat=0.5, f_hat=2)
     I0, k, wp, r = _linear_peaks(p)
     peak = r.f / abs(k - I0 * wp * wp + 1j * r.c1 * wp)
@@ -50,7 +50,7 @@ def test_low_points_still_resolves_the_narrow_peak():
 
 
 def test_curve_covers_the_range_through_both_peaks():
-    # the case b: the old step control hit its 10 000-step cap at Omega = 2.569
+    # two pivot-driven peaks: the old step control hit its 10 000-step cap at Omega = 2.569
     p = preset("pivot", "linear", eps=0.05).with_values(c1_hat=0.5, c2_hat=0.5, a_hat=0.5, b_hat=1)
     c = resonance_orbits(p, model="linear", vary="Omega", start=1.5, stop=5.5, points=200)
     assert c.status == "ok", c.message

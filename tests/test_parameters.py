@@ -46,8 +46,8 @@ def test_static_sag_solves_the_cubic(k2):
     assert 20 + 3 * k2 * us**2 > 0  # stable root
 
 
-def test_sag_of_brief_example_is_not_small():
-    # physics.md: about 0.47 m for k1 = 20 N/m, m = 1 kg (with a cubic term)
+def test_sag_of_the_default_spring_is_not_small():
+    # docs/physics.md section 2: about 0.47 m for k1 = 20 N/m, m = 1 kg (with a cubic term)
     assert 0.45 < Parameters(k1=20, m=1, k2=2.0).u_s("printed") < 0.49
 
 

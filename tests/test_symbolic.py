@@ -70,7 +70,7 @@ def test_static_sag_is_an_equilibrium_of_the_model(model):
 
 @pytest.mark.parametrize("model", ["printed", "centered", "exact"])
 def test_linear_frequencies_are_the_eigenvalues_of_the_linearised_kernel(model):
-    """physics.md s3 formulas against a finite-difference Jacobian of the kernel at equilibrium."""
+    """docs/physics.md section 3 formulas against a finite-difference Jacobian of the kernel at equilibrium."""
     p = Parameters(k2=3.0, phi0=0.0)
     y0 = mo.initial_state(p, model)
     pk = mo.pack(p, model)
