@@ -197,8 +197,8 @@ def test_helper_processes_die_with_a_server_killed_outright():
     """The dashboard's helper pool (resonance curves) goes with its server even when the server is
     SIGKILLed (OOM killer, ``kill -9``) and runs none of its clean-up: before, the helper (~150 MB)
     and multiprocessing's resource tracker were adopted by init and ran for good."""
-    code = ("import time\nfrom pendabsorb.ui import app\n"
-            "print(app._submit_to_helpers(abs, -3).result(120), flush=True)\ntime.sleep(120)\n")
+    code = ("import queue, time\nfrom pendabsorb.service import workers\nq = queue.Queue()\n"
+            "workers.submit(abs, -3, q.put)\nprint(q.get(timeout=120), flush=True)\ntime.sleep(120)\n")
     stand_in = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     try:
         assert stand_in.stdout.readline().strip() == "3"

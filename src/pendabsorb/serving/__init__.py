@@ -35,8 +35,6 @@ from __future__ import annotations
 
 from .gate import FULL_PATH, SessionGauge
 from .options import ServeOptions, describe, find_app, options_from_env
-from .processes import die_with_parent
 from .server import serve
 
-__all__ = ["FULL_PATH", "ServeOptions", "SessionGauge", "describe", "die_with_parent", "find_app", "options_from_env",
-           "serve"]
+__all__ = ["FULL_PATH", "ServeOptions", "SessionGauge", "describe", "find_app", "options_from_env", "serve"]

@@ -15,9 +15,10 @@ import sys
 
 import panel as pn
 
+from pendabsorb.service.workers import shutdown_helpers
 from pendabsorb.serving.processes import at_stop
 from pendabsorb.ui import App
-from pendabsorb.ui.app import preload_stylesheets, shutdown_helpers
+from pendabsorb.ui.app import preload_stylesheets
 
 TITLE = "pendabsorb lab"
 

@@ -2,7 +2,8 @@
 
 With ``--num-procs N`` Tornado forks N workers and restarts any that die by a signal; the parent
 forwards SIGTERM/SIGINT/SIGHUP, the workers exit with status 0 (so they are not restarted), and
-each worker asks the kernel for SIGTERM when its parent dies (``PR_SET_PDEATHSIG``), so even a
+each worker asks the kernel for SIGTERM when its parent dies (``PR_SET_PDEATHSIG``, through
+:func:`pendabsorb.service.workers.set_pdeathsig`, which the helper pool uses too), so even a
 ``kill -9`` of the parent leaves no worker behind (docs/class-server.md, "The server").
 """
 
@@ -86,28 +87,6 @@ def set_subreaper() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(36, 1)  # PR_SET_CHILD_SUBREAPER
     except (OSError, AttributeError):
         pass
-
-
-def set_pdeathsig(sig: int = signal.SIGTERM) -> bool:
-    """Ask Linux to send this process ``sig`` when its parent dies; whether it could (Linux only)."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, sig)  # PR_SET_PDEATHSIG = 1
-    except (OSError, AttributeError):
-        return False
-    return True
-
-
-def die_with_parent(parent_pid: int) -> None:
-    """In a helper process (the dashboard's pool initializer): be killed when ``parent_pid`` dies.
-
-    A server killed outright (the OOM killer, ``kill -9``) runs none of its clean-up, and its
-    helper (~150 MB) and multiprocessing's resource tracker were left running for good, adopted
-    by init (seen: two such pairs still alive 80 min later).  Exits at once if the parent is
-    already gone.
-    """
-    if set_pdeathsig(signal.SIGKILL) and os.getppid() != parent_pid:
-        os._exit(0)
 
 
 def install_parent_signals(gauge: SessionGauge, parent_pid: int, grace_s: float = 25.0) -> None:

@@ -120,7 +120,9 @@ def serve(opts: ServeOptions) -> int:
 
     tid = task_id()
     if tid is not None:
-        proc.set_pdeathsig()
+        from ..service.workers import set_pdeathsig  # here, not before the fork: the parent loads no numba
+
+        set_pdeathsig()
         if os.getppid() != parent_pid or gauge.stopping.value:
             os._exit(0)  # the parent died or is stopping while we were being forked
         gauge.bind(tid)
