@@ -330,3 +330,22 @@ def _locate_bp(P: _Counted, z, t, ds, tau0, opts, Jz=None):
         b, fb, eb = c, fc, (zc, tc)
     zbest, tbest = eb if abs(fb) <= abs(fa) else ea
     return zbest, tbest, n_newton
+
+
+def halving_step(attempt, ds: float, ds_min: float, cos_min: float, *args):
+    """Step control shared by :func:`pendabsorb.dynamics.continuation.continuation` and the orbit
+    tracker: try the step ``ds``, halve it after a failed corrector or a turn of the tangent
+    sharper than ``acos(cos_min)``; at ``ds_min`` any converged step is taken.
+
+    ``attempt(ds, *args)`` returns ``(cos of the tangent's turn, ...)`` or None (no convergence).
+    Returns ``(ds, result, rejected)``; ``result`` is None when the step fell below ``ds_min``.
+    """
+    rejected = 0
+    while True:
+        res = attempt(ds, *args)
+        if res is not None and (res[0] >= cos_min or ds <= 1.000001 * ds_min):
+            return ds, res, rejected
+        rejected += 1
+        ds *= 0.5
+        if ds < ds_min:
+            return ds, None, rejected

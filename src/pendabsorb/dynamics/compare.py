@@ -151,9 +151,8 @@ def compare_resonance(params: Parameters, *, model: str = "centered", resonance:
                       options: OrbitOptions | None = None) -> dict:
     """MST resonance curve and full-equation periodic orbits over the same range, compared.
 
-    The perturbation engine (``pendabsorb.perturbation.resonance_curve``) is imported here, so
-    this works only where it is installed; each MST branch is compared with the orbit branch by
-    :func:`compare_with_mst`.
+    The MST curve is ``pendabsorb.perturbation.resonance_curve`` (imported on the first call);
+    each MST branch is compared with the orbit branch by :func:`compare_with_mst`.
 
     Returns
     -------
@@ -161,14 +160,7 @@ def compare_resonance(params: Parameters, *, model: str = "centered", resonance:
         ``{"mst": ResonanceCurve, "full": OrbitBranch, "branches": [comparison per MST branch],
         "max_rel_gap": worst over branches}``.
     """
-    try:
-        from ..perturbation import resonance_curve
-    except ImportError:  # pragma: no cover - engine absent
-        try:
-            from ..perturbation.steady import resonance_curve
-        except ImportError as exc:
-            raise ParameterError("resonance", resonance, "an installed perturbation engine",
-                                 "pendabsorb.perturbation.resonance_curve is not available") from exc
+    from ..perturbation import resonance_curve  # lazy: importing the orbits does not load the engine
     mc = resonance_curve(params, model=model, resonance=resonance, vary=vary, start=start, stop=stop, points=points)
     br = follow_orbits(params, model=model, vary=vary, start=start, stop=stop, points=points, options=options)
     comps = []

@@ -38,6 +38,7 @@ from .arclength import (
     _locate_fold,
     _newton_fixed,
     _tangent,
+    halving_step,
 )
 from .callback import STOPPED, OnPoint, Stop, report
 
@@ -260,22 +261,25 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor, nam
         tau = _bp_test(J, t) if opts.detect_branch_points else 0.0
         cos_turn = math.cos(opts.max_turn)
 
+        def attempt(ds, z, t, Jz):
+            nonlocal n_newton
+            zc, it, ok, Jc = _correct(P, z + ds * t, t, z, ds, opts, Jz)
+            n_newton += it
+            if not ok:
+                return None
+            t_new = _tangent(Jc, t)
+            return t_new @ t, zc, it, Jc, t_new
+
         Jz = J  # Jacobian at the current point z (the chord corrector's matrix)
         for _step in range(opts.max_steps):
-            while True:
-                zc, it, ok, Jc = _correct(P, z + ds * t, t, z, ds, opts, Jz)
-                n_newton += it
-                if ok:
-                    t_new = _tangent(Jc, t)
-                    if t_new @ t >= cos_turn or ds <= opts.ds_min * 1.000001:
-                        break
-                n_rej += 1
-                ds *= 0.5
-                if ds < opts.ds_min:
-                    x, lam = P.unscale(z)
-                    return finish("step_too_small", f"stopped at {name} = {lam:.10g}: the step fell below "
-                                                    f"ds_min = {opts.ds_min:g} (a branch point, a sharp turn or a "
-                                                    "failing residual)")
+            ds, got, rejected = halving_step(attempt, ds, opts.ds_min, cos_turn, z, t, Jz)
+            n_rej += rejected
+            if got is None:
+                x, lam = P.unscale(z)
+                return finish("step_too_small", f"stopped at {name} = {lam:.10g}: the step fell below "
+                                                f"ds_min = {opts.ds_min:g} (a branch point, a sharp turn or a "
+                                                "failing residual)")
+            _, zc, it, Jc, t_new = got
             # fold: the lam-component of the oriented tangent changes sign
             if opts.locate_folds and t[-1] * t_new[-1] < 0:
                 zf, nn = _locate_fold(P, z, t, ds, opts, Jz)

@@ -10,6 +10,7 @@ frequency response (:func:`linear_response`), and the Fourier statistics of one 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
@@ -18,7 +19,8 @@ from ..errors import ParameterError
 from ..model.parameters import SCALED_TWIN, Parameters
 from .choices import VARY
 
-__all__ = ["VARY", "params_with", "strobe_period", "linear_response", "orbit_stats", "check_vary"]
+__all__ = ["VARY", "params_with", "strobe_period", "linear_response", "orbit_stats", "check_vary", "STAT_KEYS",
+           "StatColumns"]
 
 _HATS = ("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat")
 
@@ -205,6 +207,26 @@ def orbit_stats(Y: np.ndarray, period: float, params: Parameters, model: str) ->
         kh = min(max(1, int(round(wj / wb))), len(c) - 1)
         out[key] = float(2 * abs(c[kh])) / params.eps
     return out
+
+
+STAT_KEYS = ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2")
+"""The statistics of :func:`orbit_stats`, one column each in a branch of orbits or a sweep."""
+
+
+@dataclass(frozen=True)
+class StatColumns:
+    """Per point of a branch or a sweep, the statistics of :func:`orbit_stats` (ndarray (k,) each):
+    ``phi_amp, u_amp`` (half peak-to-peak, rad, m), ``phi_rms, u_rms``, ``phi_mean, u_mean`` and the
+    scaled harmonics ``a1, a2``."""
+
+    phi_amp: np.ndarray
+    u_amp: np.ndarray
+    phi_rms: np.ndarray
+    u_rms: np.ndarray
+    phi_mean: np.ndarray
+    u_mean: np.ndarray
+    a1: np.ndarray
+    a2: np.ndarray
 
 
 def check_vary(vary: str, start: float, stop: float) -> None:

@@ -32,7 +32,16 @@ from ..integrate import integrate_raw
 from ..model import equations as models
 from ..model.parameters import Parameters, _check_model
 from .callback import STOPPED, OnPoint, Stop, positional_names, report
-from .forcing import VARY, check_vary, linear_response, orbit_stats, params_with, strobe_period
+from .forcing import (
+    STAT_KEYS,
+    VARY,
+    StatColumns,
+    check_vary,
+    linear_response,
+    orbit_stats,
+    params_with,
+    strobe_period,
+)
 from .sections import WINDOWS, PoincareSection, Spectrum, poincare, spectrum, trajectory_spectrum
 
 __all__ = ["SweepOptions", "SweepBranch", "SweepResult", "sweep", "settle", "strobe_period", "poincare",
@@ -263,7 +272,7 @@ def _lin(params: Parameters) -> dict:
 
 # ---- sweeps -----------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class SweepBranch:
+class SweepBranch(StatColumns):
     """One sweep direction: per value, the settled statistics.
 
     Attributes
@@ -273,6 +282,7 @@ class SweepBranch:
     phi_amp, u_amp : ndarray
         Half peak-to-peak (rad, m) over the recorded response period(s).
     phi_rms, u_rms, phi_mean, u_mean, a1, a2 : ndarray
+        The other statistics (the fields of :class:`~pendabsorb.dynamics.forcing.StatColumns`).
     settled : ndarray of bool
         The stroboscopic map converged within ``max_periods``.
     response_periods : ndarray of int
@@ -285,14 +295,6 @@ class SweepBranch:
 
     direction: str
     values: np.ndarray
-    phi_amp: np.ndarray
-    u_amp: np.ndarray
-    phi_rms: np.ndarray
-    u_rms: np.ndarray
-    phi_mean: np.ndarray
-    u_mean: np.ndarray
-    a1: np.ndarray
-    a2: np.ndarray
     settled: np.ndarray
     response_periods: np.ndarray
     periods: np.ndarray
@@ -390,9 +392,6 @@ def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", 
     return _sweep_impl(params, model, vary, np.sort(vals), direction, y0, opts, _one_callback(on_point, progress, vary))
 
 
-_STATS = ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2")
-
-
 def _one_callback(on_point, progress, vary: str) -> OnPoint | None:
     """``on_point`` with the older protocols (``on_point(direction, row)``, ``progress(done, total)``)
     turned into it, until their callers move."""
@@ -400,7 +399,7 @@ def _one_callback(on_point, progress, vary: str) -> OnPoint | None:
         rows = on_point
 
         def on_point(value, r):
-            rows(r["direction"], {vary: value, **{k: r[k] for k in _STATS}, "settled": float(r["settled"]),
+            rows(r["direction"], {vary: value, **{k: r[k] for k in STAT_KEYS}, "settled": float(r["settled"]),
                                   "response_periods": float(r["response_periods"]), "periods": float(r["periods"])})
     if progress is None:
         return on_point
@@ -422,7 +421,7 @@ def _sweep_impl(params, model, vary, vals, direction, y0, opts, on_point: OnPoin
     stopped = None
     for d in dirs:
         order = vals if d == "up" else vals[::-1]
-        cols = {k: [] for k in _STATS}
+        cols = {k: [] for k in STAT_KEYS}
         settled, resp, periods, states = [], [], [], []
         for lam in order:
             P = params_with(params, vary, float(lam))

@@ -14,14 +14,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model.parameters import Parameters
+from .arclength import halving_step
 from .callback import STOPPED, Stop, report
 from .continuation import Branch, ContinuationOptions, newton
+from .forcing import STAT_KEYS, StatColumns
 from .shooting import _Shooting
 
 __all__ = ["OrbitBranch"]
 
 @dataclass(frozen=True)
-class OrbitBranch:
+class OrbitBranch(StatColumns):
     """A branch of periodic orbits continued in ``vary``.
 
     Attributes
@@ -36,7 +38,7 @@ class OrbitBranch:
     multipliers : ndarray (k, 4) complex
     stable : ndarray (k,) bool
     phi_amp, u_amp, phi_rms, u_rms, phi_mean, u_mean, a1, a2 : ndarray (k,)
-        Orbit statistics (:func:`orbit_stats`).
+        Orbit statistics (:func:`orbit_stats`, the fields of :class:`StatColumns`).
     labels : list of (int, str)
         ``fold``, ``period-doubling``, ``neimark-sacker`` at branch indices.
     status, message : str
@@ -56,14 +58,6 @@ class OrbitBranch:
     period: np.ndarray
     multipliers: np.ndarray
     stable: np.ndarray
-    phi_amp: np.ndarray
-    u_amp: np.ndarray
-    phi_rms: np.ndarray
-    u_rms: np.ndarray
-    phi_mean: np.ndarray
-    u_mean: np.ndarray
-    a1: np.ndarray
-    a2: np.ndarray
     labels: list
     status: str
     message: str
@@ -261,6 +255,20 @@ class _Tracker:
             b, fb = c, fc
         return best
 
+    def _attempt(self, ds, z, t, kappa):
+        """One predictor-corrector step: (cos of the tangent's turn, z, iterations, J, tangent) or None."""
+        # second-order predictor: the tangent's change over the last step estimates the
+        # curvature, so Newton starts O(ds^3) off instead of O(ds^2) (one iteration less)
+        zp = z + ds * t
+        if kappa is not None:
+            zp = zp + 0.5 * ds * ds * kappa
+        res = self.correct(zp, t, z, ds)
+        if res is None:
+            return None
+        zc, it, Jc = res
+        tc = self.tangent(Jc, t)
+        return float(np.clip(tc @ t, -1.0, 1.0)), zc, it, Jc, tc
+
     def solve_at(self, x, lam):
         co = ContinuationOptions(newton_tol=self.tol, newton_max_iter=self.max_iter)
         return newton(self.S.residual, x, lam, co, jacobian=self.S.jacobian)
@@ -314,26 +322,14 @@ class _Tracker:
                 room = sc.lam_room(z[4] * sc.ls, t[4], self.ds_max)
                 if abs(t[4]) * ds > room:
                     ds = max(room / abs(t[4]), self.ds_min)
-                while True:
-                    # second-order predictor: the tangent's change over the last step estimates the
-                    # curvature, so Newton starts O(ds^3) off instead of O(ds^2) (one iteration less)
-                    zp = z + ds * t
-                    if kappa is not None:
-                        zp = zp + 0.5 * ds * ds * kappa
-                    res = self.correct(zp, t, z, ds)
-                    if res is not None:
-                        zc, it, Jc = res
-                        tc = self.tangent(Jc, t)
-                        cosang = float(np.clip(tc @ t, -1.0, 1.0))
-                        if cosang >= cos_max or ds <= 1.000001 * self.ds_min:
-                            break
-                    self.n_rejected += 1
-                    ds *= 0.5
-                    if ds < self.ds_min:
-                        x, lam = self.xl(z)
-                        return finish("step_too_small", f"step fell below ds_min = {self.ds_min:.3g} at {S.vary} = "
-                                                        f"{lam:.10g}: Newton failed to converge or the branch turns "
-                                                        "too sharply (a singular point or a failing integration)")
+                ds, got, rejected = halving_step(self._attempt, ds, self.ds_min, cos_max, z, t, kappa)
+                self.n_rejected += rejected
+                if got is None:
+                    x, lam = self.xl(z)
+                    return finish("step_too_small", f"step fell below ds_min = {self.ds_min:.3g} at {S.vary} = "
+                                                    f"{lam:.10g}: Newton failed to converge or the branch turns "
+                                                    "too sharply (a singular point or a failing integration)")
+                cosang, zc, it, Jc, tc = got
                 Dc = self.bp_test(Jc, tc)
                 fold = t[4] * tc[4] < 0
                 # a sign change of D is a BP even where the tangent's lam-component turns too: a
@@ -432,8 +428,7 @@ def _branch_result(res: dict, T: _Tracker, vary, p0, model, multiple, start, sto
     S = T.S
     info = res["info"]
     k = len(info)
-    stats = {key: np.array([d.get(key, np.nan) for d in info]) for key in
-             ("phi_amp", "u_amp", "phi_rms", "u_rms", "phi_mean", "u_mean", "a1", "a2", "period")}
+    stats = {key: np.array([d.get(key, np.nan) for d in info]) for key in (*STAT_KEYS, "period")}
     mu = np.array([d["multipliers"] for d in info]) if k else np.empty((0, 4), complex)
     stable = np.array([d["stable"] for d in info], dtype=bool)
     labels = list(res["labels"])
