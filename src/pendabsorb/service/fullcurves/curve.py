@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...dynamics.callback import STOPPED
 from ...dynamics.orbits import compare_with_mst, resonance_orbits
 from ...dynamics.sweeps import SweepOptions, sweep
 from ...errors import ParameterError, PendabsorbError
@@ -298,13 +299,13 @@ def _orbits(job: FullCurveJob, res: FullCurveResult) -> None:
     start, stop = req.computed_range()
     last = []  # the last orbit reported: (branch, lam), where a cancel or a cap left off
 
-    def on_point(branch, lam, d):
+    def on_point(lam, d):  # the one protocol of pendabsorb.dynamics.callback
         if job.cancelled:
             job.stop_reason = "cancelled"
             return False  # the continuation stops here and returns the branches so far
-        last[:] = [branch, float(lam)]
+        last[:] = [d["branch"], float(lam)]
         return None if job._point(lam, d.get("phi_amp", np.nan), d.get("u_amp", np.nan), d.get("stable", False),
-                                  branch) else False
+                                  d["branch"]) else False
 
     oc = resonance_orbits(req.params, model=req.model, vary=req.vary, start=start, stop=stop, points=req.points,
                           on_point=on_point)
@@ -325,7 +326,7 @@ def _orbits(job: FullCurveJob, res: FullCurveResult) -> None:
     at = f"branch {last[0]} at {sym} = {last[1]:.4g}" if last else ""
     if why in ("budget", "cap"):
         status, words = "capped", ""
-    elif why == "cancelled" or oc.status == "cancelled":
+    elif why == "cancelled" or oc.status == STOPPED:
         status, words = "cancelled", f"cancelled on {at}" if at else "cancelled"
     elif not brs:
         status, words = "failed", (f"no periodic orbit found at the start of the range, {sym} = {start:.4g} "
@@ -354,33 +355,20 @@ def _where_stopped(oc, vary: str) -> str:
     return oc.message.split("; ", 1)[-1].replace(f"{vary} = ", f"{SYMBOL.get(vary, vary)} = ")
 
 
-def _sweep_streamed(req: FullCurveRequest, values, on_value) -> None:
-    """The up/down sweep as one call, each settled value reported as it finishes.
-
-    ``on_value(pass_number, value, row) -> bool`` (0 up, 1 down; ``row`` the sweep's columns of
-    the point); ``False`` stops the sweep there.  The one place that speaks the sweep's callbacks.
-    """
-    go = [True]
-
-    def point(direction, row):
-        go[0] = on_value(0 if direction == "up" else 1, row[req.vary], row) is not False
-
-    sweep(req.params, model=req.model, vary=req.vary, values=values, direction="both", options=SweepOptions(),
-          on_point=point, progress=lambda done, total: go[0])
-
-
 def _sweep(job: FullCurveJob, res: FullCurveResult) -> None:
     """Settled sweep up, then down from where it ended; jumps and PD onsets labelled."""
     req, n = job.request, job.request.points
     start, stop = req.computed_range()
     parts = ([], [])  # per pass: (lam, phi, u, settled, response periods) of each value
 
-    def on_value(b, lam, row):
-        parts[b].append((float(lam), row["phi_amp"], row["u_amp"], bool(row["settled"]),
-                         int(row["response_periods"])))
-        return job._point(lam, row["phi_amp"], row["u_amp"], row["settled"], b)
+    def on_point(lam, r):  # after every settled value of both passes, in order (dynamics.callback)
+        b = 0 if r["direction"] == "up" else 1
+        parts[b].append((float(lam), r["phi_amp"], r["u_amp"], bool(r["settled"]), int(r["response_periods"])))
+        return job._point(lam, r["phi_amp"], r["u_amp"], r["settled"], b)
 
-    _sweep_streamed(req, np.linspace(start, stop, n), on_value)
+    # one call: up, then down from where the up pass ended, every value streamed as it settles
+    sweep(req.params, model=req.model, vary=req.vary, values=np.linspace(start, stop, n), direction="both",
+          options=SweepOptions(), on_point=on_point)
     why = job.stop_reason
     status = {"cancelled": "cancelled", "budget": "capped"}.get(why, "done")
     # a jump (and the fold it stands for) only from both passes complete over the same values:
