@@ -10,7 +10,6 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     NUMBA_CACHE_DIR=/var/cache/pendabsorb/numba \
-    PENDABSORB_APP=/opt/pendabsorb/app/app.py \
     PENDABSORB_ADDRESS=0.0.0.0 \
     PENDABSORB_PORT=5006 \
     PENDABSORB_NUM_PROCS=1 \
@@ -21,11 +20,11 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 # +5 % of idle instead of +15-17 % (bench/load.py, N = 20, 2 processes)
 WORKDIR /opt/pendabsorb
 
-# dependencies first (their layer survives source edits), then the package
+# dependencies first (their layer survives source edits), then the package; the dashboard it
+# serves is the installed package's entry point (pendabsorb.serving.app), so app/ is not copied
 COPY requirements.lock pyproject.toml README.md ./
 COPY docker/ docker/
 COPY src/ src/
-COPY app/ app/
 RUN sh docker/install.sh \
     && groupadd --system --gid 10001 lab \
     && useradd --system --uid 10001 --gid 10001 --no-create-home --home-dir /nonexistent --shell /usr/sbin/nologin lab \

@@ -16,7 +16,7 @@ services:
   lab:
     <<: *image
     ports:
-      - "127.0.0.1:5006:5006"   # loopback on the host: put a TLS reverse proxy in front (README: Running the lab for a class)
+      - "127.0.0.1:5006:5006"   # loopback on the host: put a TLS reverse proxy in front (docs/class-server.md)
     environment:
       PENDABSORB_ALLOW_WEBSOCKET_ORIGIN: "localhost:5006,127.0.0.1:5006"
       PENDABSORB_NUM_PROCS: "2"

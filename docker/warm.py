@@ -1,9 +1,9 @@
 """Warm the numba on-disk cache at image build, so the first visitor waits for no compilation.
 
-Runs a tiny simulation of every model, the dashboard service's default run (full, locked
-absorber, and the multiple-scales solution when the perturbation engine provides it), then
-reports numba's cache statistics.  ``--verify`` (used by tests/test_docker_steps.py) exits 1
-if any compiled function had to be compiled again instead of loading from the cache.
+Runs a tiny simulation of every model, the dashboard service's default run (full and locked
+absorber) and the multiple-scales solution, then reports numba's cache statistics.  ``--verify``
+(used by tests/test_docker_steps.py) exits 1 if any compiled function had to be compiled again
+instead of loading from the cache.
 
 ``NUMBA_CACHE_DIR`` must point at a directory the runtime user owns (the Dockerfile sets it).
 """
@@ -11,7 +11,6 @@ if any compiled function had to be compiled again instead of loading from the ca
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import sys
@@ -30,7 +29,11 @@ def _dispatchers():
 
 
 def warm() -> list[str]:
+    import numpy as np
+
     from pendabsorb import MODELS, Parameters, simulate
+    from pendabsorb.perturbation import solve
+    from pendabsorb.service import RunRequest, SimulationService
 
     done = []
     p = Parameters(phi0=0.1, F=0.01, Omega1=2.0, a=0.001, b=0.001, Omega=2.0, C1=0.01, C2=0.01)
@@ -39,26 +42,12 @@ def warm() -> list[str]:
         if not traj.success:
             raise SystemExit(f"warm-up simulate({model}) failed: {traj.message}")
         done.append(f"simulate[{model}]")
-    try:
-        svc = importlib.import_module("pendabsorb.service")
-    except ModuleNotFoundError:
-        svc = None
-    if svc is not None and hasattr(svc, "SimulationService"):
-        service = svc.SimulationService()
-        for model in ("centered", "exact", "printed"):
-            req = svc.RunRequest(Parameters(), model=model, t_end=2.0, points=51, locked=True)
-            service.run(req)
-            done.append(f"service[{model}]")
-    try:
-        pert = importlib.import_module("pendabsorb.perturbation")
-        solve = getattr(pert, "solve", None)
-    except ModuleNotFoundError:
-        solve = None
-    if solve is not None:
-        import numpy as np
-
-        solve(Parameters(), model="centered", resonance="none", t=np.linspace(0.0, 1.0, 11))
-        done.append("mst")
+    service = SimulationService()
+    for model in ("centered", "exact", "printed"):
+        service.run(RunRequest(Parameters(), model=model, t_end=2.0, points=51, locked=True))
+        done.append(f"service[{model}]")
+    solve(Parameters(), model="centered", resonance="none", t=np.linspace(0.0, 1.0, 11))
+    done.append("mst")
     return done
 
 

@@ -142,10 +142,12 @@ def test_image_steps_in_a_fresh_venv(tmp_path):
     ctx = tmp_path / "ctx"
     ctx.mkdir()
     _copy_context(ctx)
-    for needed in ("pyproject.toml", "requirements.lock", "src/pendabsorb/serving/__init__.py", "app/app.py",
-                   "docker/install.sh", "docker/start.sh", "docker/warm.py", "docker/healthcheck.py"):
+    for needed in ("pyproject.toml", "requirements.lock", "src/pendabsorb/serving/__init__.py",
+                   "src/pendabsorb/serving/app.py", "docker/install.sh", "docker/start.sh", "docker/warm.py",
+                   "docker/healthcheck.py"):
         assert (ctx / needed).exists(), f"the image would lack {needed}"
-    assert not (ctx / "tests").exists()
+    # the dashboard served is the installed package's entry point: nothing outside the package is needed
+    assert not (ctx / "tests").exists() and not (ctx / "app").exists()
 
     venv = tmp_path / "venv"
     # isolated by default, as the image's interpreter is: a system Python's own site-packages (Debian's
