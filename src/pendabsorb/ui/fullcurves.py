@@ -31,7 +31,7 @@ import contextlib
 import math
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import replace
 from functools import partial
 
 import numpy as np
@@ -58,25 +58,9 @@ METHODS = {"periodic orbits + Floquet stability": "orbits", "settled up/down swe
 FLUSH_EVERY_S = 0.2  # shortest interval between two streamed batches of points (s)
 
 
-@dataclass(frozen=True)
-class Target:
-    """What a full-equation curve is computed for: the MST curve's problem on the page.
-
-    Attributes
-    ----------
-    params : Parameters
-    model : str
-    vary : str
-        The abscissa (``Omega1``, ``Omega``, ``F``, ``a``, ``b``).
-    start, stop : float
-        Its range (same units as ``vary``).
-    """
-
-    params: object
-    model: str
-    vary: str
-    start: float
-    stop: float
+# the MST curve's problem on the page, as App builds it: ``Target(params, model, vary, start, stop)``
+# (validated; method and points are the card's, set on Compute)
+Target = service.FullCurveRequest
 
 
 class FullOptions(param.Parameterized):
@@ -287,7 +271,7 @@ class FullCurves(Viewer):
         method, n = METHODS[self.opts.method], int(self.opts.points)
         gen = self._supersede()
         try:
-            req = service.FullCurveRequest(tgt.params, tgt.model, tgt.vary, tgt.start, tgt.stop, method, n)
+            req = replace(tgt, method=method, points=n)
             job = service.FullCurveJob(req, on_point=partial(self._on_point, gen), mst_curve=self._mst_curve)
         except service.NotComputed as exc:
             self.counts["capped"] += isinstance(exc, service.OverCap)

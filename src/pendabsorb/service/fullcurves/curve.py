@@ -97,7 +97,9 @@ class FullCurveRequest:
     Attributes
     ----------
     params : Parameters
+        The parameter set (``vary`` replaced along the range).
     model : str
+        The equation set, one of :data:`pendabsorb.model.parameters.MODELS`.
     vary : str
         The abscissa, one of :data:`CURVE_VARY` (units of that parameter).
     start, stop : float
