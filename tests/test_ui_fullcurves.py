@@ -381,7 +381,7 @@ def test_settling_verdict_agrees_with_what_the_section_shows_after_the_periods_i
 
 
 @pytest.mark.parametrize("preset, skip, want", [
-    # the preset's physics (src/pendabsorb/presets.py, physics.md): past the saturation threshold the
+    # the preset's physics (model/presets.py, docs/physics.md §5): past the saturation threshold the
     # pendulum answers at Omega/2, period 2T; the pivot-driven pendulum settles to the drive's period
     ("saturation", 0, "approaches a period-2T response"),
     ("saturation", 1500, "approaches a period-2T response"),
