@@ -23,7 +23,7 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from . import derive as D
 from . import sets
-from .cases import ENGINE_VERSION, module_name  # noqa: F401 - defined sympy-free in cases
+from .keys import ENGINE_VERSION, module_name
 
 GEN_DIR = os.path.join(os.path.dirname(__file__), "_generated")
 VAR_INDEX = {"gamma": 0, "dgamma": 1, "xi": 2, "dxi": 3}

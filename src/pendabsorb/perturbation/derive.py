@@ -34,6 +34,7 @@ import sympy as sp
 
 from ..model import symbolic as S
 from . import sets
+from .keys import DEFAULT_ORDERING, ORDER_NAMES
 
 eps = sp.Symbol("epsilon", positive=True)
 G, dG, X, dX = sp.symbols("G dG X dX", real=True)
@@ -110,10 +111,6 @@ class Expansion:
     Q: list
     k_symbols: list = field(default_factory=list)
     k_exprs: list = field(default_factory=list)
-
-
-DEFAULT_ORDERING = (2, 2, 3, 3, 3)
-"""eps exponents of (c1, c2, f, a, b): physics.md section 4's ordering."""
 
 
 @cache
@@ -423,9 +420,6 @@ class NotAutonomous(Exception):
 
 class NonUniform(Exception):
     """The ordering makes the expansion non-uniform (the message says why)."""
-
-
-ORDER_NAMES = ("c1", "c2", "f", "a", "b")
 
 
 def nonuniform(DA, ordering) -> str:

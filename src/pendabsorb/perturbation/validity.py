@@ -49,7 +49,7 @@ import numpy as np
 
 from ..model.parameters import Parameters
 from . import sets
-from .cases import DEFAULT_ORDERING, ORDER_NAMES, normalize_ordering
+from .keys import DEFAULT_ORDERING, ORDER_NAMES, normalize_ordering
 
 HATTED_MAX = 5.0
 DETUNING_MAX = 5.0
