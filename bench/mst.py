@@ -37,15 +37,22 @@ from pendabsorb.perturbation import resonance_curve, solve
 BEST = {}
 
 
+CPU = {}
+
+
 def median_time(fn, repeats=9):
-    """Median of repeats after one warm-up call; the best time is kept in BEST (shared machine)."""
+    """Median of repeats after one warm-up call; the best time is kept in BEST and the median
+    process CPU time in CPU (on a shared machine wall time also counts the other processes' turns)."""
     fn()
-    ts = []
+    ts, cs = [], []
     for _ in range(repeats):
+        c = time.process_time()
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
+        cs.append(time.process_time() - c)
     BEST[fn] = min(ts)
+    CPU[fn] = statistics.median(cs)
     return statistics.median(ts)
 
 
@@ -428,9 +435,11 @@ def orders(derive_cases=()):
         tc, ts = median_time(curve), median_time(sol)
         base.setdefault("c", tc)
         base.setdefault("s", ts)
+        base.setdefault("cc", CPU[curve])
         print(f"order {n} ({case.source}, {len(case.MOD_AMP)} modulation terms, {len(case.SER_VAR)} series terms): "
               f"curve of 400 points median {1e3 * tc:.1f} ms (x{tc / base['c']:.2f} of order 3; target at order 5 "
-              f"<= 100 ms), time solution 5000 points {1e3 * ts:.1f} ms (x{ts / base['s']:.2f})")
+              f"<= 100 ms; best {1e3 * BEST[curve]:.1f} ms, CPU {1e3 * CPU[curve]:.1f} ms, "
+              f"x{CPU[curve] / base['cc']:.2f}), time solution 5000 points {1e3 * ts:.1f} ms (x{ts / base['s']:.2f})")
     for model, res, n in derive_cases:
         code = ("import time; t=time.perf_counter(); from pendabsorb.perturbation import codegen; "
                 f"codegen.generate({model!r}, {res!r}, order={n}); print(time.perf_counter()-t)")
