@@ -1,7 +1,7 @@
 """The dashboard's simulation service: locked-absorber kernel, chunking, cancellation, cache.
 
 Known answers: scipy's solve_ivp at tight tolerance, closed forms (linear oscillator,
-harmonic envelope, detuning definitions) and a measured RK4 convergence order.
+harmonic envelope, detuning definitions) and the locked kernel's measured RK4 convergence order.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from pendabsorb import service as svc
 from pendabsorb.model import equations as M
 
 
-def _locked_reference(p, model, t):
-    """solve_ivp of the model's phi-equation with u held at u_s (du = 0), rtol 1e-12."""
+def _locked_reference(p, model, t, rtol=1e-12, atol=1e-13):
+    """solve_ivp of the model's phi-equation with u held at u_s (du = 0), rtol 1e-12 by default."""
     f = M.rhs_python(p, model)
     us = p.u_s(model)
 
@@ -26,7 +26,7 @@ def _locked_reference(p, model, t):
         d = f(tt, [y[0], y[1], us, 0.0])
         return [d[0], d[1]]
 
-    sol = solve_ivp(g, (t[0], t[-1]), [p.phi0, p.dphi0], t_eval=t, rtol=1e-12, atol=1e-13, method="DOP853")
+    sol = solve_ivp(g, (t[0], t[-1]), [p.phi0, p.dphi0], t_eval=t, rtol=rtol, atol=atol, method="DOP853")
     return sol.y
 
 
@@ -51,27 +51,22 @@ def test_locked_linear_is_harmonic_at_omega1():
     assert np.max(np.abs(rows[:, 0] - 0.02 * np.cos(w1 * t))) < 1e-8
 
 
-def test_rk4_kernel_fourth_order():
+def test_locked_rk4_kernel_fourth_order():
+    """The locked kernel's error against the locked system solved by scipy falls as h^4."""
+    from pendabsorb.service import locked
+
     p = Parameters.preset("primary", "exact")
     t = np.linspace(0, 10, 11)
-    mid, pk, y0 = M.model_id("exact"), M.pack(p, "exact"), M.initial_state(p, "exact")
-    ref = solve_ivp(M.rhs_python(p, "exact"), (0, 10), y0, t_eval=t, rtol=1e-13, atol=1e-14, method="DOP853").y.T
+    mid, pk = M.model_id("exact"), M.pack(p, "exact")
+    y0 = np.array([p.phi0, p.dphi0, p.u_s("exact"), 0.0])
+    ref = _locked_reference(p, "exact", t, rtol=1e-13, atol=1e-14)
     errs = []
     for sub in (8, 16, 32):
         out = np.empty((t.size, 4))
-        svc._rk4_grid(mid, pk, y0, t, sub, False, out)
-        errs.append(np.max(np.abs(out - ref)))
+        locked._rk4_grid(mid, pk, y0, t, sub, out)
+        errs.append(np.max(np.abs(out[:, :2] - ref.T)))
     orders = [math.log2(errs[i] / errs[i + 1]) for i in range(2)]
     assert all(3.6 < o < 4.4 for o in orders), (errs, orders)
-
-
-def test_free_fallback_matches_scipy():
-    p = Parameters.preset("internal-2to1", "centered")
-    t = np.linspace(0, 30, 601)
-    rows = svc.rk4_response(p, "centered", t)
-    ref = solve_ivp(M.rhs_python(p, "centered"), (0, 30), M.initial_state(p, "centered"), t_eval=t, rtol=1e-12,
-                    atol=1e-13, method="DOP853").y.T
-    assert np.max(np.abs(rows - ref)) < 2e-7
 
 
 def test_chunked_run_equals_reference_and_streams_in_pieces():
@@ -179,8 +174,9 @@ def test_detunings_and_hat_warnings():
     assert d["pivot-absorber"][0] == pytest.approx(-0.5, rel=1e-9)
     assert d["internal-2to1"][0] == pytest.approx((w2 - 2 * w1) / p.eps, rel=1e-12)
     assert svc.hat_warnings(p) == []
-    words = svc.hat_warnings(p.with_values(eps=0.05, C2=0.05))  # c2_hat = 20, physics.md section 4
-    assert len(words) == 1 and "absorber damping" in words[0]
+    # c2_hat = 20 and f_hat = 8 at eps = 0.05: both beyond the one bound of docs/physics.md section 6
+    words = svc.hat_warnings(p.with_values(eps=0.05, C2=0.05))
+    assert len(words) == 2 and "absorber damping" in words[0] and "torque" in words[1]
     assert "c_1c_2 - c_3" in svc.routh_hurwitz_latex(4)
 
 
@@ -190,11 +186,8 @@ def test_mst_columns_or_clear_message():
     req = svc.RunRequest(p, resonance="internal-2to1", t_end=20.0, points=401)
     chunks = list(service.submit(req))
     res = service.cached(req)
-    eng = svc.perturbation_engine()
-    if eng is None:
-        assert res.mst is None and "not available" in res.mst_message
-        assert all(c.mst is None for c in chunks)
-        return
+    from pendabsorb import perturbation as eng
+
     # streamed MST pieces (the modulation solved once on the whole grid, the series per chunk) equal
     # one solve on the full grid (to round-off; tests/test_service_chunks.py checks it on the default view)
     ref = eng.solve(p, model="centered", resonance="internal-2to1", t=req.t)

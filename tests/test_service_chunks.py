@@ -2,8 +2,8 @@
 
 * the MST columns streamed chunk by chunk (modulation equations solved once, the series on each
   chunk's samples) equal one ``solve()`` on the whole grid, to round-off;
-* the full-equation columns equal ``simulate`` continued chunk by chunk, and the positions of
-  the stored run are ``models.positions`` of its columns;
+* the full-equation columns equal one ``simulate`` over the whole span (the chunks' stepper takes
+  its steps), and the positions of the stored run are ``models.positions`` of its columns;
 * ``integrate.samples`` is ``simulate`` without the Trajectory.
 """
 
@@ -86,24 +86,6 @@ def test_the_mst_is_solved_once_per_run(monkeypatch):
     assert calls == {"modulate": 1, "solve": 0}
 
 
-def test_an_engine_without_modulate_is_solved_once_on_the_whole_grid(monkeypatch):
-    p, model, resonance = _default_view()
-    req = svc.RunRequest(p, model=model, resonance=resonance, t_end=30.0, points=601)
-    calls = []
-
-    class Engine:
-        @staticmethod
-        def solve(params, **kw):
-            calls.append(len(kw["t"]))
-            return perturbation.solve(params, **kw)
-
-    monkeypatch.setattr(svc, "perturbation_engine", lambda: Engine)
-    res = svc.SimulationService(svc.ServiceOptions(first_chunk=50, chunk=200)).run(req)
-    assert calls == [601]
-    ref = perturbation.solve(p, model=model, resonance=resonance, t=req.t)
-    np.testing.assert_array_equal(res.mst["phi"], ref.phi)
-
-
 def test_modulation_slices_are_the_whole_grid_solution():
     p, model, resonance = _default_view()
     t = np.linspace(0.0, 200.0, 5000)
@@ -120,24 +102,19 @@ def test_modulation_slices_are_the_whole_grid_solution():
         perturbation.modulate(p, model=model, resonance=resonance, t=t[::-1])
 
 
-def test_full_columns_equal_simulate_continued_chunk_by_chunk():
+def test_full_columns_equal_one_simulate_over_the_whole_span():
+    """The chunks' stepper keeps its step size and last interpolant between chunks, so the run's
+    columns are those of one run over [0, t_end] -- a run restarted per chunk (a fresh initial step
+    each time) is only within the tolerance of it."""
     p, model, resonance = _default_view()
     req = svc.RunRequest(p, model=model, resonance=resonance, t_end=60.0, points=1500)
     opts = svc.ServiceOptions(first_chunk=200, chunk=600)
     res = svc.SimulationService(opts).run(req)
-    t = req.t
-    rows, y = [], None
-    for a, b in ((0, 200), (200, 800), (800, 1400), (1400, 1500)):
-        j0 = max(a - 1, 0)
-        kw = {"model": model, "t_end": float(t[b - 1]), "points": b - j0}
-        if y is not None:
-            kw.update(y0=y, t_start=float(t[j0]))
-        tr = integrate.simulate(p, **kw)
-        y = tr.state
-        rows.append(np.column_stack([tr.phi, tr.dphi, tr.u, tr.du])[(0 if a == 0 else 1):])
-    ref = np.concatenate(rows)
+    tr = integrate.simulate(p, model=model, t_end=60.0, points=1500)
     got = np.column_stack([res.full[k] for k in ("phi", "dphi", "u", "du")])
-    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-14)  # round-off of the sample times only
+    np.testing.assert_allclose(got, np.column_stack([tr.phi, tr.dphi, tr.u, tr.du]), rtol=1e-12, atol=1e-14)
+    assert res.counts["n_accepted"] == tr.n_accepted and res.counts["n_rhs"] == tr.n_rhs
+    assert res.counts["chunks"] == 4 and res.parameters == p.as_dict()  # 200 + 600 + 600 + 100 samples
     pos = models.positions(res.full["t"], res.full["phi"], res.full["u"], p, model)
     for k, v in pos.items():
         np.testing.assert_array_equal(res.full[k], v, err_msg=k)
