@@ -1,5 +1,5 @@
 """The page's first run goes into the document its browser pulls, and nowhere else
-(``ui.app._before_pull``): Panel applies widget changes at once, and the browser's
+(``ui.bokeh.pull.before_pull``): Panel applies widget changes at once, and the browser's
 websocket, subscribed before it pulls, is set aside so no patch is serialized for it."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from bokeh.document import Document
 from bokeh.models import Div
 from bokeh.server.session import ServerSession
 
-from pendabsorb.ui.app import _before_pull
+from pendabsorb.ui.bokeh.pull import before_pull as _before_pull
 
 
 def test_the_internals_it_relies_on_are_there():

@@ -11,7 +11,7 @@ from bokeh.document import Document
 from bokeh.models import ColumnDataSource, Div, Row
 from bokeh.protocol import Protocol
 
-from pendabsorb.ui import bokeh_patches
+from pendabsorb.ui.bokeh import patches as bokeh_patches
 
 
 def _doc():
@@ -109,7 +109,7 @@ import hashlib, json, sys
 from bokeh.document import Document
 from bokeh.themes import Theme
 from panel.io.state import set_curdoc
-from pendabsorb.ui import bokeh_patches
+from pendabsorb.ui.bokeh import patches as bokeh_patches
 from pendabsorb.ui.app import App
 
 installed = bokeh_patches._INSTALLED

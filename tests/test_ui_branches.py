@@ -5,12 +5,12 @@ Known answers, none taken from the code under test:
 
 * the 1:1 absorber (``tests/data/oracle_1to1.csv``, up/down sweeps of the full equations with
   long settling, see its .json): the absorber-active states the sweep settles into (u ≈ 0.157 m)
-  must lie on a stable stretch of the drawn u curve within 3 % (the issue's MST tolerance), and
+  must lie on a stable stretch of the drawn u curve within 3 % (the MST tolerance of docs/physics.md), and
   the up sweep leaves the symmetric state (absorber at rest, u ≈ 1 mm) between two grid values,
   where the symmetry-breaking branch point must be drawn;
 * the pivot pendulum at ε = 0.05, b̂ = 4 (its upper branch reaches φ ≈ 0.22 rad): the grey band
   is drawn exactly where the scaled amplitude φ/ε passes the expansion's documented range
-  (a1 ≲ 2.5, README "Validity"), and the page says so in words;
+  (a1 ≲ 2.5, docs/physics.md §6), and the page says so in words;
 * the full-equation overlay streams the points of more than one branch (each point carries its
   branch number) and marks the BP.
 """
@@ -19,18 +19,15 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from types import MappingProxyType, SimpleNamespace
 
 import numpy as np
 import pytest
 
-from pendabsorb import service as svc
 from pendabsorb.ui import App
 
 DATA = Path(__file__).parent / "data"
 ORACLE = DATA / "oracle_1to1.csv"
-
-pytestmark = pytest.mark.skipif(svc.perturbation_engine() is None, reason="perturbation engine not available")
-
 
 def _oracle():
     with ORACLE.open() as fh:
@@ -69,24 +66,40 @@ def _on_polyline(data, x0, y0, rtol):
 
 
 def _legend(app) -> dict:
-    return {item.label.value: item.visible for item in app.views.fig_curve.legend[0].items}
+    return {item.label.value: item.visible for item in app.resonance.figure.legend[0].items}
+
+
+_W1 = 2.5573423705088847  # the centered model's ω1 of the 1:1 preset (oracle_1to1.json)
+
+
+def _one_to_one_page() -> App:
+    """The page of the 1:1 case (f̂ = 6, Ω1 inside the oracle's window), curve applied."""
+    app = App(t_end=40.0, points=801)
+    app.controls.w_preset.value = "internal-1to1"
+    app.state.param.update(model="centered", resonance="primary,internal-1to1", eps=0.05, c1_hat=0.5,
+                           c2_hat=0.5, f_hat=6.0, Omega1=round(0.9994 * _W1, 6))
+    return app
 
 
 @pytest.fixture(scope="module")
 def one_to_one():
-    """The page of the 1:1 case (f̂ = 6, Ω1 inside the oracle's window), curve applied."""
-    w1 = 2.5573423705088847  # the centered model's ω1 of this preset (oracle_1to1.json)
-    app = App(t_end=40.0, points=801)
-    app.w_preset.value = "internal-1to1"
-    app.state.param.update(model="centered", resonance="primary,internal-1to1", eps=0.05, c1_hat=0.5,
-                           c2_hat=0.5, f_hat=6.0, Omega1=round(0.9994 * w1, 6))
-    yield app, w1
-    app._shutdown()
+    """What the 1:1 page draws, copied out of its sources (immutable: shared by the tests that
+    only read it; a test that acts on the page builds its own)."""
+    app = _one_to_one_page()
+    try:
+        v = app.resonance
+        data = {k: {c: np.array(col, copy=True) if not isinstance(col, list) else tuple(col)
+                    for c, col in getattr(v, k).data.items()}
+                for k in ("curve_s", "curve_u", "curve_s2", "curve_u2", "folds", "branch_points")}
+        snap = SimpleNamespace(**{k: SimpleNamespace(data=MappingProxyType(d)) for k, d in data.items()},
+                               legend=MappingProxyType(_legend(app)), curve_msg=app.resonance.curve_msg.object)
+    finally:
+        app._shutdown()
+    return snap, _W1
 
 
 def test_every_mst_branch_is_drawn_with_its_stability_and_the_absorber_active_state(one_to_one):
-    app, w1 = one_to_one
-    v = app.views
+    v, w1 = one_to_one
     branches = set(_finite(np.concatenate([v.curve_s.data["branch"], v.curve_u.data["branch"]])))
     assert len(branches) >= 2, branches
     active = [r for r in _oracle() if r["settled"] and r["u_amp"] > 0.1]
@@ -102,8 +115,7 @@ def test_every_mst_branch_is_drawn_with_its_stability_and_the_absorber_active_st
 
 
 def test_branch_point_is_marked_where_the_sweep_leaves_the_symmetric_state(one_to_one):
-    app, w1 = one_to_one
-    v = app.views
+    v, w1 = one_to_one
     bp = v.branch_points.data
     assert len(bp["x"]) >= 1 and set(bp["label"]) == {"BP"}
     assert "BP" not in v.folds.data["label"] and "fold" in v.folds.data["label"]  # folds apart from BPs
@@ -112,15 +124,15 @@ def test_branch_point_is_marked_where_the_sweep_leaves_the_symmetric_state(one_t
     lo, hi = up[first - 2]["ratio"], up[first + 1]["ratio"]  # the jump's bracket, one grid step wider
     ratios = np.asarray(bp["x"], float) / w1
     assert np.any((ratios >= lo) & (ratios <= hi)), (ratios, lo, hi)
-    leg = _legend(app)
+    leg = v.legend
     assert leg["BP: branch point (another branch starts)"] and leg["fold (jump)"]
-    assert "branch point" in app.curve_msg.object and "2 branches" in app.curve_msg.object
+    assert "branch point" in v.curve_msg and "2 branches" in v.curve_msg
 
 
 def test_legend_names_only_what_is_drawn():
     app = App(t_end=40.0, points=801)  # the primary preset: one branch, no branch point
     try:
-        v = app.views
+        v = app.resonance
         assert len(_finite(v.curve_s.data["x"])) > 0
         leg = _legend(app)
         assert len(v.branch_points.data["x"]) == 0 and not leg["BP: branch point (another branch starts)"]
@@ -136,28 +148,28 @@ def test_legend_names_only_what_is_drawn():
 def test_stretch_outside_the_expansion_range_is_drawn_apart_and_said_in_words():
     app = App(t_end=40.0, points=801)
     try:
-        app.w_preset.value = "pivot"
+        app.controls.w_preset.value = "pivot"
         app.state.param.update(model="centered", eps=0.05, b_hat=4.0)
-        v, eps = app.views, 0.05
+        v, eps = app.resonance, 0.05
         band = _finite(v.curve_out.data["y"]) / eps
         assert len(band) > 0
-        a1_max = 2.5  # the documented range of the scaled amplitude (README, "Validity")
+        a1_max = 2.5  # the documented range of the scaled amplitude (docs/physics.md §6)
         # the band holds the stretch beyond the range (and the one point at each of its ends)
         assert np.sum(band > a1_max * 1.02) >= 0.8 * len(band)
         drawn = np.concatenate([_finite(v.curve_s.data["y"]), _finite(v.curve_u.data["y"])]) / eps
         beyond = np.sort(drawn[drawn > a1_max * 1.05])
         assert len(beyond) > 0 and np.all(np.isin(beyond, np.sort(band)))  # every such point is banded
         assert _legend(app)["grey band: outside the expansion's range"]
-        msg = app.curve_msg.object
+        msg = app.resonance.curve_msg.object
         assert "outside the expansion" in msg and "not reliable" in msg and "for Ω from" in msg
     finally:
         app._shutdown()
 
 
-def test_full_equation_overlay_streams_every_branch_and_marks_the_bp(one_to_one):
+def test_full_equation_overlay_streams_every_branch_and_marks_the_bp():
     """Points of more than one branch arrive with their branch number; the BP is labelled once
     per branch point; the status line counts branches; the overlay's legend entries appear."""
-    app, w1 = one_to_one
+    app, w1 = _one_to_one_page(), _W1
     fc = app.full  # the page's overlay on the page's figure, over the MST curve's range
     fc.opts.points = 40
     fc.compute()
@@ -169,24 +181,23 @@ def test_full_equation_overlay_streams_every_branch_and_marks_the_bp(one_to_one)
     assert "branches" in fc.message.object and "branch point" in fc.message.object
     assert all(v for k, v in _legend(app).items() if k.startswith("full eqs"))
     # the absorber-active states of the sweep oracle are among the streamed stable points (1 %,
-    # the issue's orbit tolerance; a streamed point within its spacing).  The first two lie next
+    # the orbit tolerance of docs/physics.md; a streamed point within its spacing).  The first two lie next
     # to the BP, where a multiplier is 1 - 1e-5 and the sweep's transient barely decays
     # (oracle notes): left out, as tests/test_orbit_branches.py does
     x, u, st = (np.asarray(pts[k], float) for k in ("x", "u", "stable"))
     for r in [r for r in _oracle() if r["settled"] and r["u_amp"] > 0.1][2::5]:
         near = (st > 0) & (np.abs(x - r["Omega1"]) < 2e-4 * w1)
         assert np.any(np.abs(u[near] - r["u_amp"]) <= 0.01 * r["u_amp"]), r["ratio"]
+    app._shutdown()
 
 
 def test_overlay_says_where_a_branch_stopped_and_why(monkeypatch):
     """A curve cut short (the API's status "incomplete") is said on the page in the page's
     symbols: which branch, where, and the reason the API gives -- not "done"."""
-    from types import SimpleNamespace
-
     from bokeh.plotting import figure
 
     from pendabsorb.model.presets import preset
-    from pendabsorb.ui import fullcurves
+    from pendabsorb.service.fullcurves import curve as full_curve
     from pendabsorb.ui.fullcurves import FullCurves, Target
 
     lam = np.linspace(2.50, 2.569, 5)
@@ -198,11 +209,11 @@ def test_overlay_says_where_a_branch_stopped_and_why(monkeypatch):
 
     def fake(params, *, on_point=None, **kw):
         for x in lam:
-            on_point(0, x, {"phi_amp": 0.05, "u_amp": 0.001, "stable": True})
+            on_point(x, {"branch": 0, "phi_amp": 0.05, "u_amp": 0.001, "stable": True})  # dynamics.callback
         return SimpleNamespace(status="incomplete", branches=[branch], branch_points=[],
                                message=f"1 branch, 0 branch points; branch 0 stopped at Omega1 = 2.569: {why}")
 
-    monkeypatch.setattr(fullcurves, "resonance_orbits", fake)
+    monkeypatch.setattr(full_curve, "resonance_orbits", fake)
     p = preset("primary", "centered")
     fc = FullCurves(figure(), lambda: Target(p, "centered", "Omega1", 2.50, 2.65), sync=True)
     fc.compute()

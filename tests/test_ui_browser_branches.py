@@ -7,7 +7,7 @@ traceback or ERROR in the server's log).
 
 Known answers: ``tests/data/oracle_1to1.csv`` (settled sweeps of the full equations: the
 absorber-active state, u ≈ 0.157 m, for Ω1/ω1 in 0.99936 … 0.99957) and the documented range of
-the expansion (a1 ≲ 2.5, README "Validity"; the scaled amplitude is about φ/ε)."""
+the expansion (a1 ≲ 2.5, docs/physics.md §6; the scaled amplitude is about φ/ε)."""
 
 from __future__ import annotations
 
@@ -60,7 +60,7 @@ def test_one_to_one_branches_bp_and_the_full_equation_overlay(open_page, server)
     msg = _text(page, ".curve-msg")
     assert "branch point" in msg
     # the stretch beyond the expansion's range (a1 ≈ 4.7 on the symmetric branch at f̂ = 6) is
-    # banded and its reason said (the pivot case of the issue: tests/test_ui_branches.py)
+    # banded and its reason said (the pivot case of tests/test_ui_branches.py)
     yo = _col(page, "y", "curve_out")
     yo = yo[np.isfinite(yo)] / 0.05
     assert len(yo) > 0 and np.sum(yo > 2.5) >= 0.8 * len(yo)

@@ -12,7 +12,6 @@ from types import SimpleNamespace
 from urllib.parse import parse_qsl
 
 import numpy as np
-import pytest
 from bokeh.document import Document
 
 from pendabsorb.model.presets import PRESETS
@@ -125,14 +124,14 @@ def test_locked_toggle_shows_the_overlay_in_its_own_handler():
     app = App(sync=False, doc=doc, t_end=20.0, points=201)
     try:
         _run_until_result(app, doc)
-        assert not any(r.visible for r in app.views.locked_renderers)
+        assert not any(r.visible for r in app.time.locked_renderers)
         app.state.locked = True  # no callback of the document has run since
-        d = app.views.run.data
+        d = app.time.run.data
         ref = svc.locked_response(app.params, app.state.model, app.result.full["t"])
         np.testing.assert_allclose(d["phi_l"], ref[:, 0], rtol=2e-7, atol=1e-7 * np.max(np.abs(ref[:, 0])))
-        assert all(r.visible for r in app.views.locked_renderers)
+        assert all(r.visible for r in app.time.locked_renderers)
         app.state.locked = False
-        assert not any(r.visible for r in app.views.locked_renderers)
+        assert not any(r.visible for r in app.time.locked_renderers)
     finally:
         app._shutdown()
 
@@ -140,25 +139,21 @@ def test_locked_toggle_shows_the_overlay_in_its_own_handler():
 def test_pivot_and_saturation_presets_draw_the_curve_of_their_own_drive():
     """The pivot and saturation presets drive at Ω (Ω₁ = 0), but their curve stayed on Ω₁: an
     empty plot with a lone star.  Loading one now puts its drive on the curve's axis."""
-    from pendabsorb import service as svc
-
-    if svc.perturbation_engine() is None:
-        pytest.skip("no perturbation engine: no MST curve")
     app = App(t_end=20.0, points=201)
     for name, vary, label in (("pivot", "Omega", "Ω (rad/s)"), ("saturation", "a", "a (m)")):
-        app.w_preset.value = name
+        app.controls.w_preset.value = name
         assert app.state.vary == vary == PRESETS[name].curve_vary
-        assert app.views.fig_curve.xaxis[0].axis_label == label
-        x = app.views.curve_s.data["x"]
-        y = app.views.curve_s.data["y"]
+        assert app.resonance.figure.xaxis[0].axis_label == label
+        x = app.resonance.curve_s.data["x"]
+        y = app.resonance.curve_s.data["y"]
         x, y = x[np.isfinite(x)], y[np.isfinite(y)]
         v0 = getattr(app.params, vary)
         assert len(x) > 20 and x.min() <= v0 <= x.max()  # drawn over a range around the operating point
         assert np.ptp(y) > 0.1 * np.max(y)  # the amplitude changes along it (a resonance, not a flat line)
-        assert app.views.operating.data["x"] == [v0]
+        assert app.resonance.operating.data["x"] == [v0]
         assert dict(parse_qsl(app.url_query()))["vary"] == vary
-    assert app.views.curve_s.data["x"][np.isfinite(app.views.curve_s.data["x"])].min() == 0.0  # a from 0
-    app.w_preset.value = "primary"
+    assert app.resonance.curve_s.data["x"][np.isfinite(app.resonance.curve_s.data["x"])].min() == 0.0  # a from 0
+    app.controls.w_preset.value = "primary"
     assert app.state.vary == "Omega1"
 
 
@@ -174,15 +169,15 @@ def test_numbers_shown_and_linked_carry_no_float_noise():
     assert (q["k1"], q["xi0"]) == ("26.16", "0.2")
     assert app.params.k1 == 26.159999999999997  # computed with the value as set
     assert app.params.C1 == 0.015000000000000003  # eps^2 c1_hat ell^2 (m + M), in floats
-    assert '"C1": 0.015,' in app.json_text() and "0000000" not in app.json_text()
-    assert json.loads(app.json_text())["parameters"]["k1"] == 26.16
-    app.w_preset.value = "primary"  # Omega1 tuned to omega1: its detuning is 0 up to rounding
-    row = next(r for r in app.info.object.split("<tr>") if "Ω₁ = ω₁ + ε²σ₁" in r)
+    assert '"C1": 0.015,' in app.downloads.json_text() and "0000000" not in app.downloads.json_text()
+    assert json.loads(app.downloads.json_text())["parameters"]["k1"] == 26.16
+    app.controls.w_preset.value = "primary"  # Omega1 tuned to omega1: its detuning is 0 up to rounding
+    row = next(r for r in app.info.table.object.split("<tr>") if "Ω₁ = ω₁ + ε²σ₁" in r)
     assert row.endswith("<td>0</td></tr>") or "<td>0</td></tr></tbody>" in row, row
 
 
 def _page_texts(app) -> str:
-    parts = [app.curve_msg.object, app.validity.object, app.latex.object, app.status.object]
+    parts = [app.resonance.curve_msg.object, app.info.validity.object, app.equations.latex.object, app.status.object]
     if app.error.visible:
         parts.append(app.error.object)
     return "\n".join(str(p) for p in parts)
@@ -193,24 +188,28 @@ def test_views_that_do_not_apply_say_why_in_words_never_an_exception_text():
     allowed…" for a model the page offers reached users; each view now says in words why it
     does not apply."""
     app = App(t_end=20.0, points=201)
-    app.w_preset.value = "free"
+    app.controls.w_preset.value = "free"
     text = _page_texts(app)
     assert "Matrix" not in text and "singular" not in text
-    assert "no steady forced response" in app.curve_msg.object
-    app.w_preset.value = "primary"
+    assert "no steady forced response" in app.resonance.curve_msg.object
+    app.controls.w_preset.value = "primary"
     app.state.model = "linear"
     text = _page_texts(app)
-    assert "not allowed" not in text and "linear" in app.model_note.object.lower()
-    assert "does not apply to the linear model" in app.curve_msg.object
-    assert "does not apply to the linear model" in app.validity.object
-    assert "linear model has no nonlinear terms" in app.latex.object
-    assert len(app.views.run.data["t"]) == 201 and not app.error.visible  # the numerical run is shown
+    assert "not allowed" not in text and "linear" in app.info.model_note.object.lower()
+    assert "does not apply to the linear model" in app.resonance.curve_msg.object
+    assert "does not apply to the linear model" in app.info.validity.object
+    assert "linear model has no nonlinear terms" in app.equations.latex.object
+    assert len(app.time.run.data["t"]) == 201 and not app.error.visible  # the numerical run is shown
     app.state.model = "centered"
     app.state.k1 = -5.0  # a value the core refuses: named with its range, in words
     assert "k1 = -5: allowed is k1 &gt; 0" in app.error.object and "is not allowed" not in app.error.object
     app.state.k1 = 20.0
-    app._apply_curve(("k",), RuntimeError("Matrix is singular to machine precision."))
-    assert "Matrix" not in app.curve_msg.object and "could not be followed" in app.curve_msg.object
+    from pendabsorb.service.curves import CurveRequest, CurveResult
+
+    req = CurveRequest(app.params, "centered", "primary", "Omega1", 2.0, 3.0)
+    error = RuntimeError("Matrix is singular to machine precision.")
+    app.mst.apply_curve(CurveResult(req, None, "failed", str(error), error))
+    assert "Matrix" not in app.resonance.curve_msg.object and "could not be followed" in app.resonance.curve_msg.object
 
 
 class _Unpicklable(Exception):
@@ -236,15 +235,17 @@ def test_one_sessions_failing_helper_job_leaves_another_sessions_job_intact():
     be unpickled broke the pool, and another student's job in flight failed with it ("A process
     in the process pool was terminated abruptly").  Now the other job completes with its result,
     and the failing session gets its own failure."""
-    from pendabsorb.ui import app as app_mod
+    import threading
+
+    from pendabsorb.service import workers
 
     docs = [Document(), Document()]
     apps = [App(sync=False, doc=d, t_end=10.0, points=101) for d in docs]
     got: dict = {}
     try:
         # one helper process by default: the failing job runs first, the other waits in the queue
-        apps[1]._in_helper(_failing_job, None, lambda out: got.setdefault("failing", out))
-        apps[0]._in_helper(_slow_job, 21, lambda out: got.setdefault("slow", out))
+        apps[1].runner.in_helper(_failing_job, None, lambda out: got.setdefault("failing", out))
+        apps[0].runner.in_helper(_slow_job, 21, lambda out: got.setdefault("slow", out))
         done: set = set()
         for _ in range(1200):  # the helpers start (spawn) and run both jobs: up to ~2 min on a loaded machine
             for d in docs:
@@ -256,7 +257,9 @@ def test_one_sessions_failing_helper_job_leaves_another_sessions_job_intact():
             time.sleep(0.1)
         assert got.get("slow") == 42, got
         assert isinstance(got.get("failing"), Exception) and "_Unpicklable" in str(got["failing"]), got
-        assert app_mod._submit_to_helpers(abs, -3).result(timeout=120) == 3  # the pool still serves
+        served, answer = threading.Event(), []
+        workers.submit(abs, -3, lambda out: (answer.append(out), served.set()))
+        assert served.wait(120) and answer == [3]  # the pool still serves
     finally:
         for a in apps:
             a._shutdown()
@@ -277,22 +280,20 @@ def _peak(p, model):
 def test_preset_texts_say_what_the_computation_shows():
     """"primary" said the curve bends (softening) while the MST, the Floquet orbits and the CLI
     put its fold above omega1; "free" promised an energy the page does not show."""
-    from pendabsorb import service as svc
     from pendabsorb.model.presets import preset
 
     text = PRESETS["primary"].description
-    if svc.perturbation_engine() is not None:
-        for model in ("centered", "exact", "printed"):
-            w1, peak = _peak(preset("primary", model), model)
-            leans_right = peak > w1
-            assert leans_right == (model != "printed"), (model, w1, peak)
-        assert "softening" not in text and "hardening" in text and "printed model it leans slightly left" in text
+    for model in ("centered", "exact", "printed"):
+        w1, peak = _peak(preset("primary", model), model)
+        leans_right = peak > w1
+        assert leans_right == (model != "printed"), (model, w1, peak)
+    assert "softening" not in text and "hardening" in text and "printed model it leans slightly left" in text
     free = PRESETS["free"].description
     assert "energy" not in free.lower() and "nothing decays" in free
     app = App(t_end=200.0, points=2001)
-    app.w_preset.value = "free"
-    env = np.asarray(app.views.run.data["env1"], float)
+    app.controls.w_preset.value = "free"
+    env = np.asarray(app.time.run.data["env1"], float)
     n = len(env)
     first, last = np.nanmean(env[n // 8: n // 4]), np.nanmean(env[3 * n // 4:])
     assert 0.8 < last / first < 1.25  # the envelope keeps its level, as the text says
-    assert "no steady forced response" in app.curve_msg.object  # and there is no resonance curve
+    assert "no steady forced response" in app.resonance.curve_msg.object  # and there is no resonance curve

@@ -20,11 +20,15 @@ from pendabsorb import service as svc
 from pendabsorb.model.parameters import load_parameters
 from pendabsorb.model.presets import PRESETS
 from pendabsorb.ui import App, LabState
+from pendabsorb.ui.runner import first_chunks
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def app():
-    return App(t_end=40.0, points=801)
+    """A fresh page for each test (a test that moves a control leaves nothing to the next)."""
+    a = App(t_end=40.0, points=801)
+    yield a
+    a._shutdown()
 
 
 def test_default_state_is_the_primary_preset():
@@ -50,51 +54,49 @@ def test_physical_entry_uses_si_values():
 
 
 def test_initial_run_fills_every_view(app):
-    d = app.views.run.data
+    d = app.time.run.data
     assert len(d["t"]) == 801 and np.all(np.isfinite(d["phi"]))
     np.testing.assert_allclose(d["t"], np.linspace(0, 40, 801))
     assert d["phi"][0] == pytest.approx(app.params.phi0)
-    assert len(app.views.ellipse.data["x"]) > 0
-    assert len(app.views.operating.data["x"]) == 1
-    assert "ω₁" in app.info.object and "Routh" in app.latex.object
+    assert len(app.mechanism.ellipse.data["x"]) > 0
+    assert len(app.resonance.operating.data["x"]) == 1
+    assert "ω₁" in app.info.table.object and "Routh" in app.equations.latex.object
     assert app.result is not None and not app.error.visible
 
 
 def test_eps_changes_the_curves(app):
-    before = np.array(app.views.run.data["phi"])
+    before = np.array(app.time.run.data["phi"])
     app.state.eps = 0.05
-    after = np.array(app.views.run.data["phi"])
+    after = np.array(app.time.run.data["phi"])
     # scaled entry: phi(0) = eps gamma0, so the initial angle halves with eps (physics.md s4)
     assert after[0] == pytest.approx(0.5 * before[0])
     assert app.params.eps == 0.05
-    if svc.perturbation_engine() is not None:
-        assert np.all(np.isfinite(app.views.run.data["phi_m"]))
-    app.state.eps = 0.1
+    assert np.all(np.isfinite(app.time.run.data["phi_m"]))
 
 
 def test_invalid_value_shows_error_and_keeps_last_plots(app):
     good = app.params
-    data = app.views.run.data["phi"]
+    data = app.time.run.data["phi"]
     app.state.k1 = -5.0
     assert app.error.visible and "k1" in app.error.object and "&gt; 0" in app.error.object  # HTML-escaped
-    assert app.params == good and app.views.run.data["phi"] is data
+    assert app.params == good and app.time.run.data["phi"] is data
     app.state.k1 = 20.0  # the page keeps working
     assert not app.error.visible and app.params == good
 
 
 def test_preset_switch_sets_parameters_and_resonance(app):
-    app.w_preset.value = "saturation"
+    app.controls.w_preset.value = "saturation"
     assert app.state.preset == "saturation"
     assert app.params == Parameters.preset("saturation", app.state.model)
     assert app.state.resonance == PRESETS["saturation"].resonance
-    assert "Saturation" in app.preset_note.object
+    assert "Saturation" in app.info.preset_note.object
     app.state.model = "exact"  # untouched preset: re-tuned to the new model's frequencies
     w1, w2 = app.params.omega_linear("exact")
     assert app.params.Omega == pytest.approx(w2, rel=1e-12)
     assert w2 == pytest.approx(2 * w1, rel=1e-9)
-    assert "Lagrange" in app.model_note.object
+    assert "Lagrange" in app.info.model_note.object
     app.state.model = "centered"
-    app.w_preset.value = "primary"
+    app.controls.w_preset.value = "primary"
     assert app.params == Parameters.preset("primary", "centered")
 
 
@@ -102,12 +104,12 @@ def test_entry_switch_keeps_parameters_and_shows_other_form(app):
     p = app.params
     app.state.entry = "physical"
     assert app.params == p and app.state.C1 == pytest.approx(p.C1)
-    assert "Scaled values" in app.other_form.object
+    assert "Scaled values" in app.info.other_form.object
     app.state.C1 = 2 * p.C1
     assert app.state.c1_hat == pytest.approx(2 * p.scaled.c1_hat)
     app.state.entry = "scaled"
     assert app.params.C1 == pytest.approx(2 * p.C1)
-    assert "Physical values" in app.other_form.object
+    assert "Physical values" in app.info.other_form.object
     app.state.c1_hat = p.scaled.c1_hat
     assert app.params.C1 == pytest.approx(p.C1)
 
@@ -117,25 +119,25 @@ def _shown_controls(column):
 
 
 def test_hidden_controls_are_built_when_first_shown():
-    from pendabsorb.ui.app import MECHANISM
     from pendabsorb.ui.state import PHYSICAL, SCALED
+    from pendabsorb.ui.views.controls import MECHANISM
 
     app = App(t_end=20.0, points=201)
     effects, initial = SCALED[:5], SCALED[5:]
     assert initial == ("gamma0", "dgamma0", "xi0", "dxi0")
     # the inactive entry form and the collapsed cards carry no widgets until shown
-    assert _shown_controls(app._scaled_col) == list(effects) and app._physical_col.objects == []
-    assert app._scaled_init.objects == [] and app._physical_init.objects == []
-    assert app._mechanism.objects == [] and not set(PHYSICAL + MECHANISM + initial) & set(app.widgets)
-    app._initial_card.collapsed = False  # opened: the active form's initial state is built
-    assert _shown_controls(app._scaled_init) == list(initial) and app._physical_init.objects == []
-    assert [app.widgets[k].value for k in initial] == pytest.approx([getattr(app.state, k) for k in initial])
+    assert _shown_controls(app.controls._scaled_col) == list(effects) and app.controls._physical_col.objects == []
+    assert app.controls._scaled_init.objects == [] and app.controls._physical_init.objects == []
+    assert app.controls._mechanism.objects == [] and not set(PHYSICAL + MECHANISM + initial) & set(app.controls.widgets)
+    app.controls._initial_card.collapsed = False  # opened: the active form's initial state is built
+    assert _shown_controls(app.controls._scaled_init) == list(initial) and app.controls._physical_init.objects == []
+    assert [app.controls.widgets[k].value for k in initial] == pytest.approx([getattr(app.state, k) for k in initial])
     app.state.entry = "physical"
-    assert _shown_controls(app._physical_col) == list(PHYSICAL[:5]) and app._physical_col.visible
-    assert _shown_controls(app._physical_init) == list(PHYSICAL[5:]) and app._physical_init.visible
-    assert not app._scaled_init.visible
-    w = app.widgets["C1"]
-    assert [app.widgets[k].value for k in PHYSICAL] == pytest.approx([getattr(app.state, k) for k in PHYSICAL])
+    assert _shown_controls(app.controls._physical_col) == list(PHYSICAL[:5]) and app.controls._physical_col.visible
+    assert _shown_controls(app.controls._physical_init) == list(PHYSICAL[5:]) and app.controls._physical_init.visible
+    assert not app.controls._scaled_init.visible
+    w = app.controls.widgets["C1"]
+    assert [app.controls.widgets[k].value for k in PHYSICAL] == pytest.approx([getattr(app.state, k) for k in PHYSICAL])
     w.value = 0.3  # what a commit in the page does: the late-built control drives the state
     assert app.state.C1 == 0.3
     app.state.C1 = 0.4
@@ -147,45 +149,46 @@ def test_hidden_controls_are_built_when_first_shown():
     card = app._layout[0][4]
     assert card.title == "5. Mechanism"
     card.collapsed = False
-    assert _shown_controls(app._mechanism) == list(MECHANISM)
-    assert app.widgets["M"].end >= 25.0
-    assert [app.widgets[k].value for k in MECHANISM] == pytest.approx([getattr(app.state, k) for k in MECHANISM])
+    assert _shown_controls(app.controls._mechanism) == list(MECHANISM)
+    assert app.controls.widgets["M"].end >= 25.0
+    shown = [app.controls.widgets[k].value for k in MECHANISM]
+    assert shown == pytest.approx([getattr(app.state, k) for k in MECHANISM])
 
 
 def test_locked_toggle_overlays_locked_response(app):
-    assert np.all(np.isnan(app.views.run.data["phi_l"]))
+    assert np.all(np.isnan(app.time.run.data["phi_l"]))
     app.state.locked = True
-    d = app.views.run.data
+    d = app.time.run.data
     assert d["phi_l"].dtype == np.float32  # plotted in float32; the reference is float64
     ref = svc.locked_response(app.params, app.state.model, app.result.full["t"])
     np.testing.assert_allclose(d["phi_l"], ref[:, 0], rtol=2e-7, atol=1e-7 * np.max(np.abs(ref[:, 0])))
-    assert all(r.visible for r in app.views.locked_renderers)
+    assert all(r.visible for r in app.time.locked_renderers)
     app.state.locked = False
-    assert not any(r.visible for r in app.views.locked_renderers)
+    assert not any(r.visible for r in app.time.locked_renderers)
 
 
 def test_tap_on_resonance_curve_sets_parameter(app):
     app.state.vary = "Omega1"
     app._on_tap(SimpleNamespace(x=2.6))
     assert app.params.Omega1 == pytest.approx(2.6) and app.state.Omega1 == pytest.approx(2.6)
-    app.w_preset.value = "free"
-    app.w_preset.value = "primary"
+    app.controls.w_preset.value = "free"
+    app.controls.w_preset.value = "primary"
 
 
 def test_downloads_are_well_formed(app):
-    text = app.csv_text()
+    text = app.downloads.csv_text()
     rows = list(filter(None, text.splitlines()))
     header = rows[0].split(",")
     assert header[:5] == ["t", "phi", "dphi", "u", "du"]
     arr = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1)
     assert arr.shape == (801, len(header))
     np.testing.assert_allclose(arr[:, 0], np.linspace(0, 40, 801), rtol=1e-9)
-    p, model = load_parameters(json.loads(app.json_text()))
+    p, model = load_parameters(json.loads(app.downloads.json_text()))
     # the download's numbers are rounded to 12 significant digits (no 0.015000000000000003)
     assert model == app.state.model
     for k, v in app.params.as_dict().items():
         assert getattr(p, k) == pytest.approx(v, rel=1e-11, abs=1e-300), k
-    img = Image.open(io.BytesIO(app.png_bytes()))
+    img = Image.open(io.BytesIO(app.downloads.png_bytes()))
     assert img.format == "PNG" and img.size == (900, 620)
     assert len(img.getcolors(maxcolors=100000) or []) > 2  # something was drawn
 
@@ -196,19 +199,19 @@ def _run_pending(doc, done):
         cb.callback()
 
 
-def _drain(app, doc, done):
-    """Run the doc's pending callbacks (as the server's event loop would) until nothing is left."""
-    idle = 0
-    while idle < 2:
+def _drain(app, doc, done, until):
+    """Run the doc's pending callbacks (as the server's event loop would) until ``until()``
+    (the helper process's curve posts to the doc from the pool's thread; up to 2 min on a loaded
+    machine, its first spawn included)."""
+    deadline = time.monotonic() + 120
+    while not until() and time.monotonic() < deadline:
         app._executor.submit(lambda: None).result(timeout=60)  # the worker has posted what it had
-        if app._curve_future is not None and not app._curve_future.cancelled():
-            app._curve_future.result(timeout=120)  # the helper process's curve
-            time.sleep(0.1)  # its done-callback posts to the doc from the executor's thread
         pending = [cb for cb in list(doc.callbacks.session_callbacks) if id(cb) not in done]
-        idle = idle + 1 if not pending else 0
         for cb in pending:
             done.add(id(cb))
             cb.callback()
+        if not pending:
+            time.sleep(0.05)
 
 
 def test_stale_chunks_are_never_applied():
@@ -216,18 +219,18 @@ def test_stale_chunks_are_never_applied():
     a = App(sync=False, doc=doc, t_end=100.0, points=3001)
     # first samples at once: the page is built with the first chunk in it (later chunks are only
     # posted to the doc by the worker, so this count does not race with them)
-    assert len(a.views.run.data["t"]) == svc.ServiceOptions().first_chunk
+    assert len(a.time.run.data["t"]) == svc.ServiceOptions().first_chunk
     done = set()
     _run_pending(doc, done)
     a.state.eps = 0.05  # supersedes the run in flight
-    _drain(a, doc, done)
+    _drain(a, doc, done, until=lambda: a.result is not None and a.result.request.params.eps == 0.05
+           and a.counts["curves"] >= 1)
     assert a.counts["stale_dropped"] >= 1  # the old run's next chunk arrived and was dropped
-    d = a.views.run.data
+    d = a.time.run.data
     assert len(d["t"]) == 3001 and a.result.request.params.eps == 0.05
     ref = svc.SimulationService().run(a.request())
     np.testing.assert_array_equal(d["phi"], ref.full["phi"].astype(np.float32))  # plotted in float32
-    if svc.perturbation_engine() is not None:
-        assert a.counts["curves"] >= 1 and len(a.views.curve_s.data["x"]) > 0
+    assert a.counts["curves"] >= 1 and len(a.resonance.curve_s.data["x"]) > 0
     a._shutdown()
 
 
@@ -243,8 +246,8 @@ def test_page_run_is_applied_by_the_locked_coroutine():
     try:
         req = _with_eps(a, 0.07)
         job = a.service.submit(req)
-        asyncio.run(a._first_run_locked(job))  # the default budget covers the whole run
-        d = a.views.run.data
+        asyncio.run(a.runner.first_run_locked(job, a._step))  # the default budget covers the whole run
+        d = a.time.run.data
         ref = svc.SimulationService().run(req)
         assert len(d["t"]) == 3001 and a.result.request == req
         np.testing.assert_array_equal(d["phi"], ref.full["phi"].astype(np.float32))
@@ -256,28 +259,31 @@ def test_page_run_is_applied_by_the_locked_coroutine():
 def test_page_waits_for_later_chunks_only_within_its_budget():
     a = App(sync=False, doc=Document(), t_end=100.0, points=3001)
     try:
-        first = a._first_chunks(a.service.submit(_with_eps(a, 0.06)), budget=0.0)
+        first = first_chunks(a.service.submit(_with_eps(a, 0.06)), budget=0.0)
         assert len(first) == 1 and first[0].index == 0 and not first[0].done  # the rest streams later
-        every = a._first_chunks(a.service.submit(_with_eps(a, 0.065)), budget=60.0)
+        every = first_chunks(a.service.submit(_with_eps(a, 0.065)), budget=60.0)
         assert [c.index for c in every] == list(range(len(every))) and every[-1].done and len(every) > 1
     finally:
         a._shutdown()
 
 
 def test_resonance_curves_kept_per_session_are_bounded():
-    from pendabsorb.ui.app import _CURVES_KEPT
+    from pendabsorb.ui.curves import CURVES_KEPT
 
     app = App(t_end=20.0, points=201)
-    for k in range(_CURVES_KEPT + 3):
-        app.state.eps = 0.05 + 0.002 * k
-    assert app.counts["curves"] >= _CURVES_KEPT + 3  # each move drew its own curve
-    assert len(app._curve_cache) == _CURVES_KEPT
-    assert list(app._curve_cache)[-1][0] == app.params  # the newest is kept, the oldest went first
-    recent = 0.05 + 0.002 * (_CURVES_KEPT + 1)
-    kept = next(c for k, c in app._curve_cache.items() if k[0].eps == recent)
-    app.state.eps = recent  # a recent value again: drawn from the cache, not recomputed
-    assert app.curve is kept and len(app._curve_cache) == _CURVES_KEPT
-    assert list(app._curve_cache)[-1][0].eps == recent
+    eps = [0.05 + 0.002 * k for k in range(CURVES_KEPT + 3)]
+    for e in eps:
+        app.state.eps = e
+    assert app.counts["curves"] >= len(eps)  # each move drew its own curve
+    computed = app.mst.service.counts["curves_computed"]
+    kept = app.curve
+    app.state.eps = eps[-2]  # a recent value again: drawn from the cache, not recomputed
+    assert app.mst.service.counts["curves_computed"] == computed and app.curve is not kept
+    app.state.eps = eps[-1]
+    assert app.curve is kept  # the newest curve was kept too
+    app.state.eps = 0.05  # the oldest went first: computed again
+    assert app.mst.service.counts["curves_computed"] == computed + 1
+    app._shutdown()
 
 
 def _session_doc():
@@ -299,11 +305,11 @@ def test_views_below_the_first_screen_are_built_when_first_shown():
     try:
         assert not app.sync and app._has_session
         # the page's first document: the first screen only, nothing below it built yet
-        assert app._below.objects == [] and app._full is None and not app.views.below_built
-        assert {f.id for f in app.views.time_figures} <= {m.id for m in root.references()}
+        assert app._below.objects == [] and app._full is None and not app.resonance.built
+        assert {f.id for f in app.time.time_figures} <= {m.id for m in root.references()}
         with set_curdoc(doc):
             app.show_below()  # what Panel's onload does once the browser has drawn the first screen
-        assert app.views.below_built and app._full is not None and len(app._below.objects) == 4
+        assert app.resonance.built and app._full is not None and len(app._below.objects) == 4
         built = list(app._below.objects)
         full = app.full
         with set_curdoc(doc):
@@ -319,7 +325,7 @@ def test_using_the_full_curves_first_builds_the_views_below():
         app = App(t_end=20.0, points=201)
         try:
             full = app.full  # e.g. the resonance curve after the pause, before the page reported drawn
-            assert app.views.below_built and full is app._full and app._below.objects == []
+            assert app.resonance.built and full is app._full and app._below.objects == []
             app.show_below()
             assert app.full is full and len(app._below.objects) == 4
         finally:

@@ -65,8 +65,9 @@ def test_every_dashboard_control_is_undebounced():
     from pendabsorb.ui import App
 
     app = App(sync=True)
-    controls = [app.w_preset, app.w_model, app.w_resonance, app.w_entry, app.w_locked, app.w_vary,
-                app.player, app.w_speed, app.widgets["eps"], app.widgets["points"],
+    c = app.controls
+    controls = [c.w_preset, c.w_model, c.w_resonance, c.w_entry, c.w_locked, c.w_vary,
+                app.mechanism.player, app.mechanism.w_speed, c.widgets["eps"], c.widgets["points"],
                 app.full.w_method, app.full.w_points]
     plain = [type(w).__name__ for w in controls if not type(w).__module__.startswith("pendabsorb.ui.widgets")]
     assert plain == []

@@ -34,8 +34,9 @@ the serializer gets a copy, as Bokeh's own adds refs to it while encoding.  Anyt
 
 from __future__ import annotations
 
-import os
+from . import enabled
 
+SWITCH = "PENDABSORB_BOKEH_PATCHES"
 _INSTALLED = False
 _IMMUTABLE = (str, int, float, bool, type(None))
 
@@ -169,7 +170,7 @@ def install() -> bool:
     global _INSTALLED
     if _INSTALLED:
         return True
-    if os.environ.get("PENDABSORB_BOKEH_PATCHES", "1") == "0":
+    if not enabled(SWITCH):
         return False
     if not (_install_default_cache() and _install_lean_serialization()):
         return False  # pragma: no cover - another Bokeh
