@@ -17,7 +17,7 @@ Then, in fresh subprocesses with a warm numba cache: ``import pendabsorb`` + fir
 ``simulate`` call, and the wall time of
 ``pendabsorb simulate --preset primary --t-end 200 --out /tmp/x.csv``.
 
-Targets (issue 2): ours >= 100x faster at equal or smaller error; warm-cache CLI <= 2 s.
+Targets (docs/benchmarks.md): ours >= 100x faster at equal or smaller error; warm-cache CLI <= 2 s.
 Timings are printed, never asserted (they depend on the machine and its load).
 """
 
@@ -37,7 +37,8 @@ from numba import njit
 from scipy.integrate import solve_ivp
 
 from pendabsorb import Parameters, simulate
-from pendabsorb.integrate import MAX_STEPS_DEFAULT, PHI_MAX, Y_MAX, _dop853_impl, guard_numba_cache, samples
+from pendabsorb.integrate import MAX_STEPS_DEFAULT, PHI_MAX, Y_MAX, guard_numba_cache, samples, stepper
+from pendabsorb.integrate.kernel import _dop853_impl
 from pendabsorb.model import equations as models
 
 
@@ -108,8 +109,9 @@ def fresh_process(cmd: list[str], repeats: int = 3) -> list[tuple[float, float, 
 
 def chunked_overhead(params, model, args, first_chunk: int = 500, chunk: int = 2500, rounds: int = 7):
     """The service's chunked run (t = 0..200 s, 5000 samples, chunks of 500 + 2500 + 2000) through
-    ``simulate`` per chunk (the baseline: what the service did) and through ``integrate.samples``
-    (what it does), against the bare kernel on the same chunks (the floor)."""
+    ``simulate`` per chunk (the first baseline), ``integrate.samples`` per chunk (the second) and
+    the resumable ``integrate.stepper`` (what the service does now: no restart per chunk), against
+    the bare kernel re-entered on the same chunks (the floor of a restarting run)."""
     t_all = np.linspace(0.0, 200.0, 5000)
     bounds = [0, first_chunk]
     while bounds[-1] < t_all.size:
@@ -132,6 +134,11 @@ def chunked_overhead(params, model, args, first_chunk: int = 500, chunk: int = 2
             Y, _, _ = samples(params, model, seg, y, rtol=args.rtol, atol=args.atol)
             y = Y[-1].copy()
 
+    def via_stepper():
+        st = stepper(params, model, 0.0, float(t_all[-1]), rtol=args.rtol, atol=args.atol)
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            st.step(t_all[a:b])
+
     def kernel():
         y = models.initial_state(params, model)
         for seg in segs:
@@ -139,7 +146,8 @@ def chunked_overhead(params, model, args, first_chunk: int = 500, chunk: int = 2
             _dop853_impl(mid, y, pk, seg, args.rtol, args.atol, MAX_STEPS_DEFAULT, PHI_MAX, Y_MAX, 0.0, Y)
             y = Y[-1].copy()
 
-    fns = {"simulate per chunk": via_simulate, "samples per chunk": via_samples, "kernel only": kernel}
+    fns = {"simulate per chunk": via_simulate, "samples per chunk": via_samples, "stepper": via_stepper,
+           "kernel only": kernel}
     best = {k: np.inf for k in fns}
     for _ in range(rounds):  # interleaved, best of all: the machine is shared
         for k, f in fns.items():
@@ -147,7 +155,7 @@ def chunked_overhead(params, model, args, first_chunk: int = 500, chunk: int = 2
             best[k] = min(best[k], b)
     floor = best["kernel only"]
     print(f"service-style chunked run ({len(segs)} chunks, t = 0..200 s, 5000 samples), best of {5 * rounds}:")
-    for k in ("simulate per chunk", "samples per chunk"):
+    for k in ("simulate per chunk", "samples per chunk", "stepper"):
         print(f"  {k:20s} {1e3 * best[k]:7.3f} ms = kernel + {1e3 * (best[k] - floor):6.3f} ms of Python")
     print(f"  {'kernel only':20s} {1e3 * floor:7.3f} ms;  ratio simulate/samples = "
           f"{best['simulate per chunk'] / best['samples per chunk']:.3f}")

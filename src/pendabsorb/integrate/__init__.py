@@ -31,11 +31,11 @@ from __future__ import annotations
 
 from ..model.parameters import PHI_MAX
 from .cache_guard import guard_numba_cache
-from .kernel import MAX_STEPS_DEFAULT, STATUS_NAMES, Y_MAX, _dop853_impl
+from .kernel import MAX_STEPS_DEFAULT, STATUS_NAMES, Y_MAX
 from .lowlevel import integrate_raw
 from .steppers import METHODS, CompiledStepper, ScipyStepper, Stepper, StepResult, stepper
 from .trajectory import SimulationOptions, Trajectory, samples, simulate
 
 __all__ = ["MAX_STEPS_DEFAULT", "METHODS", "PHI_MAX", "STATUS_NAMES", "Y_MAX", "CompiledStepper", "ScipyStepper",
            "SimulationOptions", "StepResult", "Stepper", "Trajectory", "guard_numba_cache", "integrate_raw",
-           "samples", "simulate", "stepper", "_dop853_impl"]
+           "samples", "simulate", "stepper"]

@@ -203,7 +203,7 @@ def simulate(params: Parameters, *, model: str = "centered", t_end: float = 100.
     params : Parameters
         Physical parameters and initial state.
     model : {"printed", "centered", "exact", "linear"}
-        Equation set (physics.md section 2).
+        Equation set (docs/physics.md §2).
     t_end, points, rtol, atol, max_steps, t_start
         See :class:`SimulationOptions`.
     y0 : array_like of 4 floats, optional
