@@ -349,3 +349,9 @@ def halving_step(attempt, ds: float, ds_min: float, cos_min: float, *args):
         ds *= 0.5
         if ds < ds_min:
             return ds, None, rejected
+
+
+def step_too_small(name: str, lam: float, ds_min: float) -> str:
+    """The message of a branch whose step fell below ``ds_min`` at ``name = lam``."""
+    return (f"the step fell below ds_min = {ds_min:.3g} at {name} = {lam:.10g}: Newton failed to converge or the "
+            "branch turns too sharply (a branch point, a singular point or a failing integration)")

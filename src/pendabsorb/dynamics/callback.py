@@ -13,10 +13,24 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
+from dataclasses import dataclass
 
 OnPoint = Callable[[float, dict], "bool | None"]
 
 STOPPED = "stopped"  # the status of a result cut short by on_point returning False
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What every result of a long computation says first: ``status`` (``"done"`` when it covered
+    what was asked, :data:`STOPPED` when ``on_point`` stopped it, else why it ended) and ``message``."""
+
+    status: str
+    message: str
+
+    @property
+    def success(self) -> bool:
+        return self.status == "done"
 
 
 class Stop(Exception):

@@ -39,14 +39,15 @@ from .arclength import (
     _newton_fixed,
     _tangent,
     halving_step,
+    step_too_small,
 )
-from .callback import STOPPED, OnPoint, Stop, report
+from .callback import STOPPED, OnPoint, Outcome, Stop, report
 
 __all__ = ["ContinuationOptions", "Branch", "continuation", "newton", "branch_switch"]
 
 
 @dataclass(frozen=True)
-class Branch:
+class Branch(Outcome):
     """A continued solution branch.
 
     Attributes
@@ -82,8 +83,6 @@ class Branch:
     stable: np.ndarray | None
     labels: list
     info: tuple
-    status: str
-    message: str
     n_steps: int
     n_rejected: int
     n_newton: int
@@ -93,10 +92,6 @@ class Branch:
     lam_end: float
     options: ContinuationOptions = field(repr=False)
     bp_tangents: dict = field(default_factory=dict, repr=False)
-
-    @property
-    def success(self) -> bool:
-        return self.status == "done"
 
     def folds(self) -> list[int]:
         """Indices of the located folds."""
@@ -275,10 +270,7 @@ def _continuation_impl(residual, x0, lam0, lam_end, opts, jacobian, monitor, nam
             ds, got, rejected = halving_step(attempt, ds, opts.ds_min, cos_turn, z, t, Jz)
             n_rej += rejected
             if got is None:
-                x, lam = P.unscale(z)
-                return finish("step_too_small", f"stopped at {name} = {lam:.10g}: the step fell below "
-                                                f"ds_min = {opts.ds_min:g} (a branch point, a sharp turn or a "
-                                                "failing residual)")
+                return finish("step_too_small", step_too_small(name, P.unscale(z)[1], opts.ds_min))
             _, zc, it, Jc, t_new = got
             # fold: the lam-component of the oriented tangent changes sign
             if opts.locate_folds and t[-1] * t_new[-1] < 0:

@@ -31,7 +31,7 @@ from ..errors import ParameterError
 from ..integrate import integrate_raw
 from ..model import equations as models
 from ..model.parameters import Parameters, _check_model
-from .callback import STOPPED, OnPoint, Stop, positional_names, report
+from .callback import STOPPED, OnPoint, Outcome, Stop, positional_names, report
 from .forcing import (
     STAT_KEYS,
     VARY,
@@ -311,24 +311,18 @@ class SweepBranch(StatColumns):
 
 
 @dataclass(frozen=True)
-class SweepResult:
+class SweepResult(Outcome):
     """Up and/or down sweep of ``vary`` with the options, counts and parameters that made it."""
 
     vary: str
     up: SweepBranch | None
     down: SweepBranch | None
-    status: str
-    message: str
     n_points: int
     n_rhs: int
     n_calls: int
     params: Parameters
     model: str
     options: SweepOptions = field(repr=False)
-
-    @property
-    def success(self) -> bool:
-        return self.status == "done"
 
 
 def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", values, direction: str = "both",

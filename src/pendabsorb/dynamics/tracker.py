@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model.parameters import Parameters
-from .arclength import halving_step
-from .callback import STOPPED, Stop, report
+from .arclength import halving_step, step_too_small
+from .callback import STOPPED, Outcome, Stop, report
 from .continuation import Branch, ContinuationOptions, newton
 from .forcing import STAT_KEYS, StatColumns
 from .shooting import _Shooting
@@ -23,7 +23,7 @@ from .shooting import _Shooting
 __all__ = ["OrbitBranch"]
 
 @dataclass(frozen=True)
-class OrbitBranch(StatColumns):
+class OrbitBranch(Outcome, StatColumns):
     """A branch of periodic orbits continued in ``vary``.
 
     Attributes
@@ -59,8 +59,6 @@ class OrbitBranch(StatColumns):
     multipliers: np.ndarray
     stable: np.ndarray
     labels: list
-    status: str
-    message: str
     n_steps: int
     n_newton: int
     n_integrations: int
@@ -69,10 +67,6 @@ class OrbitBranch(StatColumns):
     model: str
     period_multiple: int
     continuation: Branch = field(repr=False)
-
-    @property
-    def success(self) -> bool:
-        return self.status == "done"
 
     def label_at(self, i: int) -> str:
         return ",".join(lab for j, lab in self.labels if j == i)
@@ -325,10 +319,7 @@ class _Tracker:
                 ds, got, rejected = halving_step(self._attempt, ds, self.ds_min, cos_max, z, t, kappa)
                 self.n_rejected += rejected
                 if got is None:
-                    x, lam = self.xl(z)
-                    return finish("step_too_small", f"step fell below ds_min = {self.ds_min:.3g} at {S.vary} = "
-                                                    f"{lam:.10g}: Newton failed to converge or the branch turns "
-                                                    "too sharply (a singular point or a failing integration)")
+                    return finish("step_too_small", step_too_small(S.vary, self.xl(z)[1], self.ds_min))
                 cosang, zc, it, Jc, tc = got
                 Dc = self.bp_test(Jc, tc)
                 fold = t[4] * tc[4] < 0
