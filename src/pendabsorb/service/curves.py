@@ -34,7 +34,7 @@ from ..errors import ParameterError
 from ..model.parameters import MODELS, Parameters
 from . import limits, workers
 
-__all__ = ["CURVE_POINTS", "CurveRequest", "CurveResult", "CurveService", "LatexRequest", "LatexResult",
+__all__ = ["CURVE_POINTS", "CurveRequest", "CurveResult", "CurveService", "JobResult", "LatexRequest", "LatexResult",
            "curve_job", "katex_blocks", "latex_job", "routh_hurwitz_latex"]
 
 CURVE_POINTS = 120  # points per branch of the page's curve (a few milliseconds each)
@@ -97,54 +97,51 @@ class LatexRequest:
 
 
 @dataclass
-class CurveResult:
-    """A computed (or refused) resonance curve.
+class JobResult:
+    """What every job of the service reports (a run's shape).
 
     Attributes
     ----------
-    request : CurveRequest
-    curve : pendabsorb.perturbation.ResonanceCurve or None
-        None unless ``status`` is ``"ok"``, ``"cut_short"`` or ``"budget_exceeded"``.
+    request : CurveRequest or LatexRequest
     status : str
-        ``"ok"``; ``"cut_short"`` (a branch stopped early: ``message`` says where);
+        ``"ok"``; ``"cut_short"`` (a curve's branch stopped early: ``message`` says where);
         ``"not_applicable"`` (``message`` is :meth:`CurveRequest.not_applicable`'s reason);
         ``"refused"`` (a ParameterError), ``"failed"`` (any other failure), ``"budget_exceeded"``.
     message : str
     error : Exception or None
-        The exception of a refused or failed curve.
+        The exception of a refused or failed job.
     counts : dict
-        The curve's own counts (branches, points, steps, branch points) and ``compute_seconds``.
+        ``compute_seconds`` and the job's own counts.
     """
 
-    request: CurveRequest
-    curve: object
+    request: object
     status: str
-    message: str
+    message: str = ""
     error: Exception | None = None
     counts: dict = field(default_factory=dict)
 
     @property
     def parameters(self) -> dict:
-        return self.request.params.as_dict()
+        req = self.request
+        return req.params.as_dict() if hasattr(req, "params") else {"model": req.model, "resonance": req.resonance}
 
 
 @dataclass
-class LatexResult:
-    """The modulation equations of one model and resonance set as KaTeX ``$$...$$`` blocks.
+class CurveResult(JobResult):
+    """A computed (or refused) resonance curve; ``curve`` is a
+    :class:`pendabsorb.perturbation.ResonanceCurve`, None unless ``status`` is ``"ok"``,
+    ``"cut_short"`` or ``"budget_exceeded"``; ``counts`` has its branches, points, steps and
+    branch points."""
 
-    ``status`` ``"ok"`` or ``"failed"`` (then ``blocks`` is empty and ``error`` says why).
-    """
+    curve: object = None
 
-    request: LatexRequest
-    blocks: list
-    status: str
-    message: str
-    error: Exception | None = None
-    counts: dict = field(default_factory=dict)
 
-    @property
-    def parameters(self) -> dict:
-        return {"model": self.request.model, "resonance": self.request.resonance}
+@dataclass
+class LatexResult(JobResult):
+    """The modulation equations as KaTeX ``$$...$$`` blocks; ``status`` ``"ok"`` or ``"failed"``
+    (then ``blocks`` is empty and ``error`` says why)."""
+
+    blocks: list = field(default_factory=list)
 
 
 def _failure(exc: Exception) -> tuple[str, str]:
@@ -159,7 +156,7 @@ def curve_job(request: CurveRequest) -> CurveResult:
     """The resonance curve of ``request`` (run in a helper process; never raises)."""
     reason = request.not_applicable()
     if reason:
-        return CurveResult(request, None, "not_applicable", reason)
+        return CurveResult(request, "not_applicable", reason)
     from .. import perturbation
 
     deadline = limits.current().deadline()
@@ -170,7 +167,7 @@ def curve_job(request: CurveRequest) -> CurveResult:
                                              points=request.points)
     except Exception as exc:  # every failure is the result's, in words; the page must not go down
         status, message = _failure(exc)
-        return CurveResult(request, None, status, message, exc, {"compute_seconds": time.perf_counter() - t0})
+        return CurveResult(request, status, message, exc, {"compute_seconds": time.perf_counter() - t0})
     counts = dict(getattr(curve, "counts", {}) or {})
     counts["compute_seconds"] = time.perf_counter() - t0
     status = "ok" if curve.status == "ok" else "cut_short"
@@ -179,7 +176,7 @@ def curve_job(request: CurveRequest) -> CurveResult:
         deadline.check("this resonance curve")
     except limits.BudgetExceeded as exc:  # keep the curve, say why it is not kept for next time
         status, message = "budget_exceeded", str(exc)
-    return CurveResult(request, curve, status, message, None, counts)
+    return CurveResult(request, status, message, None, counts, curve)
 
 
 def katex_blocks(tex: str) -> list[str]:
@@ -207,8 +204,8 @@ def latex_job(request: LatexRequest) -> LatexResult:
         blocks = katex_blocks(perturbation.modulation_equations(request.model, request.resonance).latex())
     except Exception as exc:  # shown in words, never a failed page
         status, message = _failure(exc)
-        return LatexResult(request, [], "failed", message, exc, {"compute_seconds": time.perf_counter() - t0})
-    return LatexResult(request, blocks, "ok", "", None, {"compute_seconds": time.perf_counter() - t0})
+        return LatexResult(request, "failed", message, exc, {"compute_seconds": time.perf_counter() - t0})
+    return LatexResult(request, "ok", "", None, {"compute_seconds": time.perf_counter() - t0}, blocks)
 
 
 def routh_hurwitz_latex(n: int = 4) -> str:
@@ -288,8 +285,8 @@ class _Jobs:
 
 def _failed_result(request, status: str, message: str, exc: Exception):
     if isinstance(request, CurveRequest):
-        return CurveResult(request, None, status, message, exc)
-    return LatexResult(request, [], "failed", message, exc)
+        return CurveResult(request, status, message, exc)
+    return LatexResult(request, "failed", message, exc)
 
 
 class CurveService:
@@ -318,7 +315,7 @@ class CurveService:
         reason = request.not_applicable()
         if reason:
             self._curves.cancel()
-            return CurveResult(request, None, "not_applicable", reason)
+            return CurveResult(request, "not_applicable", reason)
         return self._curves.submit(request, on_done, self.sync)
 
     def latex(self, request: LatexRequest, on_done: Callable[[LatexResult], None]) -> LatexResult | None:
