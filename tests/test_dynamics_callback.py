@@ -53,10 +53,6 @@ def test_orbit_curve_stops_after_k_orbits_and_names_the_branch(linear):
                          on_point=_stop_after(3, seen))
     assert c.status == "stopped" and sum(len(b) for b in c.branches) == 3 == len(seen)
     assert [r["branch"] for _, r in seen] == [0, 0, 0]
-    old = []  # the older on_point(branch, lam, description) still works until its callers move
-    c = resonance_orbits(p, model="linear", vary="Omega1", start=0.9 * w1, stop=1.1 * w1, points=30,
-                         on_point=lambda b, lam, d: old.append(b) or len(old) < 2)
-    assert c.status == "stopped" and old == [0, 0]
 
 
 def test_sweep_reports_every_value_and_stops_after_k():

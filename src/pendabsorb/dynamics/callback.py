@@ -47,7 +47,6 @@ def positional_names(fn) -> tuple[str, ...] | None:
     """Names of the required positional parameters of ``fn`` (None for ``*args`` or when unknown).
 
     Tells a callback of an older protocol from this one while its callers move:
-    ``on_point(branch, lam, description)`` of the orbit curves has three, and
     ``on_point(direction, row)`` of the sweeps names its first ``direction``.
     """
     try:

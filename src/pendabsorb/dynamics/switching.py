@@ -15,7 +15,7 @@ from ..errors import ParameterError
 from ..integrate import integrate_raw
 from ..model import equations as models
 from ..model.parameters import Parameters
-from .callback import STOPPED, positional_names
+from .callback import STOPPED
 from .continuation import ContinuationOptions
 from .follow import _first_orbit, _follow_impl, _scales, follow_period_doubled
 from .forcing import _active, check_vary, params_with
@@ -208,9 +208,7 @@ def resonance_orbits(params: Parameters, *, model: str = "centered", vary: str =
     on_point : callable, optional
         ``on_point(lam, record) -> bool | None`` per kept orbit (:mod:`.callback`), ``record`` as
         for :func:`follow_orbits` plus ``branch`` (its number in :attr:`OrbitCurve.branches`);
-        returning ``False`` stops: every branch so far comes back, status ``"stopped"``.  (The
-        older ``on_point(branch, lam, description)``, recognised by its three parameters, still
-        works until its callers move.)
+        returning ``False`` stops: every branch so far comes back, status ``"stopped"``.
     max_steps : int, optional
         Cap on tracked steps per branch (default ``40 * max(100, points/2) + 2000``).
 
@@ -232,12 +230,9 @@ def resonance_orbits(params: Parameters, *, model: str = "centered", vary: str =
     current = [0]
     cb = None
     if on_point is not None:
-        # the older three-argument form on_point(branch, lam, description), kept until its callers move
-        legacy = len(positional_names(on_point) or ()) == 3
-
         def cb(lam, record):
             record["branch"] = current[0]
-            return on_point(current[0], lam, record) if legacy else on_point(lam, record)
+            return on_point(lam, record)
 
     copts = None
     if max_steps is not None:
