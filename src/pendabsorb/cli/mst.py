@@ -1,4 +1,4 @@
-"""``pendabsorb resonance``, ``modulation`` and ``convergence`` (registered into :mod:`pendabsorb.cli`).
+"""``pendabsorb resonance``, ``modulation`` and ``convergence`` (a command group of :mod:`pendabsorb.cli`).
 
 ``resonance --method mst`` continues the steady states of the modulation equations;
 ``--method orbits|sweep`` asks :func:`pendabsorb.dynamics.orbits.resonance_rows` for the full equations'
@@ -12,6 +12,7 @@ import json
 import sys
 
 from ..errors import ParameterError
+from .common import add_parameter_options, order_options, parse_ordering, positive_int, resolve_parameters, write_table
 
 LABEL_CODES = {"": 0, "fold": 1, "BP": 2, "PD": 3, "NS": 4}
 """Numeric codes of the point labels in JSON output (fixed, so files from different runs compare)."""
@@ -41,8 +42,6 @@ def _rows_to_columns(rows, vary):
 
 def _write_rows(path, rows, vary, meta):
     """CSV keeps the label as text; JSON carries the rows plus the metadata (equations, status)."""
-    from . import write_table
-
     names = [vary, "branch", "phi_amp", "u_amp", "a1", "a2", "stable", "label"]
     if rows and "multipliers" in rows[0]:  # full-equation methods add the Floquet multipliers
         names.append("multipliers")
@@ -80,27 +79,9 @@ def _write_rows(path, rows, vary, meta):
             fh.close()
 
 
-def _ordering(values):
-    """``--ordering c2=1 --ordering f=2`` (or ``c2=1,f=2``) -> ``{"c2": 1, "f": 2}`` (checked by the engine)."""
-    out = {}
-    for v in values or ():
-        for item in str(v).split(","):
-            name, sep, val = item.strip().partition("=")
-            try:
-                if not sep:
-                    raise ValueError
-                out[name.strip()] = int(val)
-            except ValueError:
-                raise ParameterError("--ordering", item, "NAME=EXPONENT with NAME in c1, c2, f, a, b and EXPONENT "
-                                     "1, 2 or 3, e.g. --ordering c2=1") from None
-    return out or None
-
-
 def _cmd_resonance(args) -> int:
-    from . import _positive_int, resolve_parameters
-
     params, model = resolve_parameters(args)
-    _positive_int("--points", args.points, 10, 100_000)
+    positive_int("--points", args.points, 10, 100_000)
     if args.vary is None:
         raise ParameterError("--vary", None, "a parameter: Omega1, Omega, F, a, b, eps or a detuning sigma1..3")
     if args.start is None or args.stop is None:
@@ -112,9 +93,9 @@ def _cmd_resonance(args) -> int:
         from .. import perturbation as P
 
         depth = args.depth if args.depth is not None else (3 if args.diagram else 2)
-        _positive_int("--depth", depth, 0, 5)
+        positive_int("--depth", depth, 0, 5)
         make = P.bifurcation_diagram if args.diagram else P.resonance_curve
-        ordering = _ordering(args.ordering)
+        ordering = parse_ordering(args.ordering)
         curve = make(params, model=model, resonance=args.resonance, vary=args.vary, start=args.start, stop=args.stop,
                      points=args.points, depth=depth, ordering=ordering, order=args.order)
         rows = curve.rows()
@@ -127,12 +108,8 @@ def _cmd_resonance(args) -> int:
                 print(f"pendabsorb: warning: {line}", file=sys.stderr)
         summary = f": {len(curve.branches)} branch(es), {len(curve.branch_points)} branch point(s) (label BP)"
     else:
-        try:
-            from ..dynamics.orbits import resonance_orbits, resonance_rows
-        except ImportError as exc:
-            print(f"pendabsorb: error: --method {args.method} needs pendabsorb.dynamics.orbits.resonance_rows ({exc})",
-                  file=sys.stderr)
-            return 2
+        from ..dynamics.orbits import resonance_orbits, resonance_rows
+
         if args.method == "orbits":
             # every branch (switched at branch points); a curve that stops short says where and why
             oc = resonance_orbits(params, model=model, vary=args.vary, start=args.start, stop=args.stop,
@@ -157,7 +134,7 @@ def _cmd_modulation(args) -> int:
     from .. import perturbation as P
 
     model = args.model or "centered"
-    eq = P.modulation_equations(model, args.resonance, _ordering(args.ordering), args.order)
+    eq = P.modulation_equations(model, args.resonance, parse_ordering(args.ordering), args.order)
     if args.json:
         json.dump(eq.as_dict(), sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -170,16 +147,14 @@ def _cmd_modulation(args) -> int:
 
 def _cmd_convergence(args) -> int:
     from .. import perturbation as P
-    from . import _positive_int, resolve_parameters
-
     params, model = resolve_parameters(args)
-    _positive_int("--points", args.points, 2, 1_000_000)
+    positive_int("--points", args.points, 2, 1_000_000)
     try:
         orders = tuple(int(o) for o in str(args.orders).split(",") if o.strip())
     except ValueError:
         raise ParameterError("--orders", args.orders, "comma-joined orders among 3, 4, 5, e.g. 3,4,5") from None
-    table = P.convergence(params, model, args.resonance, orders, ordering=_ordering(args.ordering), t_end=args.t_end,
-                          points=args.points, steady=not args.no_steady)
+    table = P.convergence(params, model, args.resonance, orders, ordering=parse_ordering(args.ordering),
+                          t_end=args.t_end, points=args.points, steady=not args.no_steady)
     if args.json:
         json.dump(table.as_dict(), sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -188,17 +163,7 @@ def _cmd_convergence(args) -> int:
     return 0
 
 
-def _order_options(sp) -> None:
-    sp.add_argument("--order", type=int, choices=(3, 4, 5), default=3,
-                    help="mst: order of the multiple-scales expansion (4, 5: derived once, then cached)")
-    sp.add_argument("--ordering", action="append", default=None, metavar="NAME=EXP",
-                    help="mst: eps exponent of a small parameter, e.g. c2=1 for c2 = eps c2_hat (c1, c2: 1-3; "
-                         "f, a, b: 2-3; default c at eps^2, f, a, b at eps^3); repeat or comma-join")
-
-
 def register(sub) -> None:
-    from . import add_parameter_options
-
     sp = sub.add_parser("resonance", help="resonance curves: MST steady states (or full-equation orbits/sweeps)")
     add_parameter_options(sp)
     sp.add_argument("--resonance", default="primary", help="resonance set of the MST, e.g. primary,internal-2to1")
@@ -212,7 +177,7 @@ def register(sub) -> None:
                          "3 with --diagram)")
     sp.add_argument("--diagram", action="store_true",
                     help="mst: the automatic bifurcation diagram (deeper switching, denser search for isolas)")
-    _order_options(sp)
+    order_options(sp)
     sp.add_argument("--out", default="-", help="output .csv, .json (with the equations in LaTeX) or - (CSV)")
     sp.set_defaults(func=_cmd_resonance)
 
@@ -222,7 +187,7 @@ def register(sub) -> None:
                     help="equation set of the multiple-scales solution (default centered)")
     sp.add_argument("--latex", action="store_true", help="LaTeX instead of plain text")
     sp.add_argument("--json", action="store_true", help="LaTeX blocks and text as JSON")
-    _order_options(sp)
+    order_options(sp)
     sp.set_defaults(func=_cmd_modulation)
 
     sp = sub.add_parser("convergence", help="MST error against the full equations at orders 3, 4, 5 (table)")

@@ -18,11 +18,11 @@ import sys
 import numpy as np
 
 from ..errors import ParameterError
-from . import _open_out, _positive_int, add_parameter_options, check_out, resolve_parameters, write_table
+from .common import add_parameter_options, check_out, open_out, positive_int, resolve_parameters, write_table
 
 
 def _grid(name: str, lo: float, hi: float, n: int) -> np.ndarray:
-    _positive_int(f"--{name}-points", n, 1, 1_000_000)
+    positive_int(f"--{name}-points", n, 1, 1_000_000)
     if n > 1 and lo == hi:
         raise ParameterError(f"--{name}-to", hi, f"a value other than --{name}-from = {lo:g} for a grid of {n}")
     return np.linspace(lo, hi, n)
@@ -67,8 +67,8 @@ def _cmd_sweep(args) -> int:
     from ..service.distributed import run_map
 
     check_out(args.out, kinds=(".csv",), stdout=False)
-    workers = 2 if args.workers is None else _positive_int("--workers", args.workers, 1, 1024)
-    chunk = 10 if args.chunk is None else _positive_int("--chunk", args.chunk, 1, 100_000)
+    workers = 2 if args.workers is None else positive_int("--workers", args.workers, 1, 1024)
+    chunk = 10 if args.chunk is None else positive_int("--chunk", args.chunk, 1, 100_000)
     yv = _grid("y", args.y_from, args.y_to, args.y_points)
     _check_sweep_size(args, len(xv) * len(yv), "--x-points x --y-points")
     try:
@@ -94,7 +94,7 @@ def _sweep_1d(args, params, model, opts, xv) -> int:
     if args.out == "-":
         fh = sys.stdout
     elif args.out.endswith(".csv"):
-        fh = _open_out(args.out)
+        fh = open_out(args.out)
     if fh is not None:
         fh.write(",".join(names) + "\n")
         fh.flush()
@@ -156,7 +156,7 @@ def _cmd_spectrum(args) -> int:
 
     check_out(args.out)
     params, model = resolve_parameters(args)
-    _positive_int("--points", args.points, 4, 10_000_000)
+    positive_int("--points", args.points, 4, 10_000_000)
     if not args.t_end > 0:
         raise ParameterError("--t-end", args.t_end, "t_end > 0 s")
     t_from = args.t_from if args.t_from is not None else 0.5 * args.t_end

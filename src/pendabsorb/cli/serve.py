@@ -1,4 +1,4 @@
-"""``pendabsorb serve``: start the dashboard server (registered into :mod:`pendabsorb.cli`).
+"""``pendabsorb serve``: start the dashboard server (a command group of :mod:`pendabsorb.cli`).
 
 Flags override the ``PENDABSORB_*`` environment (see :mod:`pendabsorb.serving`); a flag left
 unset keeps the variable's value or the classroom default.  Panel is imported only when the
