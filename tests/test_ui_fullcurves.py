@@ -184,6 +184,29 @@ def test_parameter_change_mid_run_discards_the_stale_run():
         fc.shutdown()
 
 
+def test_a_refused_compute_during_a_run_leaves_the_card_usable(monkeypatch):
+    """Compute refused (over the server's cap) while a run goes: the run is dropped and Compute is
+    enabled again (the superseded run's finish is stale, so nothing else would re-enable it)."""
+    doc = GateDoc()
+    fc = FullCurves(figure(), _primary_target, doc=doc, sync=False)
+    try:
+        fc.opts.points = 300
+        fc.compute()
+        _wait_posted(doc)
+        job = fc._job
+        monkeypatch.setenv("PENDABSORB_MAX_CONTINUATION_POINTS", "30")
+        fc.compute()
+        assert "at most 30 orbits per continuation" in fc.message.object
+        assert not fc.running and not fc.b_compute.disabled and fc.b_cancel.disabled
+        doc.release()
+        assert job.wait(60) and job.cancelled
+        doc.pump(lambda: doc.q.empty(), timeout=5)
+        assert len(fc.points.data["x"]) == 0 and fc.last is None and fc.counts["stale_dropped"] >= 1
+    finally:
+        doc.release()
+        fc.shutdown()
+
+
 def test_caps_are_enforced_with_a_message(monkeypatch):
     fc = FullCurves(figure(), _primary_target, sync=True)
     monkeypatch.setenv("PENDABSORB_MAX_CONTINUATION_POINTS", "30")

@@ -275,10 +275,10 @@ class FullCurves(Viewer):
             job = service.FullCurveJob(req, on_point=partial(self._on_point, gen), mst_curve=self._mst_curve)
         except service.NotComputed as exc:
             self.counts["capped"] += isinstance(exc, service.OverCap)
-            self.message.object = f"**Not computed:** {exc.words}"
+            self._idle(f"**Not computed:** {exc.words}")
             return
         except ParameterError as exc:
-            self.message.object = f"**Full equations failed:** {exc}."
+            self._idle(f"**Full equations failed:** {exc}.")
             return
         self.counts["runs"] += 1
         self._job, self._run_target, self._running = job, tgt, True
@@ -310,15 +310,20 @@ class FullCurves(Viewer):
             return
         self._supersede()
         self._run_target = None
-        was_running, self._running = self._running, False
+        with self._hold():
+            self.progress.value = 0
+            self.progress_text.object = ""
+            self._idle("The parameters changed: the full-equation points were for the old ones"
+                       + (" (run cancelled)" if self._running else "") + ". Press Compute again.")
+
+    def _idle(self, message: str) -> None:
+        """No run going (a superseded one is dropped): Compute enabled, ``message`` shown."""
+        self._running = False
         with self._hold():
             self.b_compute.disabled = False
             self.b_cancel.disabled = True
             self.progress.active = False
-            self.progress.value = 0
-            self.progress_text.object = ""
-            self.message.object = ("The parameters changed: the full-equation points were for the old ones"
-                                   + (" (run cancelled)" if was_running else "") + ". Press Compute again.")
+            self.message.object = message
 
     def curve_changed(self) -> None:
         """Hook: a new MST curve is shown; compare it with a finished full-equation curve."""
