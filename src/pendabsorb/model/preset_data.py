@@ -27,6 +27,12 @@ class Preset:
     curve_range: tuple | None = None
 
 
+def _internal(tuning: str, description: str) -> Preset:
+    """A torque-forced preset at the internal resonance ``tuning`` (its k1 tuned, a linear spring)."""
+    return Preset(tuning, description, f"primary,{tuning}", dict(gamma0=0.5, xi0=0.2, c1_hat=0.5, c2_hat=0.5,
+                                                                   f_hat=1.0), tuning, dict(k2=0.0))
+
+
 PRESETS = {
     p.name: p
     for p in (
@@ -41,18 +47,14 @@ PRESETS = {
                "(hardening: its peak and folds lie just above omega1); with the printed model it leans "
                "slightly left. The peak's height is set by damping.",
                "primary", dict(gamma0=0.5, xi0=0.0, c1_hat=0.5, c2_hat=0.5, f_hat=1.0), "primary"),
-        Preset("internal-1to1",
-               "1:1 'tuned' absorber, omega2 = omega1, forced at Omega1 = omega1. The u-equation has "
-               "only even powers of phi, so at first order the absorber does nothing: it wakes only "
-               "by parametric excitation once the pendulum amplitude passes a threshold.",
-               "primary,internal-1to1", dict(gamma0=0.5, xi0=0.2, c1_hat=0.5, c2_hat=0.5, f_hat=1.0),
-               "internal-1to1", dict(k2=0.0)),
-        Preset("internal-2to1",
-               "2:1 autoparametric tuning, omega2 = 2 omega1, forced at Omega1 = omega1: this "
-               "mechanism's natural tuning. Energy flows between pendulum and absorber at O(eps); "
-               "forced responses bend both ways with hysteresis.",
-               "primary,internal-2to1", dict(gamma0=0.5, xi0=0.2, c1_hat=0.5, c2_hat=0.5, f_hat=1.0),
-               "internal-2to1", dict(k2=0.0)),
+        _internal("internal-1to1",
+                  "1:1 'tuned' absorber, omega2 = omega1, forced at Omega1 = omega1. The u-equation has "
+                  "only even powers of phi, so at first order the absorber does nothing: it wakes only "
+                  "by parametric excitation once the pendulum amplitude passes a threshold."),
+        _internal("internal-2to1",
+                  "2:1 autoparametric tuning, omega2 = 2 omega1, forced at Omega1 = omega1: this "
+                  "mechanism's natural tuning. Energy flows between pendulum and absorber at O(eps); "
+                  "forced responses bend both ways with hysteresis."),
         Preset("pivot",
                "Pivot-driven pendulum: the pivot runs on an ellipse at Omega = omega1, and the horizontal "
                "semi-axis b drives the pendulum like a torque; the vertical axis a adds a parametric "

@@ -67,8 +67,15 @@ def static_sag(k1: float, k2: float, m: float, g: float) -> float:
     return u
 
 
+class _View:
+    """A read-only view of a parameter set, as a plain dict too."""
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
 @dataclass(frozen=True)
-class Reduced:
+class Reduced(_View):
     """Reduced parameters of Eq. (5) and linear data of every model (read-only).
 
     Attributes
@@ -107,12 +114,9 @@ class Reduced:
     omega2_lin: dict
     inertia0: dict
 
-    def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
 
 @dataclass(frozen=True)
-class Scaled:
+class Scaled(_View):
     """The multiple-scales view (docs/physics.md section 4): O(1) quantities at given ``eps``."""
 
     eps: float
@@ -125,9 +129,6 @@ class Scaled:
     dgamma0: float
     xi0: float
     dxi0: float
-
-    def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
 
 
 def reduced_of(p) -> Reduced:
