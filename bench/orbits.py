@@ -113,13 +113,17 @@ def load_baseline():
     return mod
 
 
+def _cpu(fn):
+    """(CPU seconds of one call of ``fn``, its result)."""
+    c = time.process_time()
+    out = fn()
+    return time.process_time() - c, out
+
+
 def _least(fn, n=3):
-    best, out = math.inf, None
-    for _ in range(n):
-        c = time.process_time()
-        out = fn()
-        best = min(best, time.process_time() - c)
-    return best, out
+    """The least CPU seconds of ``n`` calls of ``fn``, and the last call's result."""
+    runs = [_cpu(fn) for _ in range(n)]
+    return min(t for t, _ in runs), runs[-1][1]
 
 
 def switching():
