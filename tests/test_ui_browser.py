@@ -29,7 +29,6 @@ from browser_support import (  # noqa: F401
     READY,
     ROOT,
     _col,
-    _mst_available,
     _press_slider,
     _text,
     _wait_idle,
@@ -58,9 +57,8 @@ def test_page_loads_offline_and_every_view_renders(open_page):
     # equations (LaTeX rendered by the locally served KaTeX) and the resonance curve come from the
     # session's helper process once the page is idle
     page.wait_for_selector(".katex", state="attached", timeout=120_000)
-    if _mst_available():
-        page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('curve_s').data.x.length > 0",
-                               timeout=120_000)
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('curve_s').data.x.length > 0",
+                           timeout=120_000)
     assert "reduced parameter" in _text(page, ".info-table")
     assert _text(page, ".validity").strip()
     frame = _col(page, "y", "frame")
@@ -101,11 +99,7 @@ def test_eps_slider_changes_numerical_and_mst_curves(open_page):
     phi2, phi_m2 = _col(page, "phi"), _col(page, "phi_m")
     assert not np.allclose(phi, phi2)
     assert phi2[0] == pytest.approx(phi[0] * 0.105 / 0.1)  # scaled entry: phi(0) = eps gamma(0)
-    if _mst_available():
-        assert np.all(np.isfinite(phi_m2)) and not np.allclose(phi_m, phi_m2)
-    else:
-        assert np.all(np.isnan(phi_m2))
-        assert "not available" in _text(page, ".validity")
+    assert np.all(np.isfinite(phi_m2)) and not np.allclose(phi_m, phi_m2)
 
 
 def test_preset_and_model_switch_update_every_view(open_page):

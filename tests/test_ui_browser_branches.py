@@ -21,7 +21,7 @@ pytestmark = pytest.mark.ui
 
 pytest.importorskip("playwright.sync_api")
 
-from browser_support import ARTIFACTS, _col, _mst_available, _text  # noqa: E402  (the fixtures come from conftest.py)
+from browser_support import ARTIFACTS, _col, _text  # noqa: E402  (the fixtures come from conftest.py)
 
 W1 = 2.5573423705088847  # ω1 of the centered internal-1to1 preset (tests/data/oracle_1to1.json)
 _N = "() => Bokeh.documents[0].get_model_by_name('full_points').data.x.length"
@@ -39,7 +39,6 @@ def _branches(page, *sources):
     return set(b[np.isfinite(b)].astype(int))
 
 
-@pytest.mark.skipif(not _mst_available(), reason="perturbation engine not available")
 def test_one_to_one_branches_bp_and_the_full_equation_overlay(open_page, server):
     page = open_page(_url(server, preset="internal-1to1", model="centered", resonance="primary,internal-1to1",
                           eps=0.05, c1_hat=0.5, c2_hat=0.5, f_hat=6, Omega1=round(0.9994 * W1, 6), full_points=40))

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.ui
 
 pytest.importorskip("playwright.sync_api")
 
-from browser_support import _col, _mst_available, _press_slider, _text, _wait_idle, _wait_new_run  # noqa: E402
+from browser_support import _col, _press_slider, _text, _wait_idle, _wait_new_run  # noqa: E402
 
 _CURVE_AXIS = ("() => [...Bokeh.documents[0].all_models].find((m) => m.title && m.title.text "
                "&& m.title.text.startsWith('Resonance curve')).below[0].axis_label")
@@ -46,8 +46,6 @@ def test_resonance_curve_vary_and_the_number_boxes_act_as_shown(open_page):
     """Choosing F then Omega under "resonance curve: vary": the axis says so and the curve is
     drawn over that parameter's range (the server logged a RuntimeError instead and the axis and
     the curve stayed on Ω₁; the fixture fails on any server-side traceback)."""
-    if not _mst_available():
-        pytest.skip("no perturbation engine: no MST curve to draw")
     page = open_page()
     assert page.evaluate(_CURVE_AXIS) == "Ω₁ (rad/s)"
     page.locator(".ctl-vary select").select_option("F")
@@ -143,21 +141,20 @@ def test_share_url_holds_the_state_after_every_kind_of_change(open_page):
     q = _query(page)
     assert q["preset"] == "internal-2to1" and q["resonance"] == "primary,internal-2to1"
     assert "eps" not in q and "Omega1" not in q  # the preset's own values: its name restores them exactly
-    if _mst_available():
-        # the preset's own curve is drawn (Omega1 within omega1 -+ 5 eps for a 2:1 tuning, not the
-        # primary's -+ 8 eps^2), and its text above the figure no longer moves it
-        _wait_curve(page, "(xs) => Math.max(...xs) - Math.min(...xs) > 0.5")
-        page.wait_for_function("() => !window.__deepText().includes('computing steady states')", timeout=120_000)
-        time.sleep(0.5)
-        tap = page.evaluate(_TAP_POINT, 0.3)
-        before = float(_col(page, "phi")[-1])  # the forcing frequency shows late in the run, not at t = 0.04 s
-        page.mouse.click(tap["x"], tap["y"])
-        page.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('run').data.phi.at(-1) != {before!r}",
-                               timeout=60_000)
-        _wait_idle(page)
-        omega1 = float(_query(page)["Omega1"])
-        assert omega1 == pytest.approx(tap["value"], abs=0.01)
-        assert float(page.locator(".ctl-Omega1 input.box").first.input_value()) == pytest.approx(omega1, abs=1e-5)
+    # the preset's own curve is drawn (Omega1 within omega1 -+ 5 eps for a 2:1 tuning, not the
+    # primary's -+ 8 eps^2), and its text above the figure no longer moves it
+    _wait_curve(page, "(xs) => Math.max(...xs) - Math.min(...xs) > 0.5")
+    page.wait_for_function("() => !window.__deepText().includes('computing steady states')", timeout=120_000)
+    time.sleep(0.5)
+    tap = page.evaluate(_TAP_POINT, 0.3)
+    before = float(_col(page, "phi")[-1])  # the forcing frequency shows late in the run, not at t = 0.04 s
+    page.mouse.click(tap["x"], tap["y"])
+    page.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('run').data.phi.at(-1) != {before!r}",
+                           timeout=60_000)
+    _wait_idle(page)
+    omega1 = float(_query(page)["Omega1"])
+    assert omega1 == pytest.approx(tap["value"], abs=0.01)
+    assert float(page.locator(".ctl-Omega1 input.box").first.input_value()) == pytest.approx(omega1, abs=1e-5)
     before = float(_col(page, "phi")[1])
     page.locator(".ctl-model select").select_option("exact")
     _wait_new_run(page, before)
