@@ -27,6 +27,7 @@ from ...dynamics.sweeps import SweepOptions, sweep
 from ...errors import ParameterError, PendabsorbError
 from ...model.parameters import MODELS, Parameters
 from .. import limits
+from ..curves import JobResult
 
 METHODS = ("orbits", "sweep")
 CURVE_VARY = ("Omega1", "Omega", "F", "a", "b")
@@ -169,8 +170,8 @@ def check(request: FullCurveRequest, lim: limits.Limits | None = None) -> None:
 
 
 @dataclass
-class FullCurveResult:
-    """A finished (or stopped) curve job.
+class FullCurveResult(JobResult):
+    """A finished (or stopped) curve job, in the shape of the service's other results.
 
     Attributes
     ----------
@@ -180,34 +181,34 @@ class FullCurveResult:
         continuation cap stopped it (``stop`` says which: ``"budget"`` or ``"cap"``).
     message : str
         The summary in the page's symbols.
+    error : Exception or None
+        The :class:`ParameterError` (or other error) of a ``failed`` job.
+    counts : dict
+        ``points`` (reported) and the method's own counts.
     labels : list of (x, y, text)
         Bifurcation (fold, BP, PD, NS) and jump labels.
     branches : object
         What :func:`compare` reads (OrbitBranch(es), or the sweep's passes).
-    counts : dict
-        ``points`` (streamed) and the method's own counts.
-    error : Exception or None
-        The :class:`ParameterError` (or other error) of a ``failed`` job.
+    seconds, budget_s, cap
+        Time taken (s), the compute budget (s) and the continuation cap it ran under.
+    comparison, why_not
+        :func:`compare`'s answer once done (with an MST curve to compare with).
+    curve : OrbitCurve or None
     """
 
-    request: FullCurveRequest
-    status: str
-    message: str
     stop: str | None = None
     labels: list = field(default_factory=list)
     branches: object = None
-    counts: dict = field(default_factory=dict)
     seconds: float = 0.0
     budget_s: float = 0.0
     cap: int = 0
     comparison: dict | None = None
     why_not: str | None = None
-    error: Exception | None = None
     curve: object = None
 
     @property
     def parameters(self) -> dict:
-        """The request's parameter set and choices (the shape of the service's other results)."""
+        """The request's parameter set and choices."""
         r = self.request
         return {**r.params.as_dict(), "model": r.model, "vary": r.vary, "start": r.start, "stop": r.stop,
                 "method": r.method, "points": r.points}
