@@ -248,7 +248,7 @@ def resonance_orbits(params: Parameters, *, model: str = "centered", vary: str =
     branches, parents, bps = [br0], [None], []
     problems = []
     tol_end = 1e-9 * abs(stop - start)
-    cancelled = br0.status == STOPPED
+    stopped = br0.status == STOPPED
     seeds = [(0, _res)]
     if br0.status == "done" and math.isclose(float(br0.lam[-1]), start, rel_tol=0, abs_tol=tol_end):
         # branch 0 folded back to the start: the stretch at the other end is continued from stop
@@ -265,7 +265,7 @@ def resonance_orbits(params: Parameters, *, model: str = "centered", vary: str =
                 branches.append(brR)
                 parents.append(None)
                 seeds.append((1, resR))
-                cancelled = brR.status == STOPPED
+                stopped = brR.status == STOPPED
                 if brR.status != "done":
                     problems.append(f"branch 1 (from {vary} = {stop:.10g}) stopped at {vary} = "
                                     f"{float(brR.lam[-1]):.10g}: {brR.message}")
@@ -281,7 +281,7 @@ def resonance_orbits(params: Parameters, *, model: str = "centered", vary: str =
                 continue
             bps.append(rec)
             queue.append(rec)
-    while queue and switch and not cancelled:
+    while queue and switch and not stopped:
         rec = queue.pop(0)
         if rec["depth"] > max_depth:
             rec["note"] = rec["note"] or f"not switched (max_depth = {max_depth})"
@@ -312,7 +312,7 @@ def resonance_orbits(params: Parameters, *, model: str = "centered", vary: str =
             parents.append({"branch": rec["branch"], "lam": rec["lam"], "side": side})
             rec["children"].append(num)
             if res["status"] == STOPPED:
-                cancelled = True
+                stopped = True
                 break
             if res["status"] not in ("done",):
                 problems.append(f"branch {num} stopped at {vary} = {float(B.lam[-1]):.10g}: {B.message}")
@@ -326,7 +326,7 @@ def resonance_orbits(params: Parameters, *, model: str = "centered", vary: str =
                        "depth": rec["depth"] + 1, "children": [], "note": "", "_bp": bp}
                 bps.append(new)
                 queue.append(new)
-    if follow_pd and not cancelled and br0.indices("period-doubling"):
+    if follow_pd and not stopped and br0.indices("period-doubling"):
         try:
             B = follow_period_doubled(br0, options=opts, points=points)
             parents.append({"branch": 0, "lam": float(br0.lam[br0.indices("period-doubling")[0]]), "side": 0})
@@ -335,7 +335,7 @@ def resonance_orbits(params: Parameters, *, model: str = "centered", vary: str =
             problems.append(f"no period-doubled branch: {exc}")
     for rec in bps:
         rec.pop("_bp", None)
-    status = STOPPED if cancelled else ("incomplete" if problems else "ok")
+    status = STOPPED if stopped else ("incomplete" if problems else "ok")
     n_bp = len(bps)
     msg = f"{len(branches)} branch{'es' if len(branches) != 1 else ''}, {n_bp} branch point{'s' if n_bp != 1 else ''}"
     if problems:
