@@ -3,7 +3,7 @@
 #   bash scripts/test.sh [pytest args...]
 # - Debian's chromium for the browser tests (apt, when run as root and it is missing);
 # - a virtual environment .venv with the package and its test extras;
-# - the whole suite, browser tests (marker `ui`) included.
+# - the whole suite, browser tests (marker `ui`) included, on every core (pytest-xdist).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -27,4 +27,8 @@ fi
 # the venv's tools first (hadolint, ruff are installed there; a fresh shell has no venv active)
 export PATH="$PWD/.venv/bin:$PATH"
 export PYTHONHASHSEED=0
-exec .venv/bin/python -m pytest "$@"
+# one pytest worker per core (PENDABSORB_TEST_WORKERS, default 2; 0 runs in this process): a browser
+# test mostly waits on its server and chromium, a numerical test keeps one core busy. Tests sharing
+# module-scoped servers stay on one worker (tests/conftest.py: one xdist group per module, one per
+# preset for the scenario suite).
+exec .venv/bin/python -m pytest -n "${PENDABSORB_TEST_WORKERS:-2}" --dist loadgroup "$@"

@@ -4,7 +4,7 @@ Registered as fixtures for every test module by ``tests/conftest.py``:
 
 ``server`` (one per module)
     The served app's URL (a :class:`ServerURL`, a ``str``); the server's stdout and stderr go to
-    ``artifacts/ui_server_<module>.log`` (:class:`ServerLog`).
+    ``artifacts/ui_server_<module>[_<xdist worker>].log`` (:class:`ServerLog`).
 ``browser`` (one per module)
     Chromium, headless, offline flags.
 ``open_page`` (per test)
@@ -173,7 +173,8 @@ def server(request):
     """``panel serve app/app.py`` on a free port for this module, its output captured to a file."""
     ARTIFACTS.mkdir(exist_ok=True)
     port = _free_port()
-    path = ARTIFACTS / f"ui_server_{request.module.__name__.rsplit('.', 1)[-1]}.log"
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")  # two workers may each serve a module's groups
+    path = ARTIFACTS / f"ui_server_{request.module.__name__.rsplit('.', 1)[-1]}{'_' + worker if worker else ''}.log"
     env = dict(os.environ, PYTHONUNBUFFERED="1")  # each line reaches the file when written
     with open(path, "wb") as log:
         proc = subprocess.Popen(

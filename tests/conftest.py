@@ -12,6 +12,15 @@ import pytest
 from browser_support import browser, open_page, server  # noqa: F401  (fixtures for every module)
 
 
+def pytest_collection_modifyitems(config, items):
+    """With pytest-xdist (scripts/test.sh runs ``-n 2 --dist loadgroup``) the tests of one module stay
+    on one worker, so its module-scoped server and browser start once; a module may split itself
+    into groups of its own (the scenario suite: one per preset)."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 @pytest.fixture
 def gc_off():
     """Python's cyclic garbage collector off for the test (after one collection): what the test

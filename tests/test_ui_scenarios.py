@@ -512,7 +512,9 @@ def _items():
     for name in PRESETS:
         for step in STEPS:
             why = KNOWN.get((name, step)) or KNOWN.get(("*", step))
-            marks = [pytest.mark.xfail(strict=True, reason=why)] if why else []
+            # one xdist group per preset: its steps run in order on one worker (tests/conftest.py)
+            marks = [pytest.mark.xdist_group(f"scenarios-{name}")]
+            marks += [pytest.mark.xfail(strict=True, reason=why)] if why else []
             out.append(pytest.param(name, step, marks=marks, id=f"{name}-{step}"))
     return out
 
