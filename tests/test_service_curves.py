@@ -58,16 +58,16 @@ def test_a_refused_curve_carries_the_parameter_error_and_is_not_cached():
     assert service.cached_curve(req) is None
 
 
-def test_a_curve_over_the_compute_budget_is_kept_but_not_cached(monkeypatch):
+def test_a_curve_over_the_compute_budget_says_so_in_its_counts(monkeypatch):
+    """The engine's curve has no stop hook: the budget is measured, and the curve still shown."""
     ticks = iter(float(i) for i in range(10**6))  # every deadline read advances 1 s of "compute"
     monkeypatch.setenv("PENDABSORB_COMPUTE_BUDGET_S", "0.5")
     monkeypatch.setattr(limits.Limits, "deadline", lambda self, *_: limits.Deadline(self.compute_budget_s,
                                                                                     lambda: next(ticks)))
-    req = _request()
-    service = curves.CurveService(sync=True)
-    res = service.curve(req, None)
-    assert res.status == "budget_exceeded" and "budget" in res.message and res.curve is not None
-    assert service.cached_curve(req) is None
+    res = curves.CurveService(sync=True).curve(_request(), None)
+    assert res.status == "ok" and res.curve is not None and res.counts["over_budget"] is True
+    monkeypatch.setenv("PENDABSORB_COMPUTE_BUDGET_S", "86400")
+    assert curves.CurveService(sync=True).curve(_request(), None).counts["over_budget"] is False
 
 
 def test_latex_blocks_are_the_engines_equations():

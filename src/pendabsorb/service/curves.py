@@ -11,8 +11,8 @@ GIL against the event loop) and kept per session, as runs are (docs/engine.md):
   supersedes the one before: a job not started yet is dropped, and a stale job's result is
   cached but never reported;
 * **one budget** -- the job runs under the request's compute budget
-  (:func:`pendabsorb.service.limits.current`); a job that overran it is reported with
-  ``status="budget_exceeded"`` and not cached, as a cut-short run;
+  (:func:`pendabsorb.service.limits.current`); the engine's curve cannot be stopped part way yet,
+  so the budget is measured (``counts["over_budget"]``), not enforced;
 * **one error path** -- a refused value (:class:`~pendabsorb.errors.ParameterError`) is
   ``status="refused"``, any other failure ``status="failed"``; the exception travels in
   ``error`` (picklable, so it survives the helper process) and the page shows it in words.
@@ -106,7 +106,8 @@ class JobResult:
     status : str
         ``"ok"``; ``"cut_short"`` (a curve's branch stopped early: ``message`` says where);
         ``"not_applicable"`` (``message`` is :meth:`CurveRequest.not_applicable`'s reason);
-        ``"refused"`` (a ParameterError), ``"failed"`` (any other failure), ``"budget_exceeded"``.
+        ``"refused"`` (a ParameterError), ``"failed"`` (any other failure), ``"budget_exceeded"``
+        (a job that raised :class:`~pendabsorb.service.limits.BudgetExceeded`).
     message : str
     error : Exception or None
         The exception of a refused or failed job.
@@ -130,8 +131,8 @@ class JobResult:
 class CurveResult(JobResult):
     """A computed (or refused) resonance curve; ``curve`` is a
     :class:`pendabsorb.perturbation.ResonanceCurve`, None unless ``status`` is ``"ok"``,
-    ``"cut_short"`` or ``"budget_exceeded"``; ``counts`` has its branches, points, steps and
-    branch points."""
+    or ``"cut_short"``; ``counts`` has its branches, points, steps and branch points, the compute
+    time and ``over_budget``."""
 
     curve: object = None
 
@@ -168,14 +169,13 @@ def curve_job(request: CurveRequest) -> CurveResult:
     except Exception as exc:  # every failure is the result's, in words; the page must not go down
         status, message = _failure(exc)
         return CurveResult(request, status, message, exc, {"compute_seconds": time.perf_counter() - t0})
-    counts = dict(getattr(curve, "counts", {}) or {})
+    counts = dict(curve.counts)
     counts["compute_seconds"] = time.perf_counter() - t0
+    # the engine's continuation has no stop hook yet, so the budget is measured, not enforced: a
+    # curve that took longer is shown and kept as before (its first call may include a compile)
+    counts["over_budget"] = bool(deadline.expired)
     status = "ok" if curve.status == "ok" else "cut_short"
     message = "" if status == "ok" else str(curve.message or "")
-    try:
-        deadline.check("this resonance curve")
-    except limits.BudgetExceeded as exc:  # keep the curve, say why it is not kept for next time
-        status, message = "budget_exceeded", str(exc)
     return CurveResult(request, status, message, None, counts, curve)
 
 
