@@ -321,9 +321,3 @@ def _press_slider(page, name, key="ArrowRight"):
     page.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('run').data.phi[1] != {before!r}",
                            timeout=30_000)
     _wait_idle(page)
-
-
-def _mst_available():
-    from pendabsorb import service
-
-    return service.perturbation_engine() is not None
