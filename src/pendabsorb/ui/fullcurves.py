@@ -46,6 +46,7 @@ from ..errors import ParameterError
 from ..service import fullcurves as service
 from ..service.fullcurves import ABBREV, DEFAULT_POINTS, POINTS, SYMBOL, classify_section
 from . import widgets as undebounced
+from .state import FULL_METHODS
 from .ticks import Once
 from .views.figures import lean
 from .views.poincare import PoincareCard
@@ -54,7 +55,7 @@ __all__ = ["FullCurves", "FullOptions", "Target", "classify_section", "ABBREV", 
 
 PHI_COLOR = "#1f77b4"  # the page's colour of the phi amplitude on the resonance figure
 U_COLOR = "#ff7f0e"    # ... and of the u amplitude
-METHODS = {"periodic orbits + Floquet stability": "orbits", "settled up/down sweep": "sweep"}
+METHODS = {label: code for code, label in FULL_METHODS.items()}  # the method box's words -> the service's
 FLUSH_EVERY_S = 0.2  # shortest interval between two streamed batches of points (s)
 
 
@@ -66,7 +67,7 @@ Target = service.FullCurveRequest
 class FullOptions(param.Parameterized):
     """Controls of the overlay and of the Poincaré section (per session)."""
 
-    method = param.Selector(default="periodic orbits + Floquet stability", objects=list(METHODS),
+    method = param.Selector(default=FULL_METHODS["orbits"], objects=list(METHODS),
                             label="full equations: method", doc=(
                                 "periodic orbits: shooting + continuation, stability from the Floquet "
                                 "multipliers (unstable branches too); sweep: settle the motion at each value "
