@@ -347,7 +347,7 @@ def all_branches():
     stability, against the single-branch curve of before (seeds at the ends and three interior
     values, no switching, no search) in the same process."""
     from pendabsorb.perturbation.cases import get_case
-    from pendabsorb.perturbation.steady import _curve_compiled
+    from pendabsorb.perturbation.curves import _curve_compiled
 
     cases = [("1:1 absorber, f_hat = 5, sigma1 in [-4, 4]", "internal-1to1", "primary,internal-1to1", 5.0, "sigma1",
               -4.0, 4.0),

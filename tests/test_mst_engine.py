@@ -266,8 +266,8 @@ def test_compiled_continuation_matches_shared_continuation():
 @pytest.mark.parametrize("res", ["primary,internal-2to1", "pivot-absorber,internal-2to1", "primary,internal-1to1"])
 def test_folded_series_equals_the_full_sum(res):
     """Folding onto one row per conjugate pair (rows sharing n + m summed) changes nothing."""
-    from pendabsorb.perturbation import numeric as N
     from pendabsorb.perturbation.cases import get_case
+    from pendabsorb.perturbation.reconstruct import reconstruct
     from pendabsorb.perturbation.solution import evaluate, series_at
 
     case = get_case("centered", res)
@@ -275,5 +275,5 @@ def test_folded_series_equals_the_full_sum(res):
     t = np.linspace(0.0, 30.0, 301)
     xB = np.tile([0.3, -0.2, 0.25, 0.1], (len(t), 1))
     full = np.empty((4, len(t)))
-    N.reconstruct(t, xB, ev.lam, ev.serc, case.SER_VAR, case.SER_MONO, case.SER_FREQ, ev.omega, full)
+    reconstruct(t, xB, ev.lam, ev.serc, case.SER_VAR, case.SER_MONO, case.SER_FREQ, ev.omega, full)
     assert np.allclose(series_at(ev, t, xB), full, rtol=1e-12, atol=1e-14)

@@ -1,7 +1,7 @@
 """Every branch of a resonance curve: branch points, branch switching and a global search.
 
 The steady states of the modulation equations are followed by the compiled pseudo-arclength
-kernel (:func:`numeric.arclength`) in the scaled variables ``z = (x/xs, lam/ls)``,
+kernel (:func:`arclength.arclength`) in the scaled variables ``z = (x/xs, lam/ls)``,
 ``x = (Re B1, Im B1, Re B2, Im B2)``.  On top of it:
 
 * **Branch points** (simple bifurcation points that are not folds).  The test function is
@@ -33,6 +33,7 @@ import math
 import numpy as np
 
 from . import numeric as N
+from .arclength import arclength
 
 _STATUS = {0: "done", 1: "max_steps", 2: "step_too_small", 3: "start_failed", 4: "done"}
 _ZERO5 = np.zeros(5)
@@ -66,7 +67,7 @@ class Tracer:
     Parameters
     ----------
     case, tab :
-        The derived case and its coefficient table (``steady._Table``).
+        The derived case and its coefficient table (``table._Table``).
     start, stop : float
         The requested range of the varied parameter.
     points : int
@@ -131,7 +132,7 @@ class Tracer:
         m = self.max_steps + 3
         ox, ol = np.empty((m, 4)), np.empty(m)
         of, ot = np.zeros(m, dtype=np.bool_), np.empty(m)
-        n, st = N.arclength(np.ascontiguousarray(x0, dtype=float), float(lam0), float(lam_end), t0, self.lo, self.hi,
+        n, st = arclength(np.ascontiguousarray(x0, dtype=float), float(lam0), float(lam_end), t0, self.lo, self.hi,
                             tab.modc, tab.lam, tab.lo, tab.h, self.amp, self.mono, xs, self.ls, ds, DS_MAX * ds,
                             1e-6 * ds, self.max_steps, COS_TURN, stops, 1.5 * DS_MAX * ds, ox, ol, of, ot)
         self.n_steps += n

@@ -1,12 +1,13 @@
-"""Generic numba kernels over the term tables of a derived case (one compiled copy serves all).
+"""Generic numba kernels over the term tables of a derived case (one compiled copy serves all):
+the modulation equations, their RK4 flow and fixed points, and small dense algebra.
 
-Modulation equations in the rotating frame ``A_j = B_j exp(i lam_j t)``::
+Modulation equations in the rotating frame ``A_j = B_j exp(i lam_j t)`` (docs/physics.md §5)::
 
     dB_j/dt = sum_k modc_k B1^p1 conj(B1)^q1 B2^p2 conj(B2)^q2 - i lam_j B_j
 
 (terms of equation ``j = amp_k``), written as a real system in ``x = (Re B1, Im B1, Re B2,
-Im B2)``.  The reconstructed series sums ``serc_k mono_k(A) exp(i freq_k . w t)`` into
-gamma, dgamma/dt, xi, dxi/dt.  This module imports numpy and numba only.
+Im B2)``.  The series kernels are in :mod:`reconstruct`, the compiled continuation of
+resonance curves in :mod:`arclength`.  This module imports numpy and numba only.
 """
 
 from __future__ import annotations
@@ -145,239 +146,6 @@ def integrate_rk4(tgrid, x0, modc, amp, mono, lam, hmax, out):
     return n
 
 
-@njit(cache=True, inline="always")
-def _powers(z, out, row):
-    out[row, 0] = 1.0
-    for e in range(1, out.shape[1]):
-        out[row, e] = out[row, e - 1] * z
-
-
-@njit(cache=True)
-def reconstruct(t, xB, lam, serc, var, mono, freq, w, out):
-    """out[v, i] = sum of the series terms of variable v at t[i] (A = B exp(i lam t)).
-
-    Per time: power tables of A1, conj A1, A2, conj A2 and of exp(i k w_b t), k = -f..f, for the
-    four base frequencies; each term is then a branch-free product of eight table entries.
-    """
-    nt = t.shape[0]
-    nk = serc.shape[0]
-    pmax = 1
-    fmax = 1
-    for k in range(nk):
-        for q in range(4):
-            pmax = max(pmax, mono[k, q])
-            fmax = max(fmax, abs(freq[k, q]))
-    P = np.empty((4, pmax + 1), dtype=np.complex128)
-    E = np.empty((4, 2 * fmax + 1), dtype=np.complex128)
-    fi = freq + fmax  # column of exp(i f w_b t) in E
-    for i in range(nt):
-        ti = t[i]
-        A1 = (xB[i, 0] + 1j * xB[i, 1]) * np.exp(1j * lam[0] * ti)
-        A2 = (xB[i, 2] + 1j * xB[i, 3]) * np.exp(1j * lam[1] * ti)
-        _powers(A1, P, 0)
-        _powers(A1.conjugate(), P, 1)
-        _powers(A2, P, 2)
-        _powers(A2.conjugate(), P, 3)
-        for b in range(4):
-            eb = np.exp(1j * w[b] * ti)
-            E[b, fmax] = 1.0
-            for e in range(1, fmax + 1):
-                E[b, fmax + e] = E[b, fmax + e - 1] * eb
-                E[b, fmax - e] = E[b, fmax + e].conjugate()
-        o0 = 0.0
-        o1 = 0.0
-        o2 = 0.0
-        o3 = 0.0
-        for k in range(nk):
-            val = (serc[k] * (P[0, mono[k, 0]] * P[1, mono[k, 1]]) * (P[2, mono[k, 2]] * P[3, mono[k, 3]])
-                   * (E[0, fi[k, 0]] * E[1, fi[k, 1]]) * (E[2, fi[k, 2]] * E[3, fi[k, 3]]))
-            v = var[k]
-            if v == 0:
-                o0 += val.real
-            elif v == 1:
-                o1 += val.real
-            elif v == 2:
-                o2 += val.real
-            else:
-                o3 += val.real
-        out[0, i] = o0
-        out[1, i] = o1
-        out[2, i] = o2
-        out[3, i] = o3
-
-
-@njit(cache=True)
-def reconstruct_tables(t, xB, lam, serc, var, umono, mi, ufreq, fi, w, out, polar):
-    """Like :func:`reconstruct`, over tables of the distinct monomials and frequency vectors.
-
-    ``umono``/``ufreq`` hold the distinct rows of the terms' monomials and frequency vectors,
-    ``mi``/``fi`` each term's row in them: per time every distinct monomial and exponential
-    product is formed once and each term costs one complex product and a real part; samples
-    are processed in blocks, real and imaginary parts in separate arrays (vectorised loops).  Factors
-    that are exactly 1 are not formed: ``exp(i lam_j t)`` when ``lam_j == 0`` and
-    ``exp(i w_b t)`` when ``w_b == 0`` (a base frequency equal to an earlier one reuses its
-    exponential).  Pointwise in ``t``: any slice of the grid gives the same values as the whole.
-
-    ``polar`` of shape (4, len(t)) also receives ``2|A_1|, 2|A_2|, arg A_1, arg A_2`` (the
-    phases wrapped, see :func:`unwrap_rows`); of shape (2, len(t)) only the amplitudes; of
-    shape (0, 0) nothing.
-    """
-    nt = t.shape[0]
-    nk = serc.shape[0]
-    nm = umono.shape[0]
-    nf = ufreq.shape[0]
-    NB = max(1, min(256, nt))  # a block of samples: the tables of one block stay in L1
-    pmax = 1
-    fmax = 1
-    for u in range(nm):
-        for q in range(4):
-            pmax = max(pmax, umono[u, q])
-    for u in range(nf):
-        for q in range(4):
-            fmax = max(fmax, abs(ufreq[u, q]))
-    used = np.zeros(4, dtype=np.bool_)
-    for u in range(nf):
-        for q in range(4):
-            if ufreq[u, q] != 0:
-                used[q] = True
-    same = np.empty(4, dtype=np.int64)  # -1: own exponential; -2: w == 0 (all ones); else an earlier base
-    for b in range(4):
-        same[b] = -1
-        if w[b] == 0.0:
-            same[b] = -2
-        else:
-            for c in range(b):
-                if w[c] == w[b] and used[c]:
-                    same[b] = c
-                    break
-    ne = 2 * fmax + 1
-    # real and imaginary parts apart, samples last: the loops over a block vectorise
-    Pr = np.ones((4, pmax + 1, NB))  # powers of A1, conj A1, A2, conj A2
-    Pi = np.zeros((4, pmax + 1, NB))
-    Er = np.ones((4, ne, NB))  # exp(i e w_b t), e = -fmax..fmax
-    Ei = np.zeros((4, ne, NB))
-    Mr = np.empty((nm, NB))  # distinct monomials
-    Mi = np.empty((nm, NB))
-    Fr = np.empty((nf, NB))  # distinct frequency products
-    Fi = np.empty((nf, NB))
-    acc = np.empty((4, NB))
-    npol = polar.shape[0]
-    for b0 in range(0, nt, NB):
-        nb = min(NB, nt - b0)
-        for i in range(nb):
-            ti = t[b0 + i]
-            A1 = complex(xB[b0 + i, 0], xB[b0 + i, 1])
-            if lam[0] != 0.0:
-                A1 = A1 * np.exp(1j * lam[0] * ti)
-            A2 = complex(xB[b0 + i, 2], xB[b0 + i, 3])
-            if lam[1] != 0.0:
-                A2 = A2 * np.exp(1j * lam[1] * ti)
-            if npol >= 2:
-                polar[0, b0 + i] = 2.0 * abs(A1)
-                polar[1, b0 + i] = 2.0 * abs(A2)
-                if npol >= 4:
-                    polar[2, b0 + i] = np.arctan2(A1.imag, A1.real)
-                    polar[3, b0 + i] = np.arctan2(A2.imag, A2.real)
-            Pr[0, 1, i] = A1.real
-            Pi[0, 1, i] = A1.imag
-            Pr[1, 1, i] = A1.real
-            Pi[1, 1, i] = -A1.imag
-            Pr[2, 1, i] = A2.real
-            Pi[2, 1, i] = A2.imag
-            Pr[3, 1, i] = A2.real
-            Pi[3, 1, i] = -A2.imag
-            for b in range(4):
-                if not used[b] or same[b] != -1:
-                    continue
-                eb = np.exp(1j * w[b] * ti)
-                Er[b, fmax + 1, i] = eb.real
-                Ei[b, fmax + 1, i] = eb.imag
-        for q in range(4):
-            for e in range(2, pmax + 1):
-                for i in range(nb):
-                    ar = Pr[q, e - 1, i]
-                    ai = Pi[q, e - 1, i]
-                    br = Pr[q, 1, i]
-                    bi = Pi[q, 1, i]
-                    Pr[q, e, i] = ar * br - ai * bi
-                    Pi[q, e, i] = ar * bi + ai * br
-        for b in range(4):
-            if not used[b] or same[b] == -2:
-                continue
-            if same[b] >= 0:
-                for e in range(ne):
-                    for i in range(nb):
-                        Er[b, e, i] = Er[same[b], e, i]
-                        Ei[b, e, i] = Ei[same[b], e, i]
-                continue
-            for e in range(1, fmax + 1):
-                for i in range(nb):
-                    if e > 1:
-                        ar = Er[b, fmax + e - 1, i]
-                        ai = Ei[b, fmax + e - 1, i]
-                        br = Er[b, fmax + 1, i]
-                        bi = Ei[b, fmax + 1, i]
-                        Er[b, fmax + e, i] = ar * br - ai * bi
-                        Ei[b, fmax + e, i] = ar * bi + ai * br
-                    Er[b, fmax - e, i] = Er[b, fmax + e, i]
-                    Ei[b, fmax - e, i] = -Ei[b, fmax + e, i]
-        for u in range(nm):
-            m0 = umono[u, 0]
-            m1 = umono[u, 1]
-            m2 = umono[u, 2]
-            m3 = umono[u, 3]
-            for i in range(nb):
-                ar = Pr[0, m0, i]
-                ai = Pi[0, m0, i]
-                br = Pr[1, m1, i]
-                bi = Pi[1, m1, i]
-                xr = ar * br - ai * bi
-                xi = ar * bi + ai * br
-                ar = Pr[2, m2, i]
-                ai = Pi[2, m2, i]
-                br = Pr[3, m3, i]
-                bi = Pi[3, m3, i]
-                yr = ar * br - ai * bi
-                yi = ar * bi + ai * br
-                Mr[u, i] = xr * yr - xi * yi
-                Mi[u, i] = xr * yi + xi * yr
-        for u in range(nf):
-            m0 = fmax + ufreq[u, 0]
-            m1 = fmax + ufreq[u, 1]
-            m2 = fmax + ufreq[u, 2]
-            m3 = fmax + ufreq[u, 3]
-            for i in range(nb):
-                ar = Er[0, m0, i]
-                ai = Ei[0, m0, i]
-                br = Er[1, m1, i]
-                bi = Ei[1, m1, i]
-                xr = ar * br - ai * bi
-                xi = ar * bi + ai * br
-                ar = Er[2, m2, i]
-                ai = Ei[2, m2, i]
-                br = Er[3, m3, i]
-                bi = Ei[3, m3, i]
-                yr = ar * br - ai * bi
-                yi = ar * bi + ai * br
-                Fr[u, i] = xr * yr - xi * yi
-                Fi[u, i] = xr * yi + xi * yr
-        for v in range(4):
-            for i in range(nb):
-                acc[v, i] = 0.0
-        for k in range(nk):
-            sr = serc[k].real
-            si = serc[k].imag
-            m = mi[k]
-            f = fi[k]
-            v = var[k]
-            for i in range(nb):
-                cr = sr * Mr[m, i] - si * Mi[m, i]
-                ci = sr * Mi[m, i] + si * Mr[m, i]
-                acc[v, i] += cr * Fr[f, i] - ci * Fi[f, i]
-        for v in range(4):
-            for i in range(nb):
-                out[v, b0 + i] = acc[v, i]
-
 
 @njit(cache=True)
 def unwrap_rows(ph, r0, r1):
@@ -400,15 +168,13 @@ def unwrap_rows(ph, r0, r1):
 
 
 @njit(cache=True)
-def solve_small(A, b, out, W):
-    """out = A^-1 b by Gaussian elimination with partial pivoting (n <= 5, no allocation: ``W`` is
-    an (n, n+1) work array).  Returns the determinant of A (0.0 when A is singular; out is then
-    left undefined)."""
-    n = A.shape[0]
-    for i in range(n):
-        for j in range(n):
-            W[i, j] = A[i, j]
-        W[i, n] = b[i]
+def _eliminate(W, n, ncol):
+    """Gaussian elimination with partial pivoting of the n rows of ``W[:, :ncol]``, in place.
+
+    Returns the determinant of the leading n x n block (0.0 when it is singular: the
+    elimination then stops there).  The one elimination behind :func:`solve_small` (ncol = n + 1:
+    the right-hand side rides along) and :func:`det_small` (ncol = n).
+    """
     det = 1.0
     for c in range(n):
         p = c
@@ -419,7 +185,7 @@ def solve_small(A, b, out, W):
             return 0.0
         if p != c:
             det = -det
-            for j in range(c, n + 1):
+            for j in range(c, ncol):
                 tmp = W[c, j]
                 W[c, j] = W[p, j]
                 W[p, j] = tmp
@@ -427,14 +193,39 @@ def solve_small(A, b, out, W):
         for i in range(c + 1, n):
             f = W[i, c] / W[c, c]
             if f != 0.0:
-                for j in range(c, n + 1):
+                for j in range(c, ncol):
                     W[i, j] -= f * W[c, j]
+    return det
+
+
+@njit(cache=True)
+def solve_small(A, b, out, W):
+    """out = A^-1 b by Gaussian elimination with partial pivoting (n <= 5, no allocation: ``W`` is
+    an (n, n+1) work array).  Returns the determinant of A (0.0 when A is singular; out is then
+    left undefined)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            W[i, j] = A[i, j]
+        W[i, n] = b[i]
+    det = _eliminate(W, n, n + 1)
+    if det == 0.0:
+        return 0.0
     for i in range(n - 1, -1, -1):
         acc = W[i, n]
         for j in range(i + 1, n):
             acc -= W[i, j] * out[j]
         out[i] = acc / W[i, i]
     return det
+
+
+@njit(cache=True)
+def det_small(A, m, W):
+    """Determinant of the leading m x m block of A (no allocation: ``W`` is at least m x m)."""
+    for i in range(m):
+        for j in range(m):
+            W[i, j] = A[i, j]
+    return _eliminate(W, m, m)
 
 
 @njit(cache=True)
@@ -505,387 +296,6 @@ def hurwitz_determinants(c):
 
 
 @njit(cache=True)
-def steady_half_ptp(x, lam, serc, var, mono, freq, w, T, ns, out):
-    """Half peak-to-peak over [0, T) of each reconstructed variable at a fixed point x.
-
-    With B fixed, every term is a constant times exp(i (freq.w + (p-q).lam) t), so each term costs
-    one exp and a complex rotation per sample; the extremum is refined by a parabola.
-    """
-    z = np.empty(4, dtype=np.complex128)
-    z[0] = x[0] + 1j * x[1]
-    z[1] = np.conj(z[0])
-    z[2] = x[2] + 1j * x[3]
-    z[3] = np.conj(z[2])
-    nk = serc.shape[0]
-    sig = np.zeros((4, ns))
-    dt = T / ns
-    for k in range(nk):
-        c = serc[k] * _mono(z, mono, k)
-        if c == 0:
-            continue
-        om = (freq[k, 0] * w[0] + freq[k, 1] * w[1] + freq[k, 2] * w[2] + freq[k, 3] * w[3]
-              + (mono[k, 0] - mono[k, 1]) * lam[0] + (mono[k, 2] - mono[k, 3]) * lam[1])
-        rot = np.exp(1j * om * dt)
-        v = var[k]
-        for i in range(ns):
-            sig[v, i] += c.real
-            c *= rot
-    for v in range(4):
-        imax = 0
-        imin = 0
-        for i in range(ns):
-            if sig[v, i] > sig[v, imax]:
-                imax = i
-            if sig[v, i] < sig[v, imin]:
-                imin = i
-        ext = np.empty(2)
-        for q in range(2):
-            i0 = imax if q == 0 else imin
-            a = sig[v, (i0 - 1) % ns]
-            b = sig[v, i0]
-            c2 = sig[v, (i0 + 1) % ns]
-            den = a - 2.0 * b + c2
-            ext[q] = b - 0.125 * (c2 - a) * (c2 - a) / den if den != 0.0 else b
-        out[v] = 0.5 * (ext[0] - ext[1])
-
-
-# ------------------------------------------------------------------------------------------
-# compiled pseudo-arclength continuation over tabulated coefficients (resonance curves)
-@njit(cache=True)
-def _interp(tm, tl, lo, h, lam, modc, la, dm, dl):
-    ng = tm.shape[0]
-    u = (lam - lo) / h
-    i = int(np.floor(u))
-    if i < 0:
-        i = 0
-    if i > ng - 2:
-        i = ng - 2
-    w = u - i
-    for k in range(tm.shape[1]):
-        modc[k] = (1.0 - w) * tm[i, k] + w * tm[i + 1, k]
-        dm[k] = (tm[i + 1, k] - tm[i, k]) / h
-    for k in range(2):
-        la[k] = (1.0 - w) * tl[i, k] + w * tl[i + 1, k]
-        dl[k] = (tl[i + 1, k] - tl[i, k]) / h
-
-
-@njit(cache=True)
-def _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2):
-    for q in range(4):
-        x[q] = z[q] * xs
-    lam = z[4] * ls
-    _interp(tm, tl, lo, h, lam, modc, la, dm, dl)
-    mod_rhs(x, modc, amp, mono, la, R)
-    mod_jac(x, modc, amp, mono, la, Jx)
-    mod_rhs(x, dm, amp, mono, dl, r2)  # the equations are linear in the coefficients
-    for i in range(4):
-        for q in range(4):
-            Jz[i, q] = Jx[i, q] * xs
-        Jz[i, 4] = r2[i] * ls
-
-
-@njit(cache=True)
-def _bordered_det(Jz, t, A):
-    """det [Jz; t] (5x5): the branch-point test function (changes sign at a simple branch point,
-    not at a fold, when the tangent t keeps its orientation)."""
-    A[:4, :] = Jz
-    A[4, :] = t
-    return np.linalg.det(A)
-
-
-@njit(cache=True)
-def arclength(x0, lam0, lam_end, t0, lam_lo, lam_hi, tm, tl, lo, h, amp, mono, xs, ls, ds, ds_max, ds_min, max_steps,
-              cos_turn, stops, stop_r, out_x, out_l, out_fold, out_tau):
-    """Keller pseudo-arclength continuation of dB/dt = 0 in (x/xs, lam/ls); returns (points, status).
-
-    Two ways to start:
-
-    * ``t0`` all zero (a seed): ``x0`` is corrected at fixed ``lam0``, the first tangent points
-      towards ``lam_end``, and the branch ends at the first crossing of ``lam_end`` or (folded
-      back) of ``lam0``;
-    * ``t0`` given (scaled tangent, a switched branch): ``(x0, lam0)`` is already on the branch,
-      the branch follows ``t0`` and ends at the first crossing of ``lam_lo`` or ``lam_hi``, or when
-      it comes within ``stop_r`` (scaled) of a row ``(x, lam)`` of ``stops`` after having left
-      the start by more than ``2 stop_r`` -- that row (a known branch point) is then the last point.
-
-    status 0: reached an end, 1: max_steps, 2: step too small, 3: start failed, 4: joined a stop point.
-    Step control: grow by 1.3 up to ``ds_max`` after fast Newton convergence, halve after a
-    failure or when consecutive tangents turn by more than ``arccos(cos_turn)``.
-    Folds: sign change of the lam-component of the unit tangent, flagged at the point nearer the turn.
-    ``out_tau`` receives ``det [J; t]`` at every point (see :func:`_bordered_det`).
-    """
-    nm = tm.shape[1]
-    modc = np.empty(nm, dtype=np.complex128)
-    dm = np.empty(nm, dtype=np.complex128)
-    la = np.empty(2)
-    dl = np.empty(2)
-    x = np.empty(4)
-    Jx = np.empty((4, 4))
-    r2 = np.empty(4)
-    R = np.empty(4)
-    Jz = np.empty((4, 5))
-    A = np.zeros((5, 5))
-    Ad = np.zeros((5, 5))
-    b = np.zeros(5)
-    z = np.empty(5)
-    dz = np.empty(5)
-    tn = np.empty(5)
-    W5 = np.empty((5, 6))
-    for q in range(4):
-        z[q] = x0[q] / xs
-    z[4] = lam0 / ls
-    seeded = True
-    for q in range(5):
-        if t0[q] != 0.0:
-            seeded = False
-    if seeded:
-        # corrector at fixed lam0
-        ok = False
-        for _ in range(30):
-            _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
-            dx = np.linalg.solve(Jz[:, :4].copy(), -R)
-            for q in range(4):
-                z[q] += dx[q]
-            if np.max(np.abs(dx)) < 1e-12:
-                ok = True
-                break
-        if not ok:
-            return 0, 3
-    sgn = 1.0 if lam_end > lam0 else -1.0
-    _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
-    A[:4, :] = Jz
-    b[:] = 0.0
-    b[4] = 1.0
-    if seeded:
-        # initial tangent: [Jz; e5] t = [0; 1]
-        A[4, :] = 0.0
-        A[4, 4] = 1.0
-        t = np.linalg.solve(A, b)
-        t /= np.sqrt(np.sum(t * t))
-        if t[4] * sgn < 0:
-            t = -t
-    else:
-        t = t0 / np.sqrt(np.sum(t0 * t0))
-        A[4, :] = t
-        t = np.linalg.solve(A, b)  # the exact tangent at x0, oriented along t0
-        t /= np.sqrt(np.sum(t * t))
-    n = 0
-    for q in range(4):
-        out_x[n, q] = z[q] * xs
-    out_l[n] = z[4] * ls
-    out_fold[n] = False
-    out_tau[n] = _bordered_det(Jz, t, Ad)
-    n += 1
-    status = 1
-    zk = z.copy()
-    zn = np.empty(5)
-    Lend, L0 = lam_end / ls, lam0 / ls
-    Llo, Lhi = lam_lo / ls, lam_hi / ls
-    ns_ = stops.shape[0]
-    zs = np.empty((ns_, 5))
-    for k in range(ns_):
-        for q in range(4):
-            zs[k, q] = stops[k, q] / xs
-        zs[k, 4] = stops[k, 4] / ls
-    travelled = 0.0
-    for _step in range(max_steps):
-        conv = False
-        its = 0
-        while True:
-            for q in range(5):
-                zn[q] = zk[q] + ds * t[q]
-            conv = False
-            for its in range(1, 9):  # noqa: B007 (its steers the step size)
-                _resjac(zn, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
-                A[:4, :] = Jz
-                A[4, :] = t
-                for q in range(4):
-                    b[q] = -R[q]
-                s = 0.0
-                for q in range(5):
-                    s += t[q] * (zn[q] - zk[q])
-                b[4] = -(s - ds)
-                if solve_small(A, b, dz, W5) == 0.0:
-                    break
-                for q in range(5):
-                    zn[q] += dz[q]
-                if np.max(np.abs(dz)) < 1e-11:
-                    conv = True
-                    break
-            if conv:
-                break
-            ds *= 0.5
-            if ds < ds_min:
-                return n, 2
-        # new tangent, same orientation
-        _resjac(zn, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
-        A[:4, :] = Jz
-        A[4, :] = t
-        b[:] = 0.0
-        b[4] = 1.0
-        if solve_small(A, b, tn, W5) == 0.0:
-            ds *= 0.5  # exactly on a branch point: step again, smaller
-            if ds < ds_min:
-                return n, 2
-            continue
-        tn /= np.sqrt(np.sum(tn * tn))
-        turn = 0.0
-        for q in range(5):
-            turn += tn[q] * t[q]
-        if turn < cos_turn and ds > 4.0 * ds_min:
-            ds *= 0.5  # a sharp turn: retry smaller, so peaks and folds stay resolved
-            continue
-        fold = tn[4] * t[4] < 0
-        travelled += ds
-        if seeded:
-            crossed_end = (zn[4] - Lend) * (zk[4] - Lend) <= 0.0 and zn[4] != zk[4]
-            crossed_start = n > 2 and (zn[4] - L0) * (zk[4] - L0) < 0.0
-            Lt = Lend if crossed_end else L0
-        else:
-            crossed_end = (zn[4] - Lhi) * (zk[4] - Lhi) <= 0.0 and zn[4] != zk[4]
-            crossed_start = (zn[4] - Llo) * (zk[4] - Llo) <= 0.0 and zn[4] != zk[4]
-            Lt = Lhi if crossed_end else Llo
-        if crossed_end or crossed_start:
-            w = (Lt - zk[4]) / (zn[4] - zk[4])
-            for q in range(4):
-                z[q] = zk[q] + w * (zn[q] - zk[q])
-            z[4] = Lt
-            for _ in range(30):
-                _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
-                dx = np.linalg.solve(Jz[:, :4].copy(), -R)
-                for q in range(4):
-                    z[q] += dx[q]
-                if np.max(np.abs(dx)) < 1e-12:
-                    break
-            for q in range(4):
-                out_x[n, q] = z[q] * xs
-            out_l[n] = z[4] * ls
-            out_fold[n] = False
-            _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
-            out_tau[n] = _bordered_det(Jz, tn, Ad)
-            n += 1
-            status = 0
-            break
-        joined = -1
-        if travelled > 2.0 * stop_r:
-            for k in range(ns_):
-                d2 = 0.0
-                for q in range(5):
-                    d2 += (zn[q] - zs[k, q]) ** 2
-                if d2 < stop_r * stop_r:
-                    joined = k
-                    break
-        if joined >= 0:
-            for q in range(4):
-                out_x[n, q] = stops[joined, q]
-            out_l[n] = stops[joined, 4]
-            out_fold[n] = False
-            out_tau[n] = 0.0
-            n += 1
-            status = 4
-            break
-        for q in range(4):
-            out_x[n, q] = zn[q] * xs
-        out_l[n] = zn[4] * ls
-        out_fold[n] = False
-        out_tau[n] = _bordered_det(Jz, tn, Ad)
-        if fold:
-            # flag whichever of the two points has the smaller |t_lam|
-            if abs(tn[4]) < abs(t[4]):
-                out_fold[n] = True
-            else:
-                out_fold[n - 1] = True
-        n += 1
-        zk[:] = zn
-        t[:] = tn
-        if its <= 3:
-            ds = min(ds * 1.3, ds_max)
-        if n >= out_x.shape[0] - 1:
-            break
-    return n, status
-
-
-@njit(cache=True)
-def common_period(x, la, serc, mono, freq, w, qmax):
-    """Common period of the steady response at the fixed point x, in periods of its slowest generator.
-
-    Every series term oscillates at ``(p1-q1) nu1 + (p2-q2) nu2 + n3 Omega + n4 Omega1`` with
-    ``nu_j = omega_j + lam_j``; the generators are those of the four that a non-zero term uses.
-    Each generator's ratio to the slowest one is matched by a fraction p/q with q <= qmax; the
-    response repeats after lcm(q) periods of the slowest.  Returns (T, periods); periods = -1 when
-    some ratio is not such a fraction (quasi-periodic response: the caller reads a long window).
-    """
-    z = np.empty(4, dtype=np.complex128)
-    z[0] = x[0] + 1j * x[1]
-    z[1] = np.conj(z[0])
-    z[2] = x[2] + 1j * x[3]
-    z[3] = np.conj(z[2])
-    g = np.empty(4)
-    g[0] = abs(w[0] + la[0])
-    g[1] = abs(w[1] + la[1])
-    g[2] = abs(w[2])
-    g[3] = abs(w[3])
-    cmax = 0.0
-    nk = serc.shape[0]
-    for k in range(nk):
-        cmax = max(cmax, abs(serc[k] * _mono(z, mono, k)))
-    used = np.zeros(4, dtype=np.bool_)
-    for k in range(nk):
-        if abs(serc[k] * _mono(z, mono, k)) <= 1e-12 * cmax:
-            continue
-        if mono[k, 0] != mono[k, 1]:
-            used[0] = True
-        if mono[k, 2] != mono[k, 3]:
-            used[1] = True
-        if freq[k, 2] != 0:
-            used[2] = True
-        if freq[k, 3] != 0:
-            used[3] = True
-    f0 = 1e300
-    for b in range(4):
-        if used[b] and g[b] > 1e-9 and g[b] < f0:
-            f0 = g[b]
-    if f0 == 1e300:
-        f0 = w[0]
-        return 2 * np.pi / f0, 1
-    m = 1
-    for b in range(4):
-        if not used[b] or g[b] <= 1e-9:
-            continue
-        r = g[b] / f0
-        qb = 0
-        for q in range(1, qmax + 1):
-            pq = r * q
-            if abs(pq - np.round(pq)) <= 1e-9 * max(1.0, pq):
-                qb = q
-                break
-        if qb == 0:
-            return 2 * np.pi / f0, -1
-        # lcm(m, qb)
-        a_, b_ = m, qb
-        while b_:
-            a_, b_ = b_, a_ % b_
-        m = m * qb // a_
-    return 2 * np.pi * m / f0, m
-
-
-MAX_DENOMINATOR = 12
-"""Largest denominator of a frequency ratio taken as rational (as :func:`pendabsorb.dynamics.sweeps.strobe_period`)."""
-LONG_WINDOW = 12
-"""Periods of the slowest generator read when the drive frequencies are not commensurate."""
-
-
-@njit(cache=True)
-def steady_amplitudes(x, la, serc, var, mono, freq, w, ns, out):
-    """Half peak-to-peak over the common period (``ns`` samples per period of the slowest generator)."""
-    T, m = common_period(x, la, serc, mono, freq, w, MAX_DENOMINATOR)
-    if m < 0:
-        m = LONG_WINDOW
-        T = T * m
-    steady_half_ptp(x, la, serc, var, mono, freq, w, T, ns * m, out)
-
-
-@njit(cache=True)
 def _charpoly4(J, c, M, T):
     """Faddeev-LeVerrier coefficients of the 4x4 J into c (c[0] = 1), without allocation."""
     n = 4
@@ -909,95 +319,3 @@ def _charpoly4(J, c, M, T):
             for q in range(n):
                 tr += J[i, q] * M[q, i]
         c[k] = -tr / k
-
-
-@njit(cache=True)
-def _det_small(A, m, W):
-    """Determinant of the leading m x m block of A (Gaussian elimination, partial pivoting, no allocation)."""
-    for i in range(m):
-        for j in range(m):
-            W[i, j] = A[i, j]
-    det = 1.0
-    for col in range(m):
-        p = col
-        for i in range(col + 1, m):
-            if abs(W[i, col]) > abs(W[p, col]):
-                p = i
-        if W[p, col] == 0.0:
-            return 0.0
-        if p != col:
-            det = -det
-            for j in range(col, m):
-                tmp = W[col, j]
-                W[col, j] = W[p, j]
-                W[p, j] = tmp
-        det *= W[col, col]
-        for i in range(col + 1, m):
-            f = W[i, col] / W[col, col]
-            for j in range(col, m):
-                W[i, j] -= f * W[col, j]
-    return det
-
-
-@njit(cache=True)
-def branch_properties(xs_, ls_, n, tm, tl, ts, tw, lo, h, amp, mono, svar, smono, sfreq, eps_tab, ns,
-                      jac, stable_rh, phi_amp, u_amp):
-    """Jacobian, Routh-Hurwitz verdict and half peak-to-peak amplitudes at each branch point.
-
-    The eigenvalues are left to the caller (``numpy.linalg.eigvals`` on the stack ``jac`` runs
-    the real LAPACK routine on all points at once, several times faster than a complex
-    eigen-solve per point here).
-    """
-    nm = tm.shape[1]
-    nsr = ts.shape[1]
-    modc = np.empty(nm, dtype=np.complex128)
-    dm = np.empty(nm, dtype=np.complex128)
-    la = np.empty(2)
-    dl = np.empty(2)
-    J = np.empty((4, 4))
-    Js = np.empty((4, 4))
-    M = np.empty((4, 4))
-    T = np.empty((4, 4))
-    H = np.empty((4, 4))
-    W = np.empty((4, 4))
-    c = np.empty(5)
-    serc = np.empty(nsr, dtype=np.complex128)
-    w = np.empty(4)
-    amps = np.empty(4)
-    ng = tm.shape[0]
-    for p in range(n):
-        lam = ls_[p]
-        x = xs_[p]
-        _interp(tm, tl, lo, h, lam, modc, la, dm, dl)
-        mod_jac(x, modc, amp, mono, la, J)
-        jac[p] = J
-        s = np.max(np.abs(J))
-        if s == 0.0:
-            s = 1.0
-        for i in range(4):
-            for q in range(4):
-                Js[i, q] = J[i, q] / s
-        _charpoly4(Js, c, M, T)  # as charpoly / hurwitz_determinants, without their allocations
-        for i in range(4):
-            for q in range(4):
-                k = 2 * q - i + 1
-                H[i, q] = c[k] if 0 <= k <= 4 else 0.0
-        rh = c[4] > 1e-13
-        for q in range(4):
-            rh = rh and _det_small(H, q + 1, W) > 1e-13
-        stable_rh[p] = rh
-        u = (lam - lo) / h
-        i = int(np.floor(u))
-        if i < 0:
-            i = 0
-        if i > ng - 2:
-            i = ng - 2
-        wt = u - i
-        for k in range(nsr):
-            serc[k] = (1.0 - wt) * ts[i, k] + wt * ts[i + 1, k]
-        for q in range(4):
-            w[q] = (1.0 - wt) * tw[i, q] + wt * tw[i + 1, q]
-        e = (1.0 - wt) * eps_tab[i] + wt * eps_tab[i + 1]
-        steady_amplitudes(x, la, serc, svar, smono, sfreq, w, ns, amps)
-        phi_amp[p] = e * amps[0]
-        u_amp[p] = e * amps[2]

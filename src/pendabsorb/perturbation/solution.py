@@ -13,6 +13,7 @@ from ..model.parameters import Parameters
 from . import numeric as N
 from . import validity as V
 from .cases import Case, get_case
+from .reconstruct import reconstruct_tables
 from .validity import SMALL_DIVISOR_TOL
 
 
@@ -83,7 +84,7 @@ def _series_tables(case: Case):
     """The folded series as tables of distinct monomials and frequency vectors (for the kernel).
 
     Returns ``(fold, var, umono, mi, ufreq, fi)``: term ``k`` of the half series is
-    ``umono[mi[k]]`` times ``exp(i ufreq[fi[k]] . w t)``; see :func:`numeric.reconstruct_tables`.
+    ``umono[mi[k]]`` times ``exp(i ufreq[fi[k]] . w t)``; see :func:`reconstruct.reconstruct_tables`.
     """
     fold, var, mono, freq = _half_series(case)
     umono, mi = np.unique(mono, axis=0, return_inverse=True)
@@ -100,7 +101,7 @@ def _series(ev: Evaluated, half: np.ndarray, t: np.ndarray, xB: np.ndarray, pola
     """:func:`series_at` with the half-series coefficients ``half`` already folded (``polar``: see the kernel)."""
     _, var, umono, mi, ufreq, fi = _series_tables(ev.case)
     out = np.empty((4, len(t)))
-    N.reconstruct_tables(t, xB, ev.lam, half, var, umono, mi, ufreq, fi, ev.omega, out, polar)
+    reconstruct_tables(t, xB, ev.lam, half, var, umono, mi, ufreq, fi, ev.omega, out, polar)
     return out
 
 
