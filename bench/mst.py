@@ -1,4 +1,4 @@
-"""Benchmark of the multiple-scales engine (issue 3), with ratios against the full equations.
+"""Benchmark of the multiple-scales engine (docs/benchmarks.md), with ratios against the full equations.
 
 * 5000-point MST time solution (target <= 10 ms) vs ``pendabsorb.simulate`` of the same request;
 * 400-point MST resonance curve with stability (target <= 50 ms) vs the full equations'

@@ -1,7 +1,7 @@
 """Sweep oracle for the ordering stress case: ``tests/data/mst_order_c2.csv`` (+ ``.json``: how it was made).
 
 The primary preset (centered model, resonance ``primary``) at eps = 0.05 with the absorber
-damping held at the practical c2 = 0.05 (so c2_hat = c2/eps^2 = 20, physics.md section 7,
+damping held at the practical c2 = 0.05 (so c2_hat = c2/eps^2 = 20, docs/physics.md §4,
 "ordering stress").  Up and down sweeps of the full equations over Omega1 around the peak, each
 point settled by :func:`pendabsorb.dynamics.sweeps.settle` with long settling (settle_tol 2e-6, at least
 200 forcing periods), the state carried from one value to the next as an experiment does, and

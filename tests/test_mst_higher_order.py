@@ -3,7 +3,7 @@
 * ``ordering={"c2": 1}`` puts the absorber damping at eps (c2 = eps c2_hat): the hatted value
   read from the physical one changes, the scaled equations change, a drive that would grow
   without bound is refused with a reason, and the committed default modules are untouched.
-* The stress case of physics.md section 7 (c2 = 0.05 held at eps = 0.05, c2_hat = 20) against
+* The ordering stress case of docs/physics.md §4 (c2 = 0.05 held at eps = 0.05, c2_hat = 20) against
   the full equations' up/down sweeps stored in ``tests/data/mst_order_c2.csv`` (made by
   ``bench/mst_order_oracle.py``; its ``.json`` says how).
 """

@@ -1,4 +1,4 @@
-"""Acceptance: order of accuracy of the third-order multiple-scales solution (issue 3).
+"""Acceptance: order of accuracy of the third-order multiple-scales solution (docs/physics.md §8).
 
 Scaled entry: the hatted values of each preset are held fixed while eps shrinks, so every
 small effect shrinks with eps as the expansion assumes.  The error of gamma and xi against the

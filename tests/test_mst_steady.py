@@ -1,4 +1,4 @@
-"""Acceptance: steady states of the modulation equations vs the full equations (issue 3).
+"""Acceptance: steady states of the modulation equations vs the full equations (docs/physics.md §8).
 
 Up and down sweeps of the torque frequency Omega1 = omega1 + eps^2 sigma1 with the full
 equations (``pendabsorb.simulate``), each point started from the previous point's final state

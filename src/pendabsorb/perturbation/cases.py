@@ -108,7 +108,7 @@ def _derived(model: str, key: str, resonance: str, ordering: tuple, order: int =
 
 def get_case(model: str, resonance: str, ordering=None, order: int = 3) -> Case:
     """The derived case of ``model``, the resonance set (any spelling/order of the names), the
-    ordering (``{"c2": 1}``: eps exponents; default physics.md section 4's) and the expansion's order."""
+    ordering (``{"c2": 1}``: eps exponents; default docs/physics.md §4's) and the expansion's order."""
     return _get_case(model, resonance, normalize_ordering(ordering), check_order(order))
 
 

@@ -121,7 +121,7 @@ def latex_and_text(der: D.Derivation):
 
 def generate(model: str, resonance: str, ordering: tuple = D.DEFAULT_ORDERING, order: int = 3) -> str:
     """Source text of the generated module of one case (``ordering``: eps exponents of c1, c2, f, a, b;
-    ``order``: of the multiple-scales expansion, 3 for physics.md section 5's)."""
+    ``order``: of the multiple-scales expansion, 3 for docs/physics.md §5's)."""
     ordering = tuple(ordering)
     der = D.derive(model, resonance, ordering, order)
     ex = der.expansion

@@ -49,14 +49,14 @@ def resonance_curve(params: Parameters, *, model: str = "centered", resonance: s
         Levels of branch switching at branch points (0: locate and label them only).
     ordering : dict, optional
         eps exponents of small parameters, e.g. ``{"c2": 1}`` for ``c2 = eps c2_hat`` (1, 2 or 3
-        for c1, c2; 2 or 3 for f, a, b; default physics.md section 4's: c at eps^2, f, a, b at
+        for c1, c2; 2 or 3 for f, a, b; default docs/physics.md §4's: c at eps^2, f, a, b at
         eps^3).  A hatted value is then the physical one over its own power of eps.  An ordering
         whose solvability conditions leave a drive unbalanced is refused
         (``ParameterError("ordering")``).  Not committed orderings are derived once (seconds) and
         cached in the user cache dir.
     order : {3, 4, 5}
-        Order of the multiple-scales expansion (corrections to O(eps^(order-1)); 3: physics.md
-        section 5).  Orders above 3 are derived on demand (tens of seconds once, then cached).
+        Order of the multiple-scales expansion (corrections to O(eps^(order-1)); 3: docs/physics.md
+        §5).  Orders above 3 are derived on demand (tens of seconds once, then cached).
 
     Returns
     -------

@@ -1,6 +1,6 @@
 """Symbolic derivation: Taylor expansion of a model and multiple scales of order N (3 by default).
 
-Pipeline (physics.md sections 4-5), all in sympy, no hand-typed coefficient:
+Pipeline (docs/physics.md §4-5, docs/engine.md "Pipeline"), all in sympy, no hand-typed coefficient:
 
 1. :func:`expand_model` takes ``symbolic.residuals(model)``, solves the (u-dependent) inertia
    out of the accelerations, substitutes ``phi = eps G``, ``u = u_s + eps X``, ``c_j = eps^2

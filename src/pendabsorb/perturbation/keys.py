@@ -27,7 +27,7 @@ ENGINE_VERSION = 1  # bump when derive/codegen change what a generated module ho
 
 ORDER_NAMES = ("c1", "c2", "f", "a", "b")
 DEFAULT_ORDERING = (2, 2, 3, 3, 3)
-"""eps exponents of the small parameters (c_j = eps^2 c_j_hat, f, a, b = eps^3 ...; physics.md section 4)."""
+"""eps exponents of the small parameters (c_j = eps^2 c_j_hat, f, a, b = eps^3 ...; docs/physics.md §4)."""
 _DRIVES = {"f": "the torque F", "a": "the pivot's vertical motion a", "b": "the pivot's horizontal motion b"}
 
 

@@ -1,7 +1,7 @@
 """Resonance sets of the multiple-scales engine: parsing, consistency, frequency reduction.
 
 A resonance relation says that one *dependent* frequency is close to an integer combination
-of the others (physics.md section 5)::
+of the others (docs/physics.md §5)::
 
     primary         Omega1 = omega1 + eps^2 sigma1
     pivot-pendulum  Omega  = omega1 + eps^2 sigma2

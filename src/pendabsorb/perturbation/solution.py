@@ -1,4 +1,5 @@
-"""Third-order multiple-scales time solution (physics.md section 5, issue 3 item 2)."""
+"""Multiple-scales time solution at order 3, 4 or 5 (docs/physics.md §5): coefficients, initial
+amplitudes matched to the initial state, the slow flow by RK4 and the reconstituted series."""
 
 from __future__ import annotations
 
