@@ -17,8 +17,8 @@ running, and times the phases a student waits through:
 
 Baseline, side by side in the same rounds: the same server command serving a one-line Panel app
 (``pn.pane.Markdown``), so the printed ratio says how much of the wait is ours rather than
-Panel's and the browser's.  Issue 4's target is <= 5 s to the first rendered page with data.
-Timings are printed, never asserted.
+Panel's and the browser's.  The target is <= 5 s to the first rendered page with data
+(docs/benchmarks.md, "Class server").  Timings are printed, never asserted.
 """
 
 from __future__ import annotations

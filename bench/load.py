@@ -31,8 +31,9 @@ The client threads share this machine's cores with the server: the client's own 
 wall second is printed, so a saturated client is visible rather than charged silently to the
 server.
 
-Targets (issue 6): N = 20 with 2 processes: zero errors, p95 <= 500 ms, <= 20 MB per session,
-memory back within 10 % of idle.  ``--app`` defaults to app/app.py (the dashboard).
+Targets: N = 20 with 2 processes: zero errors, p95 <= 500 ms, <= 20 MB per session, memory back
+within 10 % of idle (the figures measured: docs/benchmarks.md, "Class server").  ``--app``
+defaults to app/app.py (the dashboard's shim).
 """
 
 from __future__ import annotations

@@ -1,11 +1,12 @@
 """Server CPU to build one dashboard session: ``App()``, Panel's ``server_doc``, ``Document.to_json``.
 
 Run: ``python bench/session_build.py [--builds 8] [--rounds 3]``.  Building a session is what a
-joining student costs the server before the page can be sent (issue 6: a class arriving at once
-queues behind it; issue 4: it is part of the cold start).  Each round runs two fresh interpreters
-side by side -- the shipped configuration and a baseline with ``PENDABSORB_BOKEH_PATCHES=0`` and
-Bokeh's callback diagnostics on (Bokeh as it comes) -- and prints the median per phase and
-their ratio.  The first build of a process (imports, numba cache loading) is reported apart.
+joining student costs the server before the page can be sent (a class arriving at once queues
+behind it, and it is part of the cold start: docs/benchmarks.md, "Class server").  Each round
+runs two fresh interpreters side by side -- the shipped configuration and a baseline with
+``PENDABSORB_BOKEH_PATCHES=0`` and Bokeh's callback diagnostics on (Bokeh as it comes) -- and
+prints the median per phase and their ratio.  The first build of a process (imports, numba
+cache loading) is reported apart.
 Timings are printed, never asserted.
 """
 
@@ -22,7 +23,7 @@ CHILD = r"""
 import json, sys, time
 from bokeh.document import Document
 from panel.io.state import set_curdoc
-from pendabsorb.ui.app import App
+from pendabsorb.ui import App
 
 def build():
     doc = Document()
@@ -44,7 +45,7 @@ print(json.dumps({"first": first, "rest": rest}))
 
 
 def run(builds: int, patches: bool) -> dict:
-    # the shipped configuration is what ``pendabsorb serve`` runs (serve.py turns Bokeh's callback
+    # the shipped configuration is what ``pendabsorb serve`` runs (serving.server turns Bokeh's callback
     # signature diagnostics off); the baseline is Bokeh's defaults
     env = {**os.environ, "PENDABSORB_BOKEH_PATCHES": "1" if patches else "0",
            "BOKEH_PERFORM_ERROR_DIAGNOSTICS": "false" if patches else "true"}

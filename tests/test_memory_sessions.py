@@ -1,6 +1,6 @@
-"""A destroyed session leaves nothing of itself alive (issue 6: memory returns after a class leaves).
+"""A destroyed session leaves nothing of itself alive: memory returns after a class leaves (docs/class-server.md).
 
-An app file serving :class:`~pendabsorb.ui.app.App` (as app/app.py does) is run by Bokeh's own
+An app file serving :class:`pendabsorb.ui.App` (as the entry point pendabsorb.serving.app does) is run by Bokeh's own
 session machinery -- ``ApplicationContext`` creates sessions exactly as a page load does and
 ``_discard_session`` is the path the server's unused-session cleanup takes -- so every reference
 the dashboard, Panel or the helper pool could keep is in play.  After the sessions are discarded
