@@ -1,6 +1,6 @@
 """Hostile input over the API and the CLI: every bad value gets a clear message, never a crash.
 
-The threat model is a student on a shared server (README: Running the lab for a class): anything they can type --
+The threat model is a student on a shared server (docs/class-server.md, "Security note"): anything they can type --
 URL values, widget values, ``--params`` files, CLI flags -- must end in either a valid result
 or a :class:`~pendabsorb.errors.ParameterError` naming what was wrong (exit code 2 and one line
 on stderr for the CLI), never a traceback, a hang or NaN output.  Hypothesis generates the

@@ -304,6 +304,28 @@ def test_heap_is_trimmed_off_the_event_loop_while_sessions_are_open():
     _run_gc_scenario(scenario, policy)
 
 
+def test_stop_hooks_run_once_each_newest_first_and_a_failing_one_stops_no_other(capsys):
+    """The app file runs per session, so it registers its clean-up (the helper pool's shutdown) again
+    and again: the server must call it once at stop, and one clean-up failing must not skip another."""
+    from pendabsorb.serving import processes
+
+    calls = []
+    first, second = (lambda: calls.append("pool")), (lambda: calls.append("other"))
+
+    def broken():
+        raise OSError("gone")
+
+    for _session in range(3):
+        processes.at_stop(first)
+    processes.at_stop(broken)
+    processes.at_stop(second)
+    processes.run_stop_hooks()
+    assert calls == ["other", "pool"]
+    assert "clean-up at stop failed: OSError: gone" in capsys.readouterr().err
+    processes.run_stop_hooks()  # nothing left to run
+    assert calls == ["other", "pool"]
+
+
 # ---- two worker processes: a class arriving together, a worker killed -------------------------
 def _arrive_together(url: str, n: int) -> list:
     """``n`` visitors load the page at the same moment; returns (status, page) of each."""
