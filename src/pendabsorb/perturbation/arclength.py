@@ -14,16 +14,21 @@ from .numeric import _charpoly4, det_small, mod_jac, mod_rhs, solve_small
 from .reconstruct import steady_amplitudes
 
 
-@njit(cache=True)
-def _interp(tm, tl, lo, h, lam, modc, la, dm, dl):
-    ng = tm.shape[0]
+@njit(cache=True, inline="always")
+def _cell(lo, h, lam, ng):
+    """Row i and weight w of ``lam`` in a table of ``ng`` rows from ``lo`` in steps ``h`` (clamped)."""
     u = (lam - lo) / h
     i = int(np.floor(u))
     if i < 0:
         i = 0
     if i > ng - 2:
         i = ng - 2
-    w = u - i
+    return i, u - i
+
+
+@njit(cache=True)
+def _interp(tm, tl, lo, h, lam, modc, la, dm, dl):
+    i, w = _cell(lo, h, lam, tm.shape[0])
     for k in range(tm.shape[1]):
         modc[k] = (1.0 - w) * tm[i, k] + w * tm[i + 1, k]
         dm[k] = (tm[i + 1, k] - tm[i, k]) / h
@@ -315,13 +320,7 @@ def branch_properties(xs_, ls_, n, tm, tl, ts, tw, lo, h, amp, mono, svar, smono
         for q in range(4):
             rh = rh and det_small(H, q + 1, W) > 1e-13
         stable_rh[p] = rh
-        u = (lam - lo) / h
-        i = int(np.floor(u))
-        if i < 0:
-            i = 0
-        if i > ng - 2:
-            i = ng - 2
-        wt = u - i
+        i, wt = _cell(lo, h, lam, ng)
         for k in range(nsr):
             serc[k] = (1.0 - wt) * ts[i, k] + wt * ts[i + 1, k]
         for q in range(4):

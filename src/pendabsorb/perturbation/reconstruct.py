@@ -74,6 +74,32 @@ def reconstruct(t, xB, lam, serc, var, mono, freq, w, out):
         out[3, i] = o3
 
 
+@njit(cache=True, inline="always")
+def _products(Tr, Ti, rows, off, nb, Or, Oi):
+    """``O[u, i] = prod_b T[b, off + rows[u, b], i]`` for every row u of ``rows`` (complex numbers
+    as (real, imaginary) arrays, multiplied as ((T0 T1)(T2 T3)))."""
+    for u in range(rows.shape[0]):
+        m0 = off + rows[u, 0]
+        m1 = off + rows[u, 1]
+        m2 = off + rows[u, 2]
+        m3 = off + rows[u, 3]
+        for i in range(nb):
+            ar = Tr[0, m0, i]
+            ai = Ti[0, m0, i]
+            br = Tr[1, m1, i]
+            bi = Ti[1, m1, i]
+            xr = ar * br - ai * bi
+            xi = ar * bi + ai * br
+            ar = Tr[2, m2, i]
+            ai = Ti[2, m2, i]
+            br = Tr[3, m3, i]
+            bi = Ti[3, m3, i]
+            yr = ar * br - ai * bi
+            yi = ar * bi + ai * br
+            Or[u, i] = xr * yr - xi * yi
+            Oi[u, i] = xr * yi + xi * yr
+
+
 @njit(cache=True)
 def reconstruct_tables(t, xB, lam, serc, var, umono, mi, ufreq, fi, w, out, polar):
     """Like :func:`reconstruct`, over tables of the distinct monomials and frequency vectors.
@@ -189,46 +215,8 @@ def reconstruct_tables(t, xB, lam, serc, var, umono, mi, ufreq, fi, w, out, pola
                         Ei[b, fmax + e, i] = ar * bi + ai * br
                     Er[b, fmax - e, i] = Er[b, fmax + e, i]
                     Ei[b, fmax - e, i] = -Ei[b, fmax + e, i]
-        for u in range(nm):
-            m0 = umono[u, 0]
-            m1 = umono[u, 1]
-            m2 = umono[u, 2]
-            m3 = umono[u, 3]
-            for i in range(nb):
-                ar = Pr[0, m0, i]
-                ai = Pi[0, m0, i]
-                br = Pr[1, m1, i]
-                bi = Pi[1, m1, i]
-                xr = ar * br - ai * bi
-                xi = ar * bi + ai * br
-                ar = Pr[2, m2, i]
-                ai = Pi[2, m2, i]
-                br = Pr[3, m3, i]
-                bi = Pi[3, m3, i]
-                yr = ar * br - ai * bi
-                yi = ar * bi + ai * br
-                Mr[u, i] = xr * yr - xi * yi
-                Mi[u, i] = xr * yi + xi * yr
-        for u in range(nf):
-            m0 = fmax + ufreq[u, 0]
-            m1 = fmax + ufreq[u, 1]
-            m2 = fmax + ufreq[u, 2]
-            m3 = fmax + ufreq[u, 3]
-            for i in range(nb):
-                ar = Er[0, m0, i]
-                ai = Ei[0, m0, i]
-                br = Er[1, m1, i]
-                bi = Ei[1, m1, i]
-                xr = ar * br - ai * bi
-                xi = ar * bi + ai * br
-                ar = Er[2, m2, i]
-                ai = Ei[2, m2, i]
-                br = Er[3, m3, i]
-                bi = Ei[3, m3, i]
-                yr = ar * br - ai * bi
-                yi = ar * bi + ai * br
-                Fr[u, i] = xr * yr - xi * yi
-                Fi[u, i] = xr * yi + xi * yr
+        _products(Pr, Pi, umono, 0, nb, Mr, Mi)
+        _products(Er, Ei, ufreq, fmax, nb, Fr, Fi)
         for v in range(4):
             for i in range(nb):
                 acc[v, i] = 0.0
