@@ -59,3 +59,47 @@ def test_off_switches(monkeypatch):
     monkeypatch.delenv(preload.SWITCH)
     preload.preload_stylesheets(doc)
     assert "pendabsorb_stylesheets" in doc.template_variables
+
+
+def _doc_with_request(uri):
+    from types import SimpleNamespace
+
+    from bokeh.document import Document
+
+    doc = Document()
+    ctx = SimpleNamespace(request=SimpleNamespace(uri=uri), session=None)
+    doc._session_context = lambda: ctx  # Document holds a weak reference to its context
+    return doc
+
+
+def test_location_holds_the_raw_query_without_panel_reading_it():
+    """Panel's reader int()s a long digit string (it raises beyond 4300 digits); the hook's Location
+    holds the query as sent, unread, and is the session's one Location."""
+    import panel as pn
+
+    from pendabsorb.ui.bokeh.location import session_location
+
+    query = "eps=" + "9" * 5000
+    doc = _doc_with_request("/app?" + query)
+    try:
+        loc = session_location(doc)
+        assert loc.search == "?" + query and loc.pathname == "/app"
+        assert session_location(doc) is loc and pn.state._locations[doc] is loc
+    finally:
+        pn.state._locations.pop(doc, None)
+
+
+def test_location_off_switch_gives_panels_own(monkeypatch):
+    import panel as pn
+    from panel.io.state import set_curdoc
+
+    from pendabsorb.ui.bokeh import location
+
+    monkeypatch.setenv(location.SWITCH, "0")
+    doc = _doc_with_request("/app?eps=0.1")
+    try:
+        loc = location.session_location(doc)
+        with set_curdoc(doc):
+            assert loc is pn.state.location
+    finally:
+        pn.state._locations.pop(doc, None)

@@ -386,8 +386,7 @@ class App(pn.viewable.Viewer):
         self.status.object = f"{len(res.full['t'])} samples, {note}"
         if res.status != "ok":
             self._show_error(f"numerical solution: {res.message}")
-        if self.params is not None:
-            self.info.show_validity(validity_words(res, self.params, self.state.model, self.state.resonance))
+        self.info.show_validity(validity_words(res, res.request.model))
         self.mechanism.set_length(len(res.full["t"]))
         self._update_frame(self.mechanism.player.value)
         if self.sync:

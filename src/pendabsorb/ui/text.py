@@ -34,6 +34,17 @@ def trace(msg: str) -> None:
               flush=True)
 
 
+def _held(attr: str, doc: str) -> property:
+    """A property of the ``Div``'s ``attr``, set under Panel's hold: a widget's event handler runs
+    without the document lock, and a plain Bokeh change there must go out the way Panel writes its
+    own (``pn.io.unlocked``)."""
+    def set_(self, value) -> None:
+        with pn.io.hold(self.div.document):
+            setattr(self.div, attr, value)
+
+    return property(lambda self: getattr(self.div, attr), set_, doc=doc)
+
+
 class Text(pn.viewable.Viewer):
     """HTML text in a plain Bokeh ``Div``; setting ``object`` sets the Div's text and nothing else.
 
@@ -41,31 +52,14 @@ class Text(pn.viewable.Viewer):
     recomputes the pane's properties and stylesheets before sending the text.
     """
 
+    visible = _held("visible", "whether the text is shown")
+    object = _held("text", "the HTML text")
+
     def __init__(self, css_class: str, styles=None, stylesheets=(), text: str = "", **layout):
         super().__init__()
         self.div = Div(text=text, css_classes=[css_class], styles=dict(styles or {}),
                        stylesheets=list(stylesheets), sizing_mode=layout.get("sizing_mode"))
         self._pane = pn.pane.Bokeh(self.div, **layout)
-
-    @property
-    def visible(self) -> bool:
-        return self.div.visible
-
-    @visible.setter
-    def visible(self, value: bool) -> None:
-        with pn.io.hold(self.div.document):
-            self.div.visible = value
-
-    @property
-    def object(self) -> str:
-        return self.div.text
-
-    @object.setter
-    def object(self, text: str) -> None:
-        # under Panel's hold: a widget's event handler runs without the document lock, and a
-        # plain Bokeh change there must go out the way Panel writes its own (pn.io.unlocked)
-        with pn.io.hold(self.div.document):
-            self.div.text = text
 
     def __panel__(self):
         return self._pane

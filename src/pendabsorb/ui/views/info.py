@@ -1,7 +1,7 @@
 """Words about the run: validity of the perturbation solution, the parameters and linear
 frequencies, the model's and preset's notes, the other entry form's values.
 
-The validity rules follow docs/physics.md (validity); this view only shows their words.
+The validity rules are the service's (docs/physics.md §6); this view only shows their words.
 """
 
 from __future__ import annotations
@@ -94,36 +94,19 @@ def info_html(p, model) -> str:
             + html_table(("resonance", "relation", "detuning σ"), detunings))
 
 
-def validity_words(res, p, model: str, resonance: str) -> list[str]:
-    """The warnings about run ``res`` of ``p`` (empty: the perturbation solution should be reliable)."""
-    import math
+def validity_words(res, model: str) -> list[str]:
+    """The warnings about run ``res`` (empty: the perturbation solution should be reliable).
 
-    import numpy as np
-
-    words = list(res.validity)
-    words += svc.hat_warnings(p)
+    The service's findings (the rules of docs/physics.md §6, one threshold each), then what the
+    page adds: a numerical solution that stopped early, a perturbation solution that is missing.
+    """
+    words = [str(f) for f in svc.page_findings(res)]
     if res.status != "ok":
         words.append(f"The numerical solution stopped early: {res.message}.")
-    phi = res.full["phi"]
-    amp = float(np.nanmax(np.abs(phi))) if np.any(np.isfinite(phi)) else float("nan")
-    if math.isfinite(amp) and amp / p.eps > 5:
-        words.append(f"The pendulum swings to {amp:.3g} rad, {amp / p.eps:.1f} times ε: the expansion assumes "
-                     "about ε, so expect the perturbation solution to drift.")
-    sig = svc.detunings(p, model)
-    for key in resonance.split(","):
-        if key in sig and abs(sig[key][0]) > 20:
-            words.append(f"The detuning of the '{key}' resonance is large (σ = {sig[key][0]:.3g}): the "
-                         "frequencies are far from that resonance for this ε; choose a closer frequency or "
-                         "another resonance set.")
     if res.mst is None:
         why = res.mst_message or ""
         words.append(LINEAR_NO_MST if model == "linear" else
                      "The perturbation solution is not available for these values: "
                      + (why.replace(" is not allowed: ", ": allowed is ") if " is not allowed: " in why
                         else "a numerical failure."))
-    else:
-        err = np.nanmax(np.abs(res.full["phi"] - res.mst.get("phi", np.nan)))
-        if math.isfinite(err) and math.isfinite(amp) and amp > 0 and err / amp > 0.2:
-            words.append(f"Numerical and perturbation solutions differ by {100 * err / amp:.0f}% of the "
-                         "amplitude in this window.")
     return words
