@@ -5,7 +5,7 @@ Known answers, none taken from the code under test:
 
 * the 1:1 absorber (``tests/data/oracle_1to1.csv``, up/down sweeps of the full equations with
   long settling, see its .json): the absorber-active states the sweep settles into (u ≈ 0.157 m)
-  must lie on a stable stretch of the drawn u curve within 3 % (the MST tolerance of docs/physics.md), and
+  must lie on a stable stretch of the drawn u curve within 3 % (docs/physics.md §8), and
   the up sweep leaves the symmetric state (absorber at rest, u ≈ 1 mm) between two grid values,
   where the symmetry-breaking branch point must be drawn;
 * the pivot pendulum at ε = 0.05, b̂ = 4 (its upper branch reaches φ ≈ 0.22 rad): the grey band
@@ -181,7 +181,7 @@ def test_full_equation_overlay_streams_every_branch_and_marks_the_bp():
     assert "branches" in fc.message.object and "branch point" in fc.message.object
     assert all(v for k, v in _legend(app).items() if k.startswith("full eqs"))
     # the absorber-active states of the sweep oracle are among the streamed stable points (1 %,
-    # the orbit tolerance of docs/physics.md; a streamed point within its spacing).  The first two lie next
+    # docs/physics.md §8; a streamed point within its spacing).  The first two lie next
     # to the BP, where a multiplier is 1 - 1e-5 and the sweep's transient barely decays
     # (oracle notes): left out, as tests/test_orbit_branches.py does
     x, u, st = (np.asarray(pts[k], float) for k in ("x", "u", "stable"))

@@ -68,7 +68,7 @@ def test_eps_changes_the_curves(app):
     before = np.array(app.time.run.data["phi"])
     app.state.eps = 0.05
     after = np.array(app.time.run.data["phi"])
-    # scaled entry: phi(0) = eps gamma0, so the initial angle halves with eps (physics.md s4)
+    # scaled entry: phi(0) = eps gamma0, so the initial angle halves with eps (docs/physics.md §4)
     assert after[0] == pytest.approx(0.5 * before[0])
     assert app.params.eps == 0.05
     assert np.all(np.isfinite(app.time.run.data["phi_m"]))

@@ -168,7 +168,7 @@ class LabState(param.Parameterized):
         """The :class:`Parameters` these controls describe (raises ``ParameterError``).
 
         In the *scaled* form the common values and ``eps`` are applied first and each hatted
-        value then sets its physical twin at that ``eps`` (physics.md section 4); in the
+        value then sets its physical twin at that ``eps`` (docs/physics.md §4); in the
         *physical* form the SI values are used as they are.
         """
         base = Parameters(**{k: getattr(self, k) for k in COMMON})
