@@ -7,6 +7,7 @@ fake futures standing in for the helper processes (so nothing here spawns an int
 from __future__ import annotations
 
 import pickle
+import threading
 from concurrent.futures import Future
 from concurrent.futures.process import BrokenProcessPool
 
@@ -137,8 +138,11 @@ def test_a_job_whose_helper_died_is_sent_once_more(monkeypatch):
 
 
 class _Odd(Exception):
+    """An exception that cannot cross a process boundary (it holds a lock)."""
+
     def __init__(self, a, b):
         super().__init__(f"{a} {b}")
+        self.lock = threading.Lock()
 
 
 def _raise_odd(_):
