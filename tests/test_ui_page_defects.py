@@ -297,3 +297,16 @@ def test_preset_texts_say_what_the_computation_shows():
     first, last = np.nanmean(env[n // 8: n // 4]), np.nanmean(env[3 * n // 4:])
     assert 0.8 < last / first < 1.25  # the envelope keeps its level, as the text says
     assert "no steady forced response" in app.resonance.curve_msg.object  # and there is no resonance curve
+
+
+def test_validity_recommends_the_ordering_when_a_hatted_value_is_far_from_order_one():
+    """ĉ2 = 20 (c2 = 0.05 held at ε = 0.05): the alert names the absorber damping once and
+    recommends ordering c2 at ε (the rule of docs/physics.md §6), not a second warning in other
+    words from a threshold of the page's own."""
+    app = App(t_end=20.0, points=201, eps=0.05, c2_hat=20.0)
+    try:
+        text = app.info.validity.object
+        assert app.info.validity.alert_type == "warning"
+        assert text.count("c2_hat = 20") == 1 and "Order c2 at eps" in text
+    finally:
+        app._shutdown()
