@@ -112,8 +112,6 @@ def test_arbitrary_sorted_output_times():
 
 def test_any_state_dimension_variational_system():
     """The core is n-generic: the 20-dim variational system (models.rhs ids >= 10) vs solve_ivp."""
-    if not hasattr(models, "VARIATIONAL"):
-        pytest.skip("models.rhs has no variational systems yet")
     params = Parameters.preset("primary", "exact")
     mid = models.VARIATIONAL + models.MODEL_ID["exact"]
     p = models.pack(params, "exact")

@@ -12,11 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pendabsorb import Parameters, integrate
+from pendabsorb import Parameters, integrate, perturbation
 from pendabsorb import service as svc
 from pendabsorb.model import equations as models
-
-perturbation = pytest.importorskip("pendabsorb.perturbation")
 
 MST_KEYS = ("phi", "dphi", "u", "du", "a1", "a2")
 
