@@ -62,6 +62,19 @@ def _bordered_det(Jz, t, A):
 
 
 @njit(cache=True)
+def _correct_at_fixed_lam(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2):
+    """Newton on the four x components of ``z`` with ``z[4]`` (lam) held; True when converged."""
+    for _ in range(30):
+        _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
+        dx = np.linalg.solve(Jz[:, :4].copy(), -R)
+        for q in range(4):
+            z[q] += dx[q]
+        if np.max(np.abs(dx)) < 1e-12:
+            return True
+    return False
+
+
+@njit(cache=True)
 def arclength(x0, lam0, lam_end, t0, lam_lo, lam_hi, tm, tl, lo, h, amp, mono, xs, ls, ds, ds_max, ds_min, max_steps,
               cos_turn, stops, stop_r, out_x, out_l, out_fold, out_tau):
     """Keller pseudo-arclength continuation of dB/dt = 0 in (x/xs, lam/ls); returns (points, status).
@@ -108,15 +121,7 @@ def arclength(x0, lam0, lam_end, t0, lam_lo, lam_hi, tm, tl, lo, h, amp, mono, x
             seeded = False
     if seeded:
         # corrector at fixed lam0
-        ok = False
-        for _ in range(30):
-            _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
-            dx = np.linalg.solve(Jz[:, :4].copy(), -R)
-            for q in range(4):
-                z[q] += dx[q]
-            if np.max(np.abs(dx)) < 1e-12:
-                ok = True
-                break
+        ok = _correct_at_fixed_lam(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
         if not ok:
             return 0, 3
     sgn = 1.0 if lam_end > lam0 else -1.0
@@ -218,13 +223,7 @@ def arclength(x0, lam0, lam_end, t0, lam_lo, lam_hi, tm, tl, lo, h, amp, mono, x
             for q in range(4):
                 z[q] = zk[q] + w * (zn[q] - zk[q])
             z[4] = Lt
-            for _ in range(30):
-                _resjac(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
-                dx = np.linalg.solve(Jz[:, :4].copy(), -R)
-                for q in range(4):
-                    z[q] += dx[q]
-                if np.max(np.abs(dx)) < 1e-12:
-                    break
+            _correct_at_fixed_lam(z, xs, ls, tm, tl, lo, h, amp, mono, R, Jz, modc, la, dm, dl, x, Jx, r2)
             for q in range(4):
                 out_x[n, q] = z[q] * xs
             out_l[n] = z[4] * ls

@@ -75,6 +75,12 @@ def reconstruct(t, xB, lam, serc, var, mono, freq, w, out):
 
 
 @njit(cache=True, inline="always")
+def _cmul(ar, ai, br, bi):
+    """(ar + i ai)(br + i bi) as a (real, imaginary) pair."""
+    return ar * br - ai * bi, ar * bi + ai * br
+
+
+@njit(cache=True, inline="always")
 def _products(Tr, Ti, rows, off, nb, Or, Oi):
     """``O[u, i] = prod_b T[b, off + rows[u, b], i]`` for every row u of ``rows`` (complex numbers
     as (real, imaginary) arrays, multiplied as ((T0 T1)(T2 T3)))."""
@@ -84,20 +90,9 @@ def _products(Tr, Ti, rows, off, nb, Or, Oi):
         m2 = off + rows[u, 2]
         m3 = off + rows[u, 3]
         for i in range(nb):
-            ar = Tr[0, m0, i]
-            ai = Ti[0, m0, i]
-            br = Tr[1, m1, i]
-            bi = Ti[1, m1, i]
-            xr = ar * br - ai * bi
-            xi = ar * bi + ai * br
-            ar = Tr[2, m2, i]
-            ai = Ti[2, m2, i]
-            br = Tr[3, m3, i]
-            bi = Ti[3, m3, i]
-            yr = ar * br - ai * bi
-            yi = ar * bi + ai * br
-            Or[u, i] = xr * yr - xi * yi
-            Oi[u, i] = xr * yi + xi * yr
+            xr, xi = _cmul(Tr[0, m0, i], Ti[0, m0, i], Tr[1, m1, i], Ti[1, m1, i])
+            yr, yi = _cmul(Tr[2, m2, i], Ti[2, m2, i], Tr[3, m3, i], Ti[3, m3, i])
+            Or[u, i], Oi[u, i] = _cmul(xr, xi, yr, yi)
 
 
 @njit(cache=True)
