@@ -30,15 +30,18 @@ from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from ..dynamics import choices
 from ..errors import ParameterError
 from ..model.parameters import MODELS, Parameters
 from . import limits, workers
 
-__all__ = ["CURVE_POINTS", "CurveRequest", "CurveResult", "CurveService", "JobResult", "LatexRequest", "LatexResult",
-           "curve_job", "katex_blocks", "latex_job", "routh_hurwitz_latex"]
+__all__ = ["CURVE_POINTS", "CURVE_VARY", "CurveRequest", "CurveResult", "CurveService", "JobResult", "LatexRequest",
+           "LatexResult", "curve_job", "katex_blocks", "latex_job", "routh_hurwitz_latex"]
 
 CURVE_POINTS = 120  # points per branch of the page's curve (a few milliseconds each)
-VARY = ("Omega1", "Omega", "F", "a", "b")  # the parameters a resonance curve may vary
+# the parameters the page's curves may vary: those of the orbit continuation except eps (a curve is
+# along a forcing parameter at a fixed expansion)
+CURVE_VARY = tuple(v for v in choices.VARY if v != "eps")
 
 
 @dataclass(frozen=True)
@@ -71,8 +74,8 @@ class CurveRequest:
     def __post_init__(self):
         if self.model not in MODELS:
             raise ParameterError("model", self.model, "one of " + ", ".join(MODELS))
-        if self.vary not in VARY:
-            raise ParameterError("vary", self.vary, "one of " + ", ".join(VARY))
+        if self.vary not in CURVE_VARY:
+            raise ParameterError("vary", self.vary, "one of " + ", ".join(CURVE_VARY))
 
     def not_applicable(self) -> str:
         """Why no curve exists for this request (``"linear"``, ``"unforced"``), or ``""``.
