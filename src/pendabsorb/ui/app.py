@@ -33,7 +33,6 @@ from bokeh.events import Tap
 from panel.io.state import set_curdoc
 
 from ..errors import ParameterError
-from ..service.workers import shutdown_helpers
 from .bokeh import patches as bokeh_patches
 from .bokeh.location import session_location
 from .bokeh.preload import preload_stylesheets
@@ -432,4 +431,4 @@ def _call(ref, method):
         getattr(app, method)()
 
 
-__all__ = ["App", "preload_stylesheets", "shutdown_helpers"]
+__all__ = ["App", "preload_stylesheets"]  # preload_stylesheets: its home is ui.bokeh.preload
