@@ -236,7 +236,8 @@ def test_ci_runs_the_readme_test_command_in_a_clean_environment(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     seen = dict(line.split("=", 1) for line in record.read_text().splitlines() if "=" in line)
     assert seen["hadolint"] == str(vbin / "hadolint")
-    assert seen["args"].endswith("-m pytest -q --durations=15 -k x")
+    # scripts/test.sh adds its own pytest options (workers) before what .ci/run passes through
+    assert "-m pytest " in seen["args"] and seen["args"].endswith(" -q --durations=15 -k x"), seen["args"]
     assert seen["CI"] == "true"
     assert "VIRTUAL_ENV" not in seen and "PYTHONPATH" not in seen
     assert seen["HOME"] != str(tmp_path) and seen["LANG"] == "C.UTF-8"
