@@ -10,10 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
-
-import serving  # noqa: E402
+from fixtures import serving
 
 
 def _wait_gone(pids, timeout=20.0):
@@ -68,7 +65,7 @@ def test_session_dropped_mid_computation_leaves_no_running_work(tmp_path):
     """The fixture app starts 60 s of cancellable work per session and cancels it in
     ``pn.state.on_session_destroyed``; the server must destroy the session soon after its
     websocket closes (idle cleanup), and the work must stop with it."""
-    import bkclient
+    from fixtures import bkclient
 
     jobfile = tmp_path / "jobs"
     with serving.Server("--unused-session-lifetime", "500", "--check-unused-sessions", "200",
@@ -197,7 +194,6 @@ def test_no_writable_numba_cache_anywhere_falls_back_to_a_private_one(tmp_path):
     one log line says so, and the server is ready."""
     import os
     import subprocess
-    import sys
 
     import pendabsorb
 

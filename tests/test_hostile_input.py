@@ -362,8 +362,7 @@ def test_browser_hostile_url_parameters_never_break_the_page():
     app = Path(__file__).resolve().parents[1] / "app" / "app.py"
     if not app.exists():
         pytest.skip("the dashboard (app/app.py) is not there")
-    sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
-    import serving
+    from fixtures import serving
 
     args = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
             "--disable-background-networking", "--disable-component-update", "--disable-sync"]

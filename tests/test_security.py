@@ -8,17 +8,13 @@ The audit reads ``requirements.lock`` and ``pyproject.toml`` against ``tests/dat
 import importlib.metadata
 import json
 import re
-import sys
 import tomllib
 from pathlib import Path
 
 import pytest
+from fixtures import serving
 from packaging.requirements import Requirement
 from packaging.version import Version
-
-sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
-
-import serving  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ADVISORIES = tomllib.loads((ROOT / "tests" / "data" / "advisories.toml").read_text())["advisory"]

@@ -14,13 +14,10 @@ import time
 from pathlib import Path
 
 import pytest
+from fixtures import serving
 
-sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
-
-import serving  # noqa: E402
-
-from pendabsorb.errors import ParameterError  # noqa: E402
-from pendabsorb.serving import ServeOptions, SessionGauge, options_from_env  # noqa: E402
+from pendabsorb.errors import ParameterError
+from pendabsorb.serving import ServeOptions, SessionGauge, options_from_env
 
 
 # ---- options and environment (no server) -----------------------------------------------------
@@ -171,8 +168,8 @@ def test_liveness_page_and_session_cap_with_idle_cleanup():
 
 
 def test_websocket_with_a_made_up_session_is_refused_and_a_real_one_works():
-    import bkclient
     from bokeh.util.token import generate_jwt_token, generate_session_id
+    from fixtures import bkclient
 
     with serving.Server() as s:
         sid = generate_session_id(secret_key=None, signed=False)
