@@ -90,3 +90,14 @@ def test_each_rule_once_and_the_engine_shows_its_words(primary):
     assert s.validity == [f.words for f in s.findings]
     # a caller adding the same rule again (the service's hatted check) shows it once
     assert V.words(list(s.findings) + V.hatted(p)) == s.validity
+
+
+def test_a_time_solution_beyond_the_measured_amplitude_range_is_flagged(primary):
+    # gamma0 = 3: the scaled amplitude starts near 3, inside every O(1) bound of 5 but beyond the
+    # measured a1 <= 2.5 of steady states -- one range for curves and time solutions now
+    p = primary.with_values(phi0=3.0 * primary.eps, dphi0=0.0)
+    s = P.solve(p, model="centered", resonance="primary", t_end=10.0, points=201)
+    a1 = float(np.max(s.a1))
+    assert 2.5 < a1 < 5.0 and primary.eps * a1 < V.ANGLE_MAX
+    assert [(f.rule, f.parameter) for f in s.findings] == [("amplitude", "a1")]
+    assert s.status == "warning" and "a1 \u2272 2.5" in s.validity[0]
