@@ -233,4 +233,3 @@ def install_session_gate(opts: ServeOptions, gauge: SessionGauge, memory: Memory
         return True if gauge.reserve(opts.max_sessions) else FULL_PATH
 
     pn.config.authorize_callback = authorize
-

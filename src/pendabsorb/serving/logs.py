@@ -153,4 +153,3 @@ def install_message_guard() -> None:
             return True
 
     logging.getLogger("bokeh.server.views.ws").addFilter(UnparsedMessage())
-

@@ -242,12 +242,10 @@ def _flag(name: str) -> str:
             "session_token_expiration_s": "--session-token-expiration"}.get(name, "--" + name.replace("_", "-"))
 
 
-
 def find_app(explicit: str | None = None) -> str:
     """Path of the app file to serve: ``explicit`` (``--app`` / ``PENDABSORB_APP``), else the
     dashboard's entry point, the module :mod:`pendabsorb.serving.app` of the installed package."""
     return explicit or str(ENTRY_POINT)
-
 
 
 def describe(opts: ServeOptions) -> dict:
@@ -256,5 +254,3 @@ def describe(opts: ServeOptions) -> dict:
     d["allow_websocket_origin"] = list(opts.allow_websocket_origin)
     d["frame_ancestors"] = list(opts.frame_ancestors)
     return d
-
-

@@ -154,7 +154,6 @@ def serve(opts: ServeOptions) -> int:
     return 0
 
 
-
 def _get_server(get_server, opts: ServeOptions, app_path: str, secret: str, gauge: SessionGauge):
     probe = ReadinessProbe()
     auth = auth_kwargs(opts)
