@@ -27,10 +27,9 @@ from ...dynamics.sweeps import SweepOptions, sweep
 from ...errors import ParameterError, PendabsorbError
 from ...model.parameters import MODELS, Parameters
 from .. import limits
-from ..curves import JobResult
+from ..curves import CURVE_VARY, JobResult  # the page's curves vary the same parameters
 
 METHODS = ("orbits", "sweep")
-CURVE_VARY = ("Omega1", "Omega", "F", "a", "b")
 POINTS = (10, 400)  # the range of ``points`` a request takes (the page's box and address share it)
 # default ``points`` per method, each measured to finish well inside the default compute budget
 # (30 s) on a 2-core machine shared with other sessions: 24 values per direction took 3-10 s per
