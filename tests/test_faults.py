@@ -83,9 +83,6 @@ def test_session_dropped_mid_computation_leaves_no_running_work(tmp_path):
         assert jobfile.read_text() == "0", s.output()
 
 
-DASHBOARD = Path(__file__).resolve().parents[1] / "app" / "app.py"
-
-
 def _helpers(root: int) -> list[int]:
     """Processes below ``root`` that do work: multiprocessing's per-process resource tracker is
     an idle singleton that lives as long as its worker, so it is not counted."""
@@ -100,8 +97,6 @@ def _helpers(root: int) -> list[int]:
     return out
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(not DASHBOARD.exists(), reason="the dashboard (app/app.py) is not there")
 def _cpu_ticks(pids) -> int:
     """utime + stime (clock ticks) summed over ``pids`` still alive."""
     total = 0
@@ -114,16 +109,18 @@ def _cpu_ticks(pids) -> int:
     return total
 
 
+@pytest.mark.slow
 def test_dashboard_sessions_leave_no_work_or_process_behind():
     """The dashboard runs long work in a per-session thread and a pool of helper processes shared
     by the server's sessions.  (1) A student closes the tab mid-run: once the session is destroyed
     (idle cleanup) nothing works for it any more -- the helpers fall idle (no CPU over 2 s).
     (2) The server is stopped with a session open: every process below it is gone, helpers and
-    multiprocessing resource trackers included."""
+    multiprocessing resource trackers included.  The server serves its default app, the package's
+    entry point (pendabsorb.serving.app), which hands the helper pool's shutdown to the stop."""
     # a raw websocket joins the session as a browser does, without deserializing the page's own
     # Bokeh models on this side (the dashboard defines some; only the server needs them)
     with serving.Server("--num-procs", "2", "--unused-session-lifetime", "500", "--check-unused-sessions", "200",
-                        app=DASHBOARD) as s:
+                        app=None) as s:
         workers = s.workers()
         page = serving.get(s.url + "?t_end=1000&points=20000", timeout=120)[2]
         sess = serving.RawSocket(s.url, serving.session_token(page), timeout=120)
