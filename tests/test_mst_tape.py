@@ -57,3 +57,20 @@ def test_a_statement_it_cannot_translate_falls_back_to_the_module():
     mod = types.ModuleType("not_generated")
     mod.SOURCE = "def evaluate(inp, tol):\n    M, m = inp[0], inp[1]\n    x = foo(M)\n    return x\n"
     assert tape.tape_of(mod) is None
+
+
+def test_a_damaged_cached_tape_is_translated_again(tmp_path, monkeypatch):
+    import types
+
+    monkeypatch.setenv("PENDABSORB_CACHE", str(tmp_path))
+    case = get_case("centered", "primary", None, 3)
+    src = tape._source(case.module)
+    mod = types.ModuleType("centered__primary_copy")
+    exec(compile(src, "<copy>", "exec"), mod.__dict__)
+    mod.SOURCE = src
+    first = tape.tape_of(mod)
+    (cached,) = tmp_path.glob("tape__centered__primary_copy__*.npz")
+    cached.write_bytes(b"not a zip file")
+    tape.tape_of.cache_clear()
+    again = tape.tape_of(mod)
+    np.testing.assert_array_equal(again["ops"], first["ops"])

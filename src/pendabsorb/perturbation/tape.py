@@ -186,7 +186,7 @@ def tape_of(module):
         with np.load(path) as z:
             tp = {k: z[k] for k in _ARRAYS}
             tp["regs"], tp["tol"] = int(z["regs"]), int(z["tol"])
-    except (OSError, KeyError, ValueError):
+    except Exception:  # missing, or unreadable (a torn write, a zip error): translate again
         tp = _build(src, module)
         if tp is None:
             return None
