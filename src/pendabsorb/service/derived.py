@@ -71,7 +71,7 @@ def page_findings(result, window: slice | None = None) -> list:
     V = _rules()
     req = result.request
     p, model = req.params, req.model
-    out = list(result.findings) + V.hatted(p)
+    out = list(result.findings) + V.hatted(p, dict(req.ordering) or None, req.order)  # the run's case
     if model != "linear" and req.resonance != "none":
         out += V.detunings(p, model, req.resonance)
     sl = window if window is not None else slice(None)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
+from . import mst_case
 
 MST_KEYS = ("phi", "dphi", "u", "du", "a1", "a2")
 
@@ -36,7 +37,11 @@ class MSTStream:
         self.all, self.message, self.validity, self.findings = None, "", [], []
         self._mod = None
         try:
-            self._mod = perturbation.modulate(req.params, model=req.model, resonance=req.resonance, t=t)
+            refused = mst_case.refusal(req.model, req.resonance, req.order, req.ordering)
+            if refused is not None:  # never a derivation of minutes inside a page's run
+                raise refused
+            self._mod = perturbation.modulate(req.params, model=req.model, resonance=req.resonance, t=t,
+                                              ordering=dict(req.ordering) or None, order=req.order)
         except ParameterError as exc:
             self.message = f"perturbation: {exc}"
             return

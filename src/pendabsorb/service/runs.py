@@ -40,7 +40,7 @@ from .. import integrate
 from ..errors import ParameterError
 from ..model import equations as models
 from ..model.parameters import Parameters, _check_model
-from . import limits
+from . import limits, mst_case
 from .locked import locked_response
 from .mst import MSTStream
 
@@ -63,6 +63,11 @@ class RunRequest:
         Integrator tolerances.
     locked : bool
         Also compute the locked-absorber response.
+    order : int
+        Order of the multiple-scales expansion: 3, 4 or 5.
+    ordering : tuple
+        Non-default eps exponents of the small parameters as ``(name, exponent)`` pairs, e.g.
+        ``(("c2", 1),)`` (a mapping is accepted and stored so); ``()`` is docs/physics.md §4's.
     """
 
     params: Parameters
@@ -73,9 +78,14 @@ class RunRequest:
     rtol: float = 1e-9
     atol: float = 1e-11
     locked: bool = False
+    order: int = 3
+    ordering: tuple = ()
 
     def __post_init__(self):
         _check_model(self.model)
+        order, ordering = mst_case.normalize(self.order, self.ordering)  # hashable, one spelling per case
+        object.__setattr__(self, "order", order)
+        object.__setattr__(self, "ordering", ordering)
         # the operator's caps of a shared server (PENDABSORB_MAX_T_END, ...) come first, so a value
         # beyond both is refused with the bound in force on this server, not the hard one
         caps = limits.current()
