@@ -157,16 +157,13 @@ def _message(status: int, t_reached: float, t_end: float, n_acc: int, n_rej: int
     counts = f"{n_acc} steps accepted, {n_rej} rejected, {n_rhs} RHS evaluations"
     if status == ST_SUCCESS:
         return f"integrated to t = {t_end:g} s ({counts})"
-    if status == ST_NONFINITE:
-        return (f"diverged near t = {t_reached:.6g} s: the state became non-finite (inf/NaN); "
-                f"the motion blew up ({counts})")
-    if status == ST_PHI_BOUND:
-        return (f"diverged at t = {t_reached:.6g} s: |phi| exceeded {phi_max:g} rad, the pendulum "
-                f"is whirling without bound ({counts})")
-    if status == ST_STATE_BOUND:
-        return (f"diverged at t = {t_reached:.6g} s: a state component exceeded {Y_MAX:g} (the absorber "
-                f"left its spring's well or the motion blew up) ({counts})")
-    if status == ST_COLLAPSE:
-        return (f"step-size collapse at t = {t_reached:.6g} s: the step fell below 10 ulp of t, "
-                f"the equations are singular or far too stiff here ({counts})")
-    return f"stopped at t = {t_reached:.6g} s after max_steps = {max_steps} step attempts ({counts})"
+    at = f"t = {t_reached:.6g} s"
+    why = {
+        ST_NONFINITE: f"diverged near {at}: the state became non-finite (inf/NaN); the motion blew up",
+        ST_PHI_BOUND: f"diverged at {at}: |phi| exceeded {phi_max:g} rad, the pendulum is whirling without bound",
+        ST_STATE_BOUND: (f"diverged at {at}: a state component exceeded {Y_MAX:g} (the absorber left its "
+                         "spring's well or the motion blew up)"),
+        ST_COLLAPSE: (f"step-size collapse at {at}: the step fell below 10 ulp of t, the equations are singular "
+                      "or far too stiff here"),
+    }.get(status, f"stopped at {at} after max_steps = {max_steps} step attempts")
+    return f"{why} ({counts})"

@@ -12,8 +12,25 @@ import math
 import numpy as np
 from numba import njit
 
+from ..integrate import guard_numba_cache
 from ..model import equations as models
 from ..model.parameters import Parameters, _check_model
+
+
+@njit(cache=True, inline="always")
+def _frozen_rhs(mid, t, y, p, out):
+    """The model's right-hand side with the absorber's rates ``du/dt``, ``d(du)/dt`` set to 0."""
+    models.rhs(mid, t, y, p, out)
+    out[2] = 0.0
+    out[3] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _shifted(y, c, k, tmp):
+    """``tmp = y + c k`` (an RK4 stage's argument)."""
+    for j in range(y.shape[0]):
+        tmp[j] = y[j] + c * k[j]
+    return tmp
 
 
 @njit(cache=True)
@@ -38,24 +55,10 @@ def _rk4_grid(mid, p, y0, t, substeps, out):
         h = (t[i] - t[i - 1]) / substeps
         tt = t[i - 1]
         for _ in range(substeps):
-            models.rhs(mid, tt, y, p, k1)
-            k1[2] = 0.0
-            k1[3] = 0.0
-            for j in range(4):
-                tmp[j] = y[j] + 0.5 * h * k1[j]
-            models.rhs(mid, tt + 0.5 * h, tmp, p, k2)
-            k2[2] = 0.0
-            k2[3] = 0.0
-            for j in range(4):
-                tmp[j] = y[j] + 0.5 * h * k2[j]
-            models.rhs(mid, tt + 0.5 * h, tmp, p, k3)
-            k3[2] = 0.0
-            k3[3] = 0.0
-            for j in range(4):
-                tmp[j] = y[j] + h * k3[j]
-            models.rhs(mid, tt + h, tmp, p, k4)
-            k4[2] = 0.0
-            k4[3] = 0.0
+            _frozen_rhs(mid, tt, y, p, k1)
+            _frozen_rhs(mid, tt + 0.5 * h, _shifted(y, 0.5 * h, k1, tmp), p, k2)
+            _frozen_rhs(mid, tt + 0.5 * h, _shifted(y, 0.5 * h, k2, tmp), p, k3)
+            _frozen_rhs(mid, tt + h, _shifted(y, h, k3, tmp), p, k4)
             for j in range(4):
                 y[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
             tt += h
@@ -63,6 +66,10 @@ def _rk4_grid(mid, p, y0, t, substeps, out):
         if not (abs(y[0]) <= 20.0) or not (abs(y[2]) <= 1e6):
             return i + 1
     return n
+
+
+# the kernel inlines models.rhs: recompile it when models.py changes (see guard_numba_cache)
+guard_numba_cache([_rk4_grid], [models.__file__], "service-locked.models-stamp")
 
 
 def _substeps(params: Parameters, model: str, dt: float, per_period: int = 200) -> int:
