@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from ..dynamics import choices
 from ..errors import ParameterError
 from ..model.parameters import MODELS, Parameters
-from . import limits, workers
+from . import limits, mst_case, workers
 
 __all__ = ["CURVE_POINTS", "CURVE_VARY", "CurveRequest", "CurveResult", "CurveService", "JobResult", "LatexRequest",
            "LatexResult", "curve_job", "katex_blocks", "latex_job", "routh_hurwitz_latex"]
@@ -61,6 +61,8 @@ class CurveRequest:
         Its range (rad/s, N m or m).
     points : int
         Points per branch.
+    order, ordering
+        The multiple-scales case, as for :class:`pendabsorb.service.RunRequest`.
     """
 
     params: Parameters
@@ -70,8 +72,11 @@ class CurveRequest:
     start: float
     stop: float
     points: int = CURVE_POINTS
+    order: int = 3
+    ordering: tuple = ()
 
     def __post_init__(self):
+        _case_fields(self)
         if self.model not in MODELS:
             raise ParameterError("model", self.model, "one of " + ", ".join(MODELS))
         if self.vary not in CURVE_VARY:
@@ -97,6 +102,26 @@ class LatexRequest:
 
     model: str
     resonance: str
+    order: int = 3
+    ordering: tuple = ()
+
+    def __post_init__(self):
+        _case_fields(self)
+
+
+def _case_fields(req) -> None:
+    """Check and store ``req.order``/``req.ordering`` in their one hashable spelling (mst_case)."""
+    order, ordering = mst_case.normalize(req.order, req.ordering)
+    object.__setattr__(req, "order", order)
+    object.__setattr__(req, "ordering", ordering)
+
+
+def _mst_options(req) -> dict:
+    """The engine's keywords of ``req``'s case; raises the refusal of a case not precomputed."""
+    refused = mst_case.refusal(req.model, req.resonance, req.order, req.ordering)
+    if refused is not None:  # never a derivation of minutes in a page's helper
+        raise refused
+    return {"ordering": dict(req.ordering) or None, "order": req.order}
 
 
 @dataclass
@@ -168,7 +193,7 @@ def curve_job(request: CurveRequest) -> CurveResult:
     try:
         curve = perturbation.resonance_curve(request.params, model=request.model, resonance=request.resonance,
                                              vary=request.vary, start=request.start, stop=request.stop,
-                                             points=request.points)
+                                             points=request.points, **_mst_options(request))
     except Exception as exc:  # every failure is the result's, in words; the page must not go down
         status, message = _failure(exc)
         return CurveResult(request, status, message, exc, {"compute_seconds": time.perf_counter() - t0})
@@ -204,7 +229,8 @@ def latex_job(request: LatexRequest) -> LatexResult:
 
     t0 = time.perf_counter()
     try:
-        blocks = katex_blocks(perturbation.modulation_equations(request.model, request.resonance).latex())
+        blocks = katex_blocks(perturbation.modulation_equations(request.model, request.resonance,
+                                                                **_mst_options(request)).latex())
     except Exception as exc:  # shown in words, never a failed page
         status, message = _failure(exc)
         return LatexResult(request, "failed", message, exc, {"compute_seconds": time.perf_counter() - t0})
