@@ -33,6 +33,7 @@ from bokeh.events import Tap
 from panel.io.state import set_curdoc
 
 from ..errors import ParameterError
+from ..service import mst_case
 from .bokeh import patches as bokeh_patches
 from .bokeh.location import session_location
 from .bokeh.preload import preload_stylesheets
@@ -46,8 +47,9 @@ from .ticks import Once
 from .views import Controls, Downloads, Equations, Info, Mechanism, PhasePortraits, ResonanceView, TimeHistories
 from .views.info import validity_words
 
-URL_KEYS = ("preset", "entry", "model", "resonance", "locked", "vary") + NUMERIC + RUN  # what the address holds
-_RECOMPUTE_KEYS = NUMERIC + RUN + ("entry", "model", "resonance", "locked")
+MST_CASE = ("order", "c1_order", "c2_order")  # the multiple-scales case of the "Advanced" card
+URL_KEYS = ("preset", "entry", "model", "resonance", "locked", "vary") + NUMERIC + RUN + MST_CASE  # the address's
+_RECOMPUTE_KEYS = NUMERIC + RUN + ("entry", "model", "resonance", "locked") + MST_CASE
 # the hidden entry form, the collapsed cards and the views below the first screen are empty
 # columns until first shown: by design, not the mistake Bokeh's W-1002 warns of (once per session)
 silence(EMPTY_LAYOUT, True)
@@ -414,6 +416,11 @@ class App(pn.viewable.Viewer):
         self.time.show_locked(req.locked)
         self.mechanism.show_geometry(req.params)
         self.info.show_parameters(req.params, req.model, st.entry)
+        try:
+            why = mst_case.not_precomputed(req.model, req.resonance, req.order, req.ordering)
+        except ParameterError as exc:  # the linear model: no multiple-scales solution at all
+            why = in_words(exc)
+        self.controls.show_case(why)
         self.store.sync_inactive_form(req.params)
 
     def _update_frame(self, i):

@@ -59,7 +59,7 @@ class MstCurves:
             amp = float(np.nanmax(np.abs(tail))) if np.any(np.isfinite(tail)) else float("nan")
             view.set_operating(getattr(p, vary), amp)
         try:
-            req = CurveRequest(p, st.model, st.resonance, vary, start, stop)
+            req = CurveRequest(p, st.model, st.resonance, vary, start, stop, order=st.order, ordering=st.ordering())
         except ParameterError as exc:
             view.clear(f"<b>Resonance curve not available:</b> {html.escape(in_words(exc))}")
             return
@@ -94,17 +94,23 @@ class MstCurves:
 
     def update_latex(self):
         """Ask for the modulation equations of the page's model and resonance set."""
-        model, resonance = self.store.state.model, self.store.state.resonance
-        if model == "linear":
+        st = self.store.state
+        if st.model == "linear":
             self.equations.show_linear()
             return
-        now = self.service.latex(LatexRequest(model, resonance), lambda out: self.runner.post(self.apply_latex, out))
+        try:
+            req = LatexRequest(st.model, st.resonance, st.order, st.ordering())
+        except ParameterError as exc:
+            self.equations.show(exc)
+            return
+        now = self.service.latex(req, lambda out: self.runner.post(self.apply_latex, out))
         if now is not None:
             self.apply_latex(now)
 
     def apply_latex(self, out):
         st = self.store.state
-        if (out.request.model, out.request.resonance) != (st.model, st.resonance):
+        req = out.request
+        if (req.model, req.resonance, req.order, req.ordering) != (st.model, st.resonance, st.order, st.ordering()):
             return
         self.equations.show(out.blocks if out.status == "ok" else out.error or RuntimeError(out.message))
 

@@ -30,6 +30,9 @@ PHYSICAL = ("C1", "C2", "F", "a", "b", "phi0", "dphi0", "u0", "du0")
 NUMERIC = COMMON + SCALED + PHYSICAL
 RUN = ("t_end", "points")
 VARY = ("Omega1", "Omega", "F", "a", "b")
+ORDERS = (3, 4, 5)  # orders of the multiple-scales expansion the engine offers (docs/engine.md)
+DAMPING = ("c1", "c2")  # the small parameters whose ordering the page offers (ε² or ε)
+EXPONENTS = {"ε² (default)": 2, "ε": 1}  # the damping's eps exponent, as the buttons name it
 
 # widget labels (Unicode: they render without a math library) and units
 LABELS = {
@@ -158,6 +161,15 @@ class LabState(param.Parameterized):
     u0 = _num(_DEF.u0, "u0", 0.005)
     du0 = _num(_DEF.du0, "du0", 0.005)
 
+    # the multiple-scales case (docs/physics.md §4): the expansion's order and the eps exponent of
+    # each damping (2: the default c_j = eps^2 c_j_hat; 1: c_j = eps c_j_hat)
+    order = param.Selector(default=3, objects=list(ORDERS), label="order of the expansion", doc=(
+        "order N of the multiple-scales solution: corrections to O(eps^(N-1))"))
+    c1_order = param.Selector(default=2, objects=EXPONENTS, label="ordering of c1", doc=(
+        "eps exponent of the pendulum damping: c1 = eps^2 c1_hat (default) or eps c1_hat"))
+    c2_order = param.Selector(default=2, objects=EXPONENTS, label="ordering of c2", doc=(
+        "eps exponent of the absorber damping: c2 = eps^2 c2_hat (default) or eps c2_hat"))
+
     t_end = param.Number(default=200.0, softbounds=LIMITS["t_end"], step=10.0, label=label("t_end"),
                          doc="end of the time window (s); runs start at t = 0")
     points = param.Integer(default=5000, softbounds=LIMITS["points"], step=100, label=label("points"),
@@ -179,7 +191,12 @@ class LabState(param.Parameterized):
     def request(self) -> RunRequest:
         """The run these controls ask for (raises ``ParameterError``)."""
         return RunRequest(self.to_parameters(), model=self.model, resonance=self.resonance, t_end=float(self.t_end),
-                          points=int(self.points), locked=bool(self.locked))
+                          points=int(self.points), locked=bool(self.locked), order=int(self.order),
+                          ordering=self.ordering())
+
+    def ordering(self) -> tuple:
+        """The non-default eps exponents of the damping, as the service's ``(name, exponent)`` pairs."""
+        return tuple((k, int(getattr(self, f"{k}_order"))) for k in DAMPING if getattr(self, f"{k}_order") != 2)
 
     @staticmethod
     def values_from(p: Parameters) -> dict:
@@ -207,7 +224,9 @@ FULL_NUMBERS = {"full_points": ("points", (10, 400)), "periods": ("periods", (1,
                 "skip": ("skip", (0, 2000))}
 CHOICE_KEYS = ("preset", "model", "resonance", "entry", "vary")
 URL_ORDER = (("preset", "model", "resonance", "entry", "locked", "vary") + COMMON + SCALED + PHYSICAL + RUN
-             + ("full_method",) + tuple(FULL_NUMBERS))
+             + ("order", "ordering", "full_method") + tuple(FULL_NUMBERS))
+# "ordering" in the address: the damping ordered at eps, as the CLI's --ordering spells it ("c2=1", "c1=1,c2=1")
+ORDERING_TEXT = "c1=1, c2=1 or c1=1,c2=1 (the damping ordered at ε; left out: both at ε²)"
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d{1,3})?", re.ASCII)  # ASCII digits only: no ∞, no full-width
 _WHOLE = re.compile(r"[+-]?\d{1,9}", re.ASCII)
 
@@ -224,6 +243,10 @@ def allowed_text(name: str) -> str:
         return "true or false"
     if name == "full_method":
         return "one of " + ", ".join(FULL_METHODS)
+    if name == "order":
+        return "3, 4 or 5"
+    if name == "ordering":
+        return ORDERING_TEXT
     if name in FULL_NUMBERS:
         lo, hi = FULL_NUMBERS[name][1]
         return f"a whole number from {lo} to {hi}"
@@ -242,6 +265,11 @@ def url_query(st: LabState, full: dict | None = None) -> str:
     active = SCALED if st.entry == "scaled" else PHYSICAL
     for k in URL_ORDER:
         if k in SCALED + PHYSICAL and k not in active:
+            continue
+        if k in ("order", "ordering"):  # only when not the default (3, both damping at eps^2)
+            v = st.order if k == "order" else ",".join(f"{n}={e}" for n, e in st.ordering())
+            if v not in (3, ""):
+                out.append((k, str(v)))
             continue
         if k == "full_method" or k in FULL_NUMBERS:
             if full and k in full:
@@ -314,6 +342,10 @@ def _read_value(k: str, v: str):
         return (v.lower() in ("true", "false")), v.lower() == "true"
     if k == "full_method":
         return (v in FULL_METHODS), v
+    if k == "order":
+        return (v in ("3", "4", "5")), (int(v) if v in ("3", "4", "5") else None)
+    if k == "ordering":
+        return _read_ordering(v)
     if k in FULL_NUMBERS or k == "points":
         lo, hi = FULL_NUMBERS[k][1] if k in FULL_NUMBERS else page_range(k)
         if not _WHOLE.fullmatch(v):
@@ -325,3 +357,14 @@ def _read_value(k: str, v: str):
     x = float(v)
     lo, hi = page_range(k)
     return (math.isfinite(x) and lo <= x <= hi), x
+
+
+def _read_ordering(v: str):
+    """``"c2=1"``, ``"c1=1,c2=1"`` -> ``{"c1_order": 1, "c2_order": 1}`` (each damping named once, at ε or ε²)."""
+    out = {}
+    for item in v.split(","):
+        name, sep, exp = item.strip().partition("=")
+        if not sep or name not in DAMPING or exp.strip() not in ("1", "2") or f"{name}_order" in out:
+            return False, None
+        out[f"{name}_order"] = int(exp)
+    return True, out

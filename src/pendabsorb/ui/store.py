@@ -207,6 +207,9 @@ class DataStore(pn.viewable.Viewer):
         for k in ("resonance", "entry", "locked", "vary") + COMMON + SCALED + PHYSICAL + RUN:
             if k in values:
                 upd[k] = values[k]
+        if "order" in values:
+            upd["order"] = values["order"]
+        upd.update(values.get("ordering", {}))  # c1_order, c2_order
         self.url_full = {k: values[k] for k in ("full_method",) + tuple(FULL_NUMBERS) if k in values}
         st.param.update(**upd)
         try:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import html
 import math
 from functools import partial
 
@@ -12,9 +13,13 @@ from ...errors import ParameterError
 from ...model.presets import PRESETS
 from .. import widgets as undebounced
 from ..state import PHYSICAL, SCALED, doc, label, page_range, short
-from ..text import Text, trace
+from ..text import Text, set_text, trace
 
 MECHANISM = ("M", "m", "ell", "ell0", "k1", "k2")
+CASE_HELP = ("The multiple-scales solution's order N (corrections to O(ε^(N−1))) and the power of ε each damping "
+             "is scaled by: ε² is docs/physics.md §4's default; ε suits a damping far from O(1), e.g. ĉ₂ = 20 at "
+             "ε². Every combination can be chosen; one that is not precomputed is refused, not derived (that takes "
+             "seconds to minutes): the page then shows no perturbation solution and says why.")
 N_EFFECTS = 5  # SCALED / PHYSICAL: damping, forcing and ellipse first, then the initial state
 
 
@@ -56,6 +61,11 @@ class Controls(pn.viewable.Viewer):
                                                                variant="outline", css_classes=["ctl-entry"])
         self.w_locked = undebounced.Checkbox.from_param(st.param.locked, css_classes=["ctl-locked"])
         self.w_vary = undebounced.Select.from_param(st.param.vary, css_classes=["ctl-vary"])
+        # the multiple-scales case (docs/physics.md §4): order and ordering of the damping
+        self.w_order = undebounced.RadioButtonGroup.from_param(st.param.order, css_classes=["ctl-order"])
+        self.w_c1_order = undebounced.RadioButtonGroup.from_param(st.param.c1_order, css_classes=["ctl-c1-order"])
+        self.w_c2_order = undebounced.RadioButtonGroup.from_param(st.param.c2_order, css_classes=["ctl-c2-order"])
+        self.case_note = Text("case-note", styles={"font-size": "12px"}, margin=(5, 10))
         self._layout = self._build(downloads, preset_note, model_note, other_form)
 
     def __panel__(self):
@@ -100,6 +110,13 @@ class Controls(pn.viewable.Viewer):
                 if v > widget.end:
                     widget.end = v
             widget.value = v
+
+    def show_case(self, why: str) -> None:
+        """The Advanced card's note: ``why`` the chosen case is refused, or that it is precomputed."""
+        st = self._store.state
+        text = html.escape(why) if why else (
+            f"order {st.order}" + "".join(f", {k} at ε" for k, _e in st.ordering()) + ": precomputed, used at once.")
+        set_text(self.case_note, ("<b>Not used:</b> " if why else "") + text)
 
     def _on_preset_widget(self, event):
         if self._store.guard:
@@ -152,6 +169,12 @@ class Controls(pn.viewable.Viewer):
             card("4. Forcing frequencies", w["Omega1"], w["Omega"]),
             mechanism,
             card("6. Time window", w["t_end"], w["points"], self.w_locked),
+            card("Advanced: order and ordering", Text("case-help", styles={"font-size": "12px"}, margin=(5, 10),
+                                                      text=CASE_HELP),
+                 Text("case-label", margin=(0, 10), text="order of the expansion"), self.w_order,
+                 Text("case-label", margin=(0, 10), text="ordering of damping c₁"), self.w_c1_order,
+                 Text("case-label", margin=(0, 10), text="ordering of damping c₂"), self.w_c2_order,
+                 self.case_note, collapsed=True, css_classes=["card-advanced"]),
             card("Share and export", Text("share-note", styles={"font-size": "12px"}, margin=(5, 10),
                                           text="The page address holds the full state: copy it to share."),
                  downloads.dl_csv, downloads.dl_json, downloads.dl_png),
