@@ -37,6 +37,7 @@ from ..service import mst_case
 from .bokeh import patches as bokeh_patches
 from .bokeh.location import session_location
 from .bokeh.preload import preload_stylesheets
+from .convergence import Convergence
 from .curves import MstCurves
 from .fullcurves import FullCurves
 from .runner import Runner, next_chunk
@@ -152,6 +153,7 @@ class App(pn.viewable.Viewer):
         self.phase = PhasePortraits(self.time.run, like)
         self.resonance = ResonanceView(self.controls.w_vary, like)
         self.mst = MstCurves(self.store, self.runner, self.resonance, self.equations, lambda: self.full)
+        self.convergence = Convergence(self.store, self.runner)  # "watch it converge", on request
 
     def _build_layout(self):
         header = pn.Row(
@@ -204,7 +206,7 @@ class App(pn.viewable.Viewer):
         fig_curve.on_event(Tap, self._on_tap)
         self._below_views = [self.phase, pn.Row(self.mechanism, self.resonance.panel(self._full.overlay_panel),
                                                 sizing_mode="stretch_width"),
-                             self._full.section_panel, self.info.panel(self.equations)]
+                             self._full.section_panel, self.info.panel(self.equations), self.convergence.view]
         return self._below_views
 
     # ------------------------------------------------------------------------------------
@@ -345,6 +347,7 @@ class App(pn.viewable.Viewer):
         """Stop the session's worker thread and drop its queued helper work (session closed)."""
         self.runner.shutdown()
         self.mst.cancel()
+        self.convergence.cancel()
         if self._full is not None:
             self._full.shutdown()
 
