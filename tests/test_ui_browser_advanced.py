@@ -8,13 +8,15 @@ error, a failed or outside request, or a traceback / ERROR line in the server's 
 
 from __future__ import annotations
 
+import csv
+from pathlib import Path
 from urllib.parse import parse_qsl, urlencode, urlparse
 
 import numpy as np
 import pytest
 
-from pendabsorb.model.parameters import Parameters
-from pendabsorb.ui.state import PHYSICAL, LabState, short
+from pendabsorb.model.presets import preset
+from pendabsorb.ui.state import COMMON, PHYSICAL, LabState, short
 
 pytestmark = pytest.mark.ui
 
@@ -22,13 +24,21 @@ pytest.importorskip("playwright.sync_api")
 
 from browser_support import _col, _text  # noqa: E402
 
-STRESS = Parameters.preset("primary").with_values(eps=0.05, C2=0.05)
+# the preset's O(1) hatted values at eps = 0.05, with c2 = 0.05 (the page takes it in the physical form:
+# c2_hat = 20 is beyond the scaled slider's range)
+STRESS = preset("primary", "centered", eps=0.05).with_values(c2_hat=20.0)
+ORACLE = Path(__file__).parent / "data" / "mst_order_c2.csv"
+
+
+def _oracle_peak() -> float:
+    """The full equations' primary-resonance peak: the largest settled phi amplitude of the up/down sweeps."""
+    with open(ORACLE, encoding="utf-8") as fh:
+        return max(float(r["phi_amp"]) for r in csv.DictReader(fh))
 
 
 def _stress_url(server) -> str:
     vals = LabState.values_from(STRESS)
-    q = [("preset", "primary"), ("entry", "physical"), ("eps", short(STRESS.eps))]
-    q += [(k, short(vals[k])) for k in PHYSICAL]
+    q = [("preset", "primary"), ("entry", "physical")] + [(k, short(vals[k])) for k in COMMON + PHYSICAL]
     return server + "?" + urlencode(q)
 
 
@@ -71,22 +81,32 @@ def test_order_4_and_c2_at_eps_change_the_peak_the_recommendation_and_the_share_
     _wait_peak_change(page, peak3)
     page.wait_for_function("() => !window.__deepText().includes('c2_hat = 20')", timeout=60_000)
     peak4 = _peak(page)
-    # docs/physics.md §4: order 3 at eps^2 overshoots the full equations' peak; order 4 with c2 at eps lowers it
-    assert peak4 < peak3 * 0.97
+    # the known answer (sweeps of the full equations): order 3 with c2 at eps^2 overshoots the peak by
+    # several per cent (docs/physics.md §4); order 4 with c2 at eps is within 0.5 % (issue 22's acceptance)
+    full = _oracle_peak()
+    assert peak3 > 1.05 * full
+    assert peak4 == pytest.approx(full, rel=5e-3)
     assert "c2_hat" not in _text(page, ".validity")  # the recommendation is followed: gone
     assert "order 4, c2 at ε: precomputed" in _text(page, ".case-note")
-    q = _query(page)
+    q = _query(page)  # the share link carries them
     assert q["order"] == "4" and q["ordering"] == "c2=1"
-    # a fresh page from the share link restores them (and so the same curve)
-    again = open_page(page.evaluate("() => window.location.href"))
-    _wait_curve(again)
-    again.locator(".card-advanced .card-header").first.click()
-    assert "order 4, c2 at ε: precomputed" in _text(again, ".case-note")
-    assert _peak(again) == pytest.approx(peak4, rel=1e-6)
+
+
+def test_a_fresh_page_restores_order_and_ordering_from_its_address_and_refuses_a_case_not_precomputed(
+        open_page, server):
+    page = open_page(_stress_url(server) + "&order=4&ordering=c2%3D1")
+    _wait_curve(page)
+    page.locator(".card-advanced .card-header").first.click()
+    assert "order 4, c2 at ε: precomputed" in _text(page, ".case-note")
+    assert page.locator(".ctl-order button.bk-active").first.inner_text().strip() == "4"
+    assert page.locator(".ctl-c2-order button.bk-active").first.inner_text().strip() == "ε"
+    assert "c2_hat" not in _text(page, ".validity")
+    assert _peak(page) == pytest.approx(_oracle_peak(), rel=5e-3)
     # order 5 with c2 at eps is not precomputed: said in words, no perturbation solution derived
     _pick(page, "order", 2)
     page.wait_for_function("() => window.__deepText().includes('order 5 with c2 at ε is not precomputed')",
                            timeout=30_000)
+    assert _query(page)["order"] == "5"
 
 
 def test_a_garbage_order_or_ordering_in_the_address_is_refused_by_name(open_page, server):
@@ -109,3 +129,10 @@ def test_watch_it_converge_shows_three_orders_closing_in_on_the_full_equations(o
     assert err[1] < err[0] and err[2] < err[1]
     du = [float(c[3]) for c in cells]
     assert du[1] < du[0] / 5  # the absorber's error drops by an order of magnitude at order 4
+    # the full equations' settled amplitude in the status line is the sweep oracle's at Omega1 = omega1
+    status = _text(page, ".convergence-status")
+    amp = float(status.split("steady φ amplitude ")[1].split(" rad")[0])
+    with open(ORACLE, encoding="utf-8") as fh:
+        at_tuning = [float(r["phi_amp"]) for r in csv.DictReader(fh)
+                     if r["direction"] == "up" and float(r["ratio"]) == 1.0]
+    assert amp == pytest.approx(at_tuning[0], rel=1e-3)
