@@ -1,21 +1,15 @@
-"""The service's convergence job and the MST case fields of its requests (docs/physics.md §4).
-
-The page's table (service/convergence.py) and ``pendabsorb convergence`` must print the same
-numbers for the same case; a case not precomputed is refused in words, never derived."""
+"""The service's convergence job and the MST case fields of its requests (docs/physics.md §4):
+one hashable spelling per case, and a case not precomputed refused in words, never derived.
+(The page's table against ``pendabsorb convergence``: tests/test_ui_advanced.py.)"""
 
 from __future__ import annotations
 
-import contextlib
-import io
-import json
-
 import pytest
 
-from pendabsorb.cli import main as cli_main
 from pendabsorb.errors import ParameterError
 from pendabsorb.model.parameters import Parameters
 from pendabsorb.service import RunRequest
-from pendabsorb.service.convergence import ConvergenceRequest, ConvergenceService, convergence_job
+from pendabsorb.service.convergence import ConvergenceRequest, convergence_job
 from pendabsorb.service.curves import CurveRequest, LatexRequest, latex_job
 
 # the stress case of docs/physics.md §4: c2 = 0.05 held at eps = 0.05 (c2_hat = 20)
@@ -41,21 +35,3 @@ def test_a_case_not_precomputed_is_refused_in_words_not_derived():
     assert out.status == "failed" and "a precomputed case" in out.message and out.blocks == []
     out = convergence_job(ConvergenceRequest(STRESS, ordering={"c2": 1}, orders=(5,), steady=False))
     assert out.status == "refused" and "order 5 with c2 at ε is not precomputed" in out.message
-
-
-def test_the_service_table_is_the_cli_table_on_the_stress_case():
-    res = ConvergenceService(sync=True).submit(ConvergenceRequest(STRESS), lambda out: None)
-    assert res.status == "ok", res.message
-    rows = res.table.rows
-    assert [r.order for r in rows] == [3, 4, 5]
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        assert cli_main(["convergence", "--preset", "primary", "--set", "eps=0.05", "--set", "C2=0.05", "--json"]) == 0
-    cli = json.loads(buf.getvalue())
-    for r, c in zip(rows, cli["rows"]):
-        assert r.order == c["order"]
-        for k in ("phi_error", "u_error", "steady_phi_amp"):
-            assert getattr(r, k) == pytest.approx(c[k], rel=1e-9), k
-    # the series converges on this case: each order closer to the full equations in u
-    assert rows[1].u_error < rows[0].u_error and rows[2].u_error < rows[1].u_error
-    assert rows[1].phi_error < rows[0].phi_error

@@ -26,7 +26,7 @@ class ConvergenceView(pn.viewable.Viewer):
 
     def __init__(self, on_compute):
         super().__init__()
-        self.button = pn.widgets.Button(name="compute orders 3, 4, 5", button_type="primary",
+        self.button = pn.widgets.Button(label="compute orders 3, 4, 5", color="primary",
                                         css_classes=["ctl-convergence"])
         self.button.on_click(lambda _e: on_compute())
         self.status = Text("convergence-status", styles={"font-size": "12px"}, margin=(5, 10),
