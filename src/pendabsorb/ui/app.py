@@ -160,7 +160,8 @@ class App(pn.viewable.Viewer):
             Text("page-title", sizing_mode="stretch_width", margin=(0, 10), text=(
                 "<h2 style='margin: 10px 0 6px 0'>pendabsorb — pendulum on an elliptic pivot with a sliding absorber"
                 "</h2><p style='margin: 0 0 8px 0'>Blue: the full equations integrated numerically. Orange dashed: "
-                "the third-order multiple-scales (perturbation) solution. Move a control and both are recomputed."
+                "the multiple-scales (perturbation) solution, third order unless the Advanced card says otherwise. "
+                "Move a control and both are recomputed."
                 "</p>")),
             self.busy, self.status, sizing_mode="stretch_width")
         # Progressive load: the first screen (controls, time histories, difference, amplitudes) is

@@ -159,7 +159,7 @@ def curve_words(d) -> str:
     parts.append("star: numerical amplitude over the last quarter of the run. ")
     text = html.escape("; ".join(parts[:-1]) + "; " + parts[-1])
     if d["out_words"]:
-        text += ("<b>Grey band: outside the expansion's range</b>, the third-order solution is not reliable "
+        text += ("<b>Grey band: outside the expansion's range</b>, the perturbation solution is not reliable "
                  "there: " + html.escape("; ".join(d["out_words"])) + ". ")
     return text
 
