@@ -16,8 +16,9 @@ from ..state import PHYSICAL, SCALED, doc, label, page_range, short
 from ..text import Text, set_text, trace
 
 MECHANISM = ("M", "m", "ell", "ell0", "k1", "k2")
+# the orderings are docs/physics.md §4's (default c_j = eps^2 c_j_hat); the precomputed cases docs/engine.md's
 CASE_HELP = ("The multiple-scales solution's order N (corrections to O(ε^(N−1))) and the power of ε each damping "
-             "is scaled by: ε² is docs/physics.md §4's default; ε suits a damping far from O(1), e.g. ĉ₂ = 20 at "
+             "is scaled by: ε² is the default; ε suits a damping far from O(1), e.g. ĉ₂ = 20 at "
              "ε². Every combination can be chosen; one that is not precomputed is refused, not derived (that takes "
              "seconds to minutes): the page then shows no perturbation solution and says why.")
 N_EFFECTS = 5  # SCALED / PHYSICAL: damping, forcing and ellipse first, then the initial state
