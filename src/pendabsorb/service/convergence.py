@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from ..errors import ParameterError
 from ..model.parameters import MODELS, Parameters
-from . import mst_case
+from . import limits, mst_case
 from .curves import JobResult, _failure, _Jobs
 
 __all__ = ["ConvergenceRequest", "ConvergenceResult", "ConvergenceService", "convergence_job"]
@@ -74,7 +74,7 @@ class ConvergenceRequest:
 @dataclass
 class ConvergenceResult(JobResult):
     """The table (a :class:`pendabsorb.perturbation.Convergence`, None unless ``status`` is
-    ``"ok"``); ``counts`` has ``compute_seconds``, ``orders`` run and ``left_out``."""
+    ``"ok"``); ``counts`` has ``compute_seconds``, ``orders`` run, ``left_out`` and ``over_budget``."""
 
     table: object = None
 
@@ -82,6 +82,7 @@ class ConvergenceResult(JobResult):
 def convergence_job(request: ConvergenceRequest) -> ConvergenceResult:
     """The convergence table of ``request`` (run in a helper process; never raises)."""
     t0 = time.perf_counter()
+    deadline = limits.current().deadline()
     try:
         left = request.left_out()
         run = tuple(n for n in request.orders if n not in left)
@@ -101,6 +102,8 @@ def convergence_job(request: ConvergenceRequest) -> ConvergenceResult:
         status, text = _failure(exc)
         return ConvergenceResult(request, status, text, exc, {"compute_seconds": time.perf_counter() - t0})
     counts["compute_seconds"] = time.perf_counter() - t0
+    # as for the curves: the engine's table has no stop hook, so the budget is measured, not enforced
+    counts["over_budget"] = bool(deadline.expired)
     return ConvergenceResult(request, "ok", message, None, counts, table)
 
 
