@@ -30,5 +30,6 @@ export PYTHONHASHSEED=0
 # one pytest worker per core (PENDABSORB_TEST_WORKERS, default 2; 0 runs in this process): a browser
 # test mostly waits on its server and chromium, a numerical test keeps one core busy. Tests sharing
 # module-scoped servers stay on one worker (tests/conftest.py: one xdist group per module, one per
-# preset for the scenario suite).
-exec .venv/bin/python -m pytest -n "${PENDABSORB_TEST_WORKERS:-2}" --dist loadgroup "$@"
+# preset for the scenario suite), sent in collection order (xdist would otherwise send the groups with
+# the most tests first, leaving the few-test but slowest image-steps module for the end).
+exec .venv/bin/python -m pytest -n "${PENDABSORB_TEST_WORKERS:-2}" --dist loadgroup --no-loadscope-reorder "$@"
