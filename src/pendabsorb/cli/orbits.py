@@ -99,18 +99,20 @@ def _sweep_1d(args, params, model, opts, xv) -> int:
         fh.write(",".join(names) + "\n")
         fh.flush()
 
-    def on_point(direction, row):
-        vals = [0.0 if direction == "up" else 1.0, row[args.x], *(row[k] for k in SWEEP_COLUMNS)]
+    def on_point(value, record):  # the one callback of dynamics (pendabsorb.dynamics.callback)
+        vals = [0.0 if record["direction"] == "up" else 1.0, value, *(float(record[k]) for k in SWEEP_COLUMNS)]
         rows.append(vals)
         if fh is not None:
             fh.write(",".join(f"{v:.17g}" for v in vals) + "\n")
             fh.flush()
+        if not args.no_progress:
+            _bar(record["done"], record["total"])
 
     meta = {"sweep": {"vary": args.x, "model": model, "parameters": params.as_dict()}}
     interrupted = False
     try:
         res = sweep(params, model=model, vary=args.x, values=xv, direction=args.direction, options=opts,
-                    progress=None if args.no_progress else _bar, on_point=on_point)
+                    on_point=on_point)
         meta["sweep"]["message"] = res.message
     except KeyboardInterrupt:
         interrupted = True
