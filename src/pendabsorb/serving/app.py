@@ -17,8 +17,7 @@ import panel as pn
 
 from pendabsorb.service.workers import shutdown_helpers
 from pendabsorb.serving.processes import at_stop
-from pendabsorb.ui import App
-from pendabsorb.ui.app import preload_stylesheets
+from pendabsorb.ui import App, preload_stylesheets
 
 TITLE = "pendabsorb lab"
 

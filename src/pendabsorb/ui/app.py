@@ -36,7 +36,6 @@ from ..errors import ParameterError
 from ..service import mst_case
 from .bokeh import patches as bokeh_patches
 from .bokeh.location import session_location
-from .bokeh.preload import preload_stylesheets
 from .convergence import Convergence
 from .curves import MstCurves
 from .fullcurves import FullCurves
@@ -442,4 +441,4 @@ def _call(ref, method):
         getattr(app, method)()
 
 
-__all__ = ["App", "preload_stylesheets"]  # preload_stylesheets: its home is ui.bokeh.preload
+__all__ = ["App"]
