@@ -190,15 +190,15 @@ def test_resonance_rows_sweep_method():
         assert up[k] == pytest.approx(down[k], rel=1e-3)
 
 
-def test_sweep_progress_and_cancel():
+def test_sweep_progress_and_stop():
     p = preset("primary", "centered", eps=0.1).with_values(c1_hat=20.0, c2_hat=20.0)
     calls = []
 
-    def progress(done, total):
-        calls.append((done, total))
-        return done < 3
+    def on_point(value, record):
+        calls.append((record["done"], record["total"]))
+        return record["done"] < 3
 
-    r = sweep(p, model="centered", vary="Omega1", values=p.Omega1 * np.linspace(0.98, 1.02, 4), progress=progress,
+    r = sweep(p, model="centered", vary="Omega1", values=p.Omega1 * np.linspace(0.98, 1.02, 4), on_point=on_point,
               options=SweepOptions(settle_tol=1e-4))
     assert r.status == "stopped" and r.n_points == 3 and calls[-1] == (3, 8)
     assert len(r.up) == 3 and r.down is None

@@ -11,7 +11,6 @@ Any other return value lets it go on.  :func:`continuation`, :func:`follow_orbit
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -41,18 +40,3 @@ def report(on_point: OnPoint | None, value: float, record: dict) -> None:
     """Call ``on_point(value, record)``; raise :class:`Stop` when it returns ``False``."""
     if on_point is not None and on_point(float(value), record) is False:
         raise Stop
-
-
-def positional_names(fn) -> tuple[str, ...] | None:
-    """Names of the required positional parameters of ``fn`` (None for ``*args`` or when unknown).
-
-    Tells a callback of an older protocol from this one while its callers move:
-    ``on_point(direction, row)`` of the sweeps names its first ``direction``.
-    """
-    try:
-        ps = inspect.signature(fn).parameters.values()
-    except (TypeError, ValueError):
-        return None
-    if any(p.kind is p.VAR_POSITIONAL for p in ps):
-        return None
-    return tuple(p.name for p in ps if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty)

@@ -31,7 +31,7 @@ from ..errors import ParameterError
 from ..integrate import integrate_raw
 from ..model import equations as models
 from ..model.parameters import Parameters, _check_model
-from .callback import STOPPED, OnPoint, Outcome, Stop, positional_names, report
+from .callback import STOPPED, OnPoint, Outcome, Stop, report
 from .forcing import (
     STAT_KEYS,
     VARY,
@@ -326,8 +326,7 @@ class SweepResult(Outcome):
 
 
 def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", values, direction: str = "both",
-          y0=None, options: SweepOptions | None = None, on_point: OnPoint | None = None,
-          progress=None) -> SweepResult:
+          y0=None, options: SweepOptions | None = None, on_point: OnPoint | None = None) -> SweepResult:
     """Sweep ``vary`` up and/or down through ``values``, continuing the state point to point.
 
     Parameters
@@ -352,11 +351,7 @@ def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", 
         ``periods`` (forcing periods integrated), ``diverged`` (bool), ``x`` (the state at the
         end, where the next value starts), ``done`` and ``total`` (points swept so far and in
         all).  Returning ``False`` stops: the points so far, this one included, are kept and the
-        status is ``"stopped"``.  (The older ``on_point(direction, row)``, recognised by its first
-        parameter's name, still works until its callers move.)
-    progress : callable, optional
-        The older ``progress(done, total)``; returning ``False`` stops as ``on_point`` does.
-        Kept until its callers move to ``on_point``.
+        status is ``"stopped"``.
 
     Returns
     -------
@@ -383,24 +378,7 @@ def sweep(params: Parameters, *, model: str = "centered", vary: str = "Omega1", 
         y0 = np.asarray(y0, dtype=float).ravel()
         if y0.shape != (4,) or not np.all(np.isfinite(y0)):
             raise ParameterError("y0", y0, "4 finite numbers [phi, dphi, u, du]")
-    return _sweep_impl(params, model, vary, np.sort(vals), direction, y0, opts, _one_callback(on_point, progress, vary))
-
-
-def _one_callback(on_point, progress, vary: str) -> OnPoint | None:
-    """``on_point`` with the older protocols (``on_point(direction, row)``, ``progress(done, total)``)
-    turned into it, until their callers move."""
-    if on_point is not None and (positional_names(on_point) or ("",))[0] == "direction":
-        rows = on_point
-
-        def on_point(value, r):
-            rows(r["direction"], {vary: value, **{k: r[k] for k in STAT_KEYS}, "settled": float(r["settled"]),
-                                  "response_periods": float(r["response_periods"]), "periods": float(r["periods"])})
-    if progress is None:
-        return on_point
-    if on_point is None:
-        return lambda value, r: progress(r["done"], r["total"])
-    both = on_point
-    return lambda value, r: False if both(value, r) is False else progress(r["done"], r["total"])
+    return _sweep_impl(params, model, vary, np.sort(vals), direction, y0, opts, on_point)
 
 
 def _sweep_impl(params, model, vary, vals, direction, y0, opts, on_point: OnPoint | None = None) -> SweepResult:
