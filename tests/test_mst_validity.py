@@ -101,3 +101,17 @@ def test_a_time_solution_beyond_the_measured_amplitude_range_is_flagged(primary)
     assert 2.5 < a1 < 5.0 and primary.eps * a1 < V.ANGLE_MAX
     assert [(f.rule, f.parameter) for f in s.findings] == [("amplitude", "a1")]
     assert s.status == "warning" and "a1 \u2272 2.5" in s.validity[0]
+
+
+@pytest.mark.parametrize("order", [4, 5])
+def test_a_drive_that_is_off_raises_no_small_divisor(primary, order):
+    """With the pivot at rest (a = b = 0, Omega = 0) every omega1 +- Omega combination of the order-4
+    and order-5 series equals omega1 exactly, but its term carries the pivot's amplitude: zero, so
+    nothing was dropped and the page must not say so.  Set the pivot's amplitude and the same
+    combination is a real dropped resonant term (a static tilt at Omega = 0): it is reported."""
+    sol = P.solve(primary, resonance="primary", t_end=5, points=11, order=order)
+    assert [f for f in sol.findings if f.rule == "small_divisor"] == []
+    tilted = primary.with_values(a=1e-3)
+    sol = P.solve(tilted, resonance="primary", t_end=5, points=11, order=order)
+    small = [f for f in sol.findings if f.rule == "small_divisor"]
+    assert small and all(f.value < V.SMALL_DIVISOR_TOL for f in small)

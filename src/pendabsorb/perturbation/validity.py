@@ -214,12 +214,26 @@ def amplitudes(eps: float, a1: float, a2: float | None = None) -> list:
     return out
 
 
-def small_divisors(ev) -> list:
-    """Rule ``"small_divisor"`` from an evaluated case (``solution.Evaluated``: ``small``, ``divv``, ``omega``)."""
+def small_divisors(ev, params: Parameters | None = None) -> list:
+    """Rule ``"small_divisor"`` from an evaluated case (``solution.Evaluated``: ``small``, ``divv``, ``omega``).
+
+    With ``params``, a combination that holds the frequency of a drive that is off -- the pivot's
+    Omega when a = b = 0, the torque's Omega1 when F = 0 -- is not reported: its term carries that
+    drive's amplitude, so it is zero and dropping it changes nothing (with the pivot at rest,
+    Omega = 0 and every omega1 +- Omega of the order-4 series would read as a 0 % gap).
+    """
+    off = set()
+    if params is not None:
+        if params.a == 0 and params.b == 0:
+            off.add(2)  # index of Omega in Evaluated.omega
+        if params.F == 0:
+            off.add(3)  # index of Omega1
     out = []
     for i, flag in enumerate(ev.small):
         if flag:
             j, n = ev.case.DIVISORS[i]
+            if any(n[k] != 0 for k in off):
+                continue
             nu = float(np.dot(n, ev.omega))
             out.append(Finding("small_divisor", f"omega{j + 1}", float(ev.divv[i]), SMALL_DIVISOR_TOL,
                                f"small divisor: a non-resonant frequency {nu:.4g} rad/s lies within "
@@ -261,7 +275,7 @@ def of_case(params: Parameters, ev, amps=None) -> list:
     for d, o in case.DETUNING_ORDER.items():
         gap = float(np.dot(case.DELTAS[d], ev.omega))
         out += detuning(d, gap / params.eps**o, gap)
-    return out + small_divisors(ev)
+    return out + small_divisors(ev, params)
 
 
 def curve_points(a1: np.ndarray, a2: np.ndarray):
