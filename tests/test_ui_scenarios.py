@@ -54,7 +54,7 @@ MODELS = ("printed", "centered", "exact", "linear")
 DRIVE = {"free": "Omega1", "primary": "Omega1", "internal-1to1": "Omega1", "internal-2to1": "Omega1",
          "pivot": "Omega", "saturation": "a"}
 # the section's verdict from the preset's initial state, 500 periods (the card's defaults); known
-# from the physics of each preset (presets.py, physics.md): a damped forced response settles to
+# from the physics of each preset (model/presets.py, docs/physics.md §5): a damped forced response settles to
 # the forcing period; the 2:1 preset exchanges energy slowly (a closed curve); saturation answers
 # at Omega/2
 SECTION = {"primary": "one point (period T)", "internal-1to1": "one point (period T)",
