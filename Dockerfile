@@ -1,7 +1,7 @@
 # pendabsorb lab server: the dashboard for a classroom, one container.
 #   docker build -t pendabsorb .
 #   docker run --rm -p 5006:5006 -e PENDABSORB_ALLOW_WEBSOCKET_ORIGIN=localhost:5006 pendabsorb
-# The install and start steps live in docker/*.sh so tests/test_docker_steps.py runs exactly them.
+# The install and start steps live in docker/*.sh so tests/serving/test_docker_steps.py runs exactly them.
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \

@@ -11,7 +11,7 @@ into this process as ``pendabsorb._orbits_baseline``):
   switching (:func:`pendabsorb.dynamics.orbits.resonance_orbits`) over the time of the old single branch
   on the same range (target <= 3x; CPU seconds, least of four interleaved runs, and RHS
   evaluations);
-* a narrow linear peak (``tests/test_orbit_branches.py``) at ``--points 200``: steps of the new step control
+* a narrow linear peak (``tests/dynamics/test_orbit_branches.py``) at ``--points 200``: steps of the new step control
   over the old one's (target <= 1.5x), with the peak's relative error of both.
 
 Run: ``python bench/orbits.py``

@@ -1,6 +1,6 @@
 #!/bin/sh
 # Install pendabsorb with its pinned runtime dependencies into the current Python environment.
-# The Dockerfile runs this; tests/test_docker_steps.py runs the same script in a fresh venv.
+# The Dockerfile runs this; tests/serving/test_docker_steps.py runs the same script in a fresh venv.
 #   PYTHON   interpreter to install into (default: python)
 #   SRC      source tree holding pyproject.toml, requirements.lock, src/ (default: this script's ..)
 set -eu

@@ -2,7 +2,7 @@
 
 Runs a tiny simulation of every model, the dashboard service's default run (full and locked
 absorber) and the multiple-scales solution, then reports numba's cache statistics.  ``--verify``
-(used by tests/test_docker_steps.py) exits 1 if any compiled function had to be compiled again
+(used by tests/serving/test_docker_steps.py) exits 1 if any compiled function had to be compiled again
 instead of loading from the cache.
 
 ``NUMBA_CACHE_DIR`` must point at a directory the runtime user owns (the Dockerfile sets it).

@@ -50,8 +50,12 @@ class OrbitCurve:
         ``"incomplete"`` otherwise (``message`` says where and why), ``"stopped"`` when
         ``on_point`` said stop.
     message : str
+        The counts of branches and branch points, then the ``problems`` (``"; "`` separated).
     points : int
         The requested output density (rows per branch at most about this many).
+    problems : tuple of str
+        Where and why the curve is incomplete, one sentence each (parameters by name), empty when
+        ``status`` is ``"ok"``: what a caller shows without taking ``message`` apart.
     """
 
     vary: str
@@ -63,6 +67,7 @@ class OrbitCurve:
     status: str
     message: str
     points: int
+    problems: tuple = ()
 
     def rows(self) -> list[dict]:
         """Rows ``<vary>, branch, phi_amp, u_amp, a1, a2, stable, label, multipliers`` of every branch,
@@ -341,4 +346,4 @@ def resonance_orbits(params: Parameters, *, model: str = "centered", vary: str =
     if problems:
         msg += "; " + "; ".join(problems)
     return OrbitCurve(vary=vary, start=start, stop=stop, branches=branches, parents=parents, branch_points=bps,
-                      status=status, message=msg, points=int(points))
+                      status=status, message=msg, points=int(points), problems=tuple(problems))

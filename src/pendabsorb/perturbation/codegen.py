@@ -218,7 +218,7 @@ EXTRA_CASES = (("centered", "primary", (2, 2, 3, 3, 3), 4), ("centered", "primar
                ("centered", "primary", (2, 2, 3, 3, 3), 5), ("centered", "primary,internal-2to1", (2, 2, 3, 3, 3), 4))
 """Committed beyond the default order and ordering (model, set, ordering, order): the fourth- and
 fifth-order primary set, the fourth-order 2:1 set and the c2-at-eps stress case
-(tests/test_mst_higher_order.py); every
+(tests/perturbation/test_mst_higher_order.py); every
 other one is derived on demand and cached (``cases``)."""
 
 

@@ -8,7 +8,7 @@ as a fresh module outside the package.
 ``inline=True`` makes Panel use its bundled copies of every JavaScript/CSS resource (Bokeh, Panel,
 KaTeX), served from this server's ``static/`` routes instead of a CDN, so the page requests nothing
 outside its own server: the lab works on a classroom network without internet
-(tests/test_ui_browser.py fails on any request to another host).
+(tests/ui/test_ui_browser.py fails on any request to another host).
 """
 
 import sys

@@ -44,14 +44,14 @@ from panel.viewable import Viewer
 
 from ..errors import ParameterError
 from ..service import fullcurves as service
-from ..service.fullcurves import ABBREV, DEFAULT_POINTS, POINTS, SYMBOL, classify_section
+from ..service.fullcurves import ABBREV, DEFAULT_POINTS, POINTS, SYMBOL
 from . import widgets as undebounced
 from .state import FULL_METHODS
 from .ticks import Once
 from .views.figures import lean
 from .views.poincare import PoincareCard
 
-__all__ = ["FullCurves", "FullOptions", "Target", "classify_section", "ABBREV", "SYMBOL"]
+__all__ = ["FullCurves", "FullOptions", "Target", "ABBREV", "SYMBOL"]
 
 PHI_COLOR = "#1f77b4"  # the page's colour of the phi amplitude on the resonance figure
 U_COLOR = "#ff7f0e"    # ... and of the u amplitude

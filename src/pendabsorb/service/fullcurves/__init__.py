@@ -28,8 +28,8 @@ from .curve import (
                     compare,
 )
 from .runner import Runner
-from .section import classify_section, section, spectrum_of
+from .section import section, spectrum_of
 
 __all__ = ["ABBREV", "CURVE_VARY", "DEFAULT_POINTS", "METHODS", "POINTS", "STATUSES", "SYMBOL", "FullCurveJob",
            "FullCurveRequest", "FullCurveResult", "NotComputed", "NotForced", "OverCap", "Runner", "SweepAsBranch",
-           "check", "classify_section", "compare", "section", "spectrum_of"]
+           "check", "compare", "section", "spectrum_of"]

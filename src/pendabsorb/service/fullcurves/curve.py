@@ -349,12 +349,9 @@ def _orbits(job: FullCurveJob, res: FullCurveResult) -> None:
 
 
 def _where_stopped(oc, vary: str) -> str:
-    """Where the branches stopped and why, in the page's symbols.
-
-    The continuation gives its counts, then its reasons, in ``OrbitCurve.message`` (``"; "``
-    separated, parameters by name); the reasons are shown as they are, the name as its symbol.
-    """
-    return oc.message.split("; ", 1)[-1].replace(f"{vary} = ", f"{SYMBOL.get(vary, vary)} = ")
+    """Where the branches stopped and why (``OrbitCurve.problems``, parameters by name), in the
+    page's symbols; the curve's message when it names no problem (stopped on request)."""
+    return ("; ".join(oc.problems) or oc.message).replace(f"{vary} = ", f"{SYMBOL.get(vary, vary)} = ")
 
 
 def _sweep(job: FullCurveJob, res: FullCurveResult) -> None:

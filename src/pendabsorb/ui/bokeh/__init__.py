@@ -17,7 +17,7 @@ module                                    what it does                          
 ========================================  =============================================  ==========================
 
 :data:`INTERNALS` names every private attribute these modules (and :mod:`pendabsorb.ui.widgets`'
-``_priority_changes``) touch; ``tests/test_ui_bokeh_internals.py`` checks each exists on the
+``_priority_changes``) touch; ``tests/ui/test_ui_bokeh_internals.py`` checks each exists on the
 installed Panel and Bokeh, so an upgrade that moves one fails there with its name, not as a
 slower or broken page.  ``pyproject.toml`` pins both with an upper bound for the same reason.
 """

@@ -1,7 +1,7 @@
 """Cheaper Bokeh bookkeeping for a server of many sessions (Bokeh 3.x internals, guarded).
 
 Memoizations of pure functions and one skipped no-op, each checked by
-``tests/test_ui_bokeh_patches.py`` to leave Bokeh's output byte for byte as it was;
+``tests/ui/test_ui_bokeh_patches.py`` to leave Bokeh's output byte for byte as it was;
 ``PENDABSORB_BOKEH_PATCHES=0`` leaves Bokeh untouched.
 
 **Property defaults.**  Every read of a property never set on a model recomputes its default:

@@ -1,7 +1,7 @@
 """Browser tests of the page as a user drives it: the resonance curve's parameter, the share URL
 after every kind of change, URLs typed or pasted by hand, the locked-absorber overlay.
 
-Same server, browser and watch as tests/test_ui_browser.py (tests/browser_support.py): a console
+Same server, browser and watch as tests/ui/test_ui_browser.py (tests/browser_support.py): a console
 error, a failed or outside request, or a traceback / ERROR line in the server's log fails a test.
 """
 

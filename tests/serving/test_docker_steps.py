@@ -29,7 +29,7 @@ from pathlib import Path
 import pytest
 from fixtures import serving
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOCKERFILE = ROOT / "Dockerfile"
 
 

@@ -1,6 +1,6 @@
 """The service's convergence job and the MST case fields of its requests (docs/physics.md §4):
 one hashable spelling per case, and a case not precomputed refused in words, never derived.
-(The page's table against ``pendabsorb convergence``: tests/test_ui_advanced.py.)"""
+(The page's table against ``pendabsorb convergence``: tests/ui/test_ui_advanced.py.)"""
 
 from __future__ import annotations
 

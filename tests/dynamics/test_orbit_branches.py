@@ -17,7 +17,7 @@ from pendabsorb.dynamics import orbits
 from pendabsorb.dynamics.orbits import follow_orbits, params_with, periodic_orbit, resonance_orbits
 from pendabsorb.model.presets import preset
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 
 
 def _linear_peaks(p):

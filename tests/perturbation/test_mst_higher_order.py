@@ -21,7 +21,7 @@ from pendabsorb.perturbation import cases, derive, modulation_equations, resonan
 from pendabsorb.perturbation.cases import DEFAULT_ORDERING, get_case, module_name, normalize_ordering
 from pendabsorb.perturbation.derive import s_add
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 
 
 @pytest.fixture(autouse=True)
@@ -140,7 +140,7 @@ def test_stress_case_peak_against_the_sweep_oracle():
 
 @pytest.mark.parametrize("name,order", [("primary", 4), ("primary", 5), ("internal-2to1", 4)])
 def test_higher_order_time_solution_converges_like_eps_n(name, order):
-    """The third-order test's set-up (tests/test_mst_order.py) at order N: fitted order >= N - 0.5
+    """The third-order test's set-up (tests/perturbation/test_mst_order.py) at order N: fitted order >= N - 0.5
     (2:1: its detuning and coupling act on T1, so every order has solvability terms)."""
     from test_mst_order import EPSILONS, fitted_order, scaled_at
 

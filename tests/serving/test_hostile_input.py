@@ -344,7 +344,7 @@ def test_cli_huge_points_and_span_are_refused(tmp_path):
 
 
 def test_fixture_paths_exist():
-    assert Path(__file__).with_name("fixtures").is_dir()
+    assert Path(__file__).parents[1].joinpath("fixtures").is_dir()
 
 
 # ---- browser: hostile URL parameters against the served dashboard ------------------------------
@@ -359,7 +359,7 @@ def test_browser_hostile_url_parameters_never_break_the_page():
     """Open the dashboard with a URL full of hostile values: the page must render its plots, run no
     injected script, raise no page error, and stay usable (a slider still updates the plots)."""
     pw = pytest.importorskip("playwright.sync_api")
-    app = Path(__file__).resolve().parents[1] / "app" / "app.py"
+    app = Path(__file__).resolve().parents[2] / "app" / "app.py"
     if not app.exists():
         pytest.skip("the dashboard (app/app.py) is not there")
     from fixtures import serving

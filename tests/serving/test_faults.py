@@ -1,7 +1,7 @@
 """Faults: stopping a multi-process server, killing its parent, a session dropped mid-work.
 
 A Dask worker killed mid-sweep is tested next to the sweeps themselves
-(``tests/test_distributed.py``, owned with ``src/pendabsorb/distributed.py``).
+(``tests/service/test_distributed.py``, owned with ``src/pendabsorb/distributed.py``).
 """
 
 import signal
@@ -164,7 +164,7 @@ def test_readiness_fails_while_pages_cannot_be_built_and_liveness_stays_cheap():
         assert st == 503, body  # ...but it cannot serve a page
         doc = json.loads(body)
         assert doc["ready"] is False and "told to fail" in doc["reason"]
-    # a server that can build its pages is ready: tests/test_security.py (and the numba test below)
+    # a server that can build its pages is ready: tests/serving/test_security.py (and the numba test below)
 
 
 def _ro_prefix(dirs):

@@ -28,7 +28,7 @@ from pendabsorb.perturbation import numeric as N
 from pendabsorb.perturbation.cases import get_case
 from pendabsorb.perturbation.solution import evaluate, series_at
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 RES11 = "primary,internal-1to1"
 
 

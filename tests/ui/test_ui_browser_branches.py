@@ -1,8 +1,8 @@
 """Browser test: the resonance figure as a user sees it holds every branch, its stability, the BP
 and the out-of-range stretch; the full-equation overlay streams the switched branches too, and
-Cancel still keeps the points so far (the overlay's oracle check: tests/test_ui_branches.py).
+Cancel still keeps the points so far (the overlay's oracle check: tests/ui/test_ui_branches.py).
 Read from the page's Bokeh document (named sources, the legend's items).  Same server, browser
-and page watch as tests/test_ui_browser.py (no console errors, no failed or outside requests, no
+and page watch as tests/ui/test_ui_browser.py (no console errors, no failed or outside requests, no
 traceback or ERROR in the server's log).
 
 Known answers: ``tests/data/oracle_1to1.csv`` (settled sweeps of the full equations: the
@@ -59,7 +59,7 @@ def test_one_to_one_branches_bp_and_the_full_equation_overlay(open_page, server)
     msg = _text(page, ".curve-msg")
     assert "branch point" in msg
     # the stretch beyond the expansion's range (a1 ≈ 4.7 on the symmetric branch at f̂ = 6) is
-    # banded and its reason said (the pivot case of tests/test_ui_branches.py)
+    # banded and its reason said (the pivot case of tests/ui/test_ui_branches.py)
     yo = _col(page, "y", "curve_out")
     yo = yo[np.isfinite(yo)] / 0.05
     assert len(yo) > 0 and np.sum(yo > 2.5) >= 0.8 * len(yo)

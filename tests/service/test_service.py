@@ -189,7 +189,7 @@ def test_mst_columns_or_clear_message():
     from pendabsorb import perturbation as eng
 
     # streamed MST pieces (the modulation solved once on the whole grid, the series per chunk) equal
-    # one solve on the full grid (to round-off; tests/test_service_chunks.py checks it on the default view)
+    # one solve on the full grid (to round-off; tests/service/test_service_chunks.py checks it on the default view)
     ref = eng.solve(p, model="centered", resonance="internal-2to1", t=req.t)
     phi = np.concatenate([c.mst["phi"] for c in chunks])
     np.testing.assert_allclose(phi, ref.phi, rtol=0, atol=1e-13)

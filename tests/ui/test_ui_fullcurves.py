@@ -22,10 +22,11 @@ from bokeh.plotting import figure
 
 from pendabsorb import Parameters
 from pendabsorb.dynamics.orbits import follow_orbits, periodic_orbit
+from pendabsorb.dynamics.sections import classify_section
 from pendabsorb.integrate import simulate
 from pendabsorb.service.fullcurves import section
 from pendabsorb.ui import App
-from pendabsorb.ui.fullcurves import FullCurves, Target, classify_section
+from pendabsorb.ui.fullcurves import FullCurves, Target
 
 
 @pytest.fixture

@@ -2,7 +2,7 @@
 as a user drives them on the stress case of docs/physics.md §4: the primary preset with c2 = 0.05
 held at eps = 0.05 (c2_hat = 20; tests/data/mst_order_c2.* is its sweep oracle).
 
-Same server, browser and watch as tests/test_ui_browser.py (tests/browser_support.py): a console
+Same server, browser and watch as tests/ui/test_ui_browser.py (tests/browser_support.py): a console
 error, a failed or outside request, or a traceback / ERROR line in the server's log fails a test.
 """
 
@@ -27,7 +27,7 @@ from browser_support import _col, _text  # noqa: E402
 # the preset's O(1) hatted values at eps = 0.05, with c2 = 0.05 (the page takes it in the physical form:
 # c2_hat = 20 is beyond the scaled slider's range)
 STRESS = preset("primary", "centered", eps=0.05).with_values(c2_hat=20.0)
-ORACLE = Path(__file__).parent / "data" / "mst_order_c2.csv"
+ORACLE = Path(__file__).parents[1] / "data" / "mst_order_c2.csv"
 
 
 def _oracle_peak() -> float:

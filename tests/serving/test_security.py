@@ -16,7 +16,7 @@ from fixtures import serving
 from packaging.requirements import Requirement
 from packaging.version import Version
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ADVISORIES = tomllib.loads((ROOT / "tests" / "data" / "advisories.toml").read_text())["advisory"]
 
 

@@ -1,6 +1,6 @@
 """Browser test of the full-equation overlay: Compute streams points and the progress reaches done;
 Cancel stops a second (longer) run and keeps its points.  Same server, browser and page watch as
-tests/test_ui_browser.py (no console errors, no failed or outside requests)."""
+tests/ui/test_ui_browser.py (no console errors, no failed or outside requests)."""
 
 from __future__ import annotations
 

@@ -26,7 +26,7 @@ import pytest
 
 from pendabsorb.ui import App
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 ORACLE = DATA / "oracle_1to1.csv"
 
 def _oracle():
@@ -183,7 +183,7 @@ def test_full_equation_overlay_streams_every_branch_and_marks_the_bp():
     # the absorber-active states of the sweep oracle are among the streamed stable points (1 %,
     # docs/physics.md §8; a streamed point within its spacing).  The first two lie next
     # to the BP, where a multiplier is 1 - 1e-5 and the sweep's transient barely decays
-    # (oracle notes): left out, as tests/test_orbit_branches.py does
+    # (oracle notes): left out, as tests/dynamics/test_orbit_branches.py does
     x, u, st = (np.asarray(pts[k], float) for k in ("x", "u", "stable"))
     for r in [r for r in _oracle() if r["settled"] and r["u_amp"] > 0.1][2::5]:
         near = (st > 0) & (np.abs(x - r["Omega1"]) < 2e-4 * w1)
@@ -210,8 +210,9 @@ def test_overlay_says_where_a_branch_stopped_and_why(monkeypatch):
     def fake(params, *, on_point=None, **kw):
         for x in lam:
             on_point(x, {"branch": 0, "phi_amp": 0.05, "u_amp": 0.001, "stable": True})  # dynamics.callback
-        return SimpleNamespace(status="incomplete", branches=[branch], branch_points=[],
-                               message=f"1 branch, 0 branch points; branch 0 stopped at Omega1 = 2.569: {why}")
+        problem = f"branch 0 stopped at Omega1 = 2.569: {why}"  # an OrbitCurve's shape
+        return SimpleNamespace(status="incomplete", branches=[branch], branch_points=[], problems=(problem,),
+                               message=f"1 branch, 0 branch points; {problem}")
 
     monkeypatch.setattr(full_curve, "resonance_orbits", fake)
     p = preset("primary", "centered")
