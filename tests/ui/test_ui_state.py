@@ -297,6 +297,11 @@ def _session_doc():
     return doc
 
 
+# the views below the first screen: phase portraits, mechanism + resonance curve, the Poincaré card,
+# the equations, the convergence table ("Watch it converge")
+BELOW_VIEWS = 5
+
+
 def test_views_below_the_first_screen_are_built_when_first_shown():
     doc = _session_doc()
     with set_curdoc(doc):
@@ -309,7 +314,7 @@ def test_views_below_the_first_screen_are_built_when_first_shown():
         assert {f.id for f in app.time.time_figures} <= {m.id for m in root.references()}
         with set_curdoc(doc):
             app.show_below()  # what Panel's onload does once the browser has drawn the first screen
-        assert app.resonance.built and app._full is not None and len(app._below.objects) == 4
+        assert app.resonance.built and app._full is not None and len(app._below.objects) == BELOW_VIEWS
         built = list(app._below.objects)
         full = app.full
         with set_curdoc(doc):
@@ -327,6 +332,6 @@ def test_using_the_full_curves_first_builds_the_views_below():
             full = app.full  # e.g. the resonance curve after the pause, before the page reported drawn
             assert app.resonance.built and full is app._full and app._below.objects == []
             app.show_below()
-            assert app.full is full and len(app._below.objects) == 4
+            assert app.full is full and len(app._below.objects) == BELOW_VIEWS
         finally:
             app._shutdown()
