@@ -21,6 +21,7 @@ import param
 from ..model.parameters import DESCRIPTIONS, MODEL_NOTES, MODELS, UNITS, Parameters
 from ..model.presets import PRESETS
 from ..service import RunRequest, resonance_names
+from ..service.curves import CURVE_VARY
 
 # physical values shared by both entry forms
 COMMON = ("eps", "Omega1", "Omega", "M", "m", "ell", "ell0", "k1", "k2")
@@ -29,7 +30,7 @@ SCALED = ("c1_hat", "c2_hat", "f_hat", "a_hat", "b_hat", "gamma0", "dgamma0", "x
 PHYSICAL = ("C1", "C2", "F", "a", "b", "phi0", "dphi0", "u0", "du0")
 NUMERIC = COMMON + SCALED + PHYSICAL
 RUN = ("t_end", "points")
-VARY = ("Omega1", "Omega", "F", "a", "b")
+VARY = CURVE_VARY  # what a resonance curve can vary: the service's list, not a copy of it
 ORDERS = (3, 4, 5)  # orders of the multiple-scales expansion the engine offers (docs/engine.md)
 DAMPING = ("c1", "c2")  # the small parameters whose ordering the page offers (ε² or ε)
 EXPONENTS = {"ε² (default)": 2, "ε": 1}  # the damping's eps exponent, as the buttons name it
